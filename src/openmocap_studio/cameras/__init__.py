@@ -1,0 +1,1 @@
+"""Camera sources: synthetic rig, replayed take folders (and real cameras)."""

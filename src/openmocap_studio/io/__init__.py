@@ -1,0 +1,1 @@
+"""File formats: take folders, calibration, labels, TRC, CSV (pure Python, no Qt)."""

@@ -1,0 +1,1 @@
+"""The algorithms: POI detection, tracking, reconstruction, calibration (pure numpy/cv2/scipy)."""

@@ -1,0 +1,31 @@
+"""The POI detector stage."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from openmocap_studio.model.pois import POIs
+from openmocap_studio.pipeline.stage import Stage
+from openmocap_studio.registry import Registry
+
+
+class AbstractPOIDetector(Stage, ABC):
+    """Finds marker blobs in one grayscale image.
+
+    ``detect`` takes a ``(H, W)`` uint8 image and returns :class:`POIs` with
+    sub-pixel centroids in px. Implementations must be safe to call from one
+    worker thread per camera (one detector instance per camera).
+    """
+
+    @abstractmethod
+    def detect(self, image: np.ndarray) -> POIs:
+        """``(H, W)`` uint8 → POIs (centroids ``(N, 2)`` px, area px, peak 0–255)."""
+
+    def set_mask(self, mask: np.ndarray | None) -> None:
+        """``(H, W)`` bool, True where blobs are ignored (static reflections); None clears."""
+        self.mask = None if mask is None else np.asarray(mask, bool)
+
+
+DETECTORS: Registry[AbstractPOIDetector] = Registry("detector")

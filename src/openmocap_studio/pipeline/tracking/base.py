@@ -1,0 +1,65 @@
+"""The tracker stage."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+
+from openmocap_studio.model.pois import POIs
+from openmocap_studio.model.tracked import TrackedPoints
+from openmocap_studio.pipeline.stage import Stage
+from openmocap_studio.registry import Registry
+
+Hints = Mapping[str, tuple[float, float]]
+
+
+class AbstractTracker(Stage, ABC):
+    """Keeps labels on the POIs of one camera over time.
+
+    One instance per camera. ``update`` is called once per frame with that
+    frame's POIs and, optionally, ``hints``: where each label should be this
+    frame according to the 3D reconstruction of the previous frames (the
+    reprojected 3D prediction), in distorted px. A hint replaces the tracker's
+    own prediction for that label and lets it pick up a label it has lost or
+    never had (a marker that came into view) when an unclaimed POI lies near
+    the hint. One POI feeds at most one label.
+    """
+
+    def reset(self, width: int, height: int) -> None:
+        """Forget every label; the image is ``width`` x ``height`` px."""
+        self.width, self.height = int(width), int(height)
+        self.clear_labels()
+
+    @abstractmethod
+    def update(self, pois: POIs, hints: Hints | None = None) -> TrackedPoints:
+        """Advance one frame: associate labels with ``pois``."""
+
+    @abstractmethod
+    def set_label(self, name: str, x: float, y: float) -> bool:
+        """Name the POI of the last frame nearest to ``(x, y)`` px (the user's click).
+
+        The name leaves any POI that had it; a POI that had another name loses it.
+        Returns False (and changes nothing) when there is no POI near enough.
+        """
+
+    @abstractmethod
+    def correct(self, name: str, x: float, y: float) -> None:
+        """The 3D reconstruction says ``name`` is at ``(x, y)`` px this frame: rebind the
+        label to the POI nearest to that point (or coast from it when there is none),
+        resetting its velocity. Used to undo a swap made in this view."""
+
+    @abstractmethod
+    def remove_label(self, name: str) -> None:
+        """Drop one label."""
+
+    @abstractmethod
+    def clear_labels(self) -> None:
+        """Drop every label."""
+
+    @property
+    @abstractmethod
+    def labels(self) -> list[str]:
+        """Names currently held (measured or coasting)."""
+
+
+TRACKERS: Registry[AbstractTracker] = Registry("tracker")

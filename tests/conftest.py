@@ -1,0 +1,34 @@
+"""Shared fixtures. GUI tests run under Xvfb (pytest-xvfb); core tests need no display."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+DATA = TESTS / "data"
+# The project's shared data folder sits beside the checkout in development; a
+# fresh clone has none, so tests that read it skip.
+SHARED_DATA = TESTS.parent.parent / "shared" / "data"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # pytest-xvfb has set DISPLAY by now (when Xvfb is available): Qt must use xcb
+    # there (GL needs it); without a display, offscreen.
+    os.environ["QT_QPA_PLATFORM"] = "xcb" if os.environ.get("DISPLAY") else "offscreen"
+
+
+@pytest.fixture
+def data_dir() -> Path:
+    """tests/data: small files copied into the project (with their source line)."""
+    return DATA
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """../shared/data, or skip when this checkout has none."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip("../shared/data is not beside this checkout")
+    return SHARED_DATA
