@@ -1,0 +1,68 @@
+"""``openmocap-studio``: the studio (default) and its headless commands.
+
+Command line contract: ../shared/specs/file-formats.md §6 (names, options, exit
+codes: 0 success, 2 bad input or usage, 1 internal error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+from collections.abc import Sequence
+
+from openmocap_studio import __version__
+from openmocap_studio.errors import InputError
+
+# Subcommand modules under openmocap_studio.commands, in help order.
+COMMANDS = ("synth", "process", "calibrate")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="openmocap-studio",
+        description="Open-source optical motion capture: synthetic rig, takes, calibration, TRC.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"openmocap_studio.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"openmocap_studio.commands.{name}":
+                raise
+            continue  # a command still being built in this checkout
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"openmocap-studio {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"openmocap-studio {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal error: short report, exit 1
+        print(f"openmocap-studio {args.command}: internal error: {exc!r}", file=sys.stderr)
+        traceback.print_exc(limit=3, file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
