@@ -34,6 +34,11 @@ class AbstractTracker(Stage, ABC):
     def update(self, pois: POIs, hints: Hints | None = None) -> TrackedPoints:
         """Advance one frame: associate labels with ``pois``."""
 
+    def current(self) -> TrackedPoints:
+        """The labels as they stand now (after ``set_label`` / ``correct``) on the last
+        frame's POIs, without advancing a frame."""
+        raise NotImplementedError(f"{type(self).__name__} does not report its current labels")
+
     @abstractmethod
     def set_label(self, name: str, x: float, y: float) -> bool:
         """Name the POI of the last frame nearest to ``(x, y)`` px (the user's click).
