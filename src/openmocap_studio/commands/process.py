@@ -1,0 +1,102 @@
+"""``openmocap-studio process``: reconstruct a take headless (spec §6)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from openmocap_studio.commands.progress import ProgressBar
+from openmocap_studio.errors import InputError
+from openmocap_studio.io.calibration_file import read_calibration
+from openmocap_studio.io.labels_file import read_labels
+from openmocap_studio.io.output_writer import AbstractOutputWriter
+from openmocap_studio.io.take import read_take
+from openmocap_studio.io.writers import writer_for_path
+from openmocap_studio.pipeline.runner import PipelineSettings, run_take, session_names
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "process",
+        help="reconstruct a take folder to TRC / CSV",
+        description="Detect, track and reconstruct every frame of TAKE; write OUT "
+        "(the writer is chosen by OUT's extension).",
+    )
+    p.add_argument("take", metavar="TAKE", help="take folder (or its take.json)")
+    p.add_argument("--calibration", required=True, metavar="CAL.json")
+    p.add_argument("--labels", required=True, metavar="LABELS.json")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help=".trc or .csv")
+    p.add_argument("--threshold", type=int, metavar="0-255", help="detector threshold (230)")
+    p.add_argument("--min-area", type=float, metavar="PX", help="smallest blob, px")
+    p.add_argument("--max-area", type=float, metavar="PX", help="largest blob, px")
+    p.add_argument("--detector", default="threshold-cc", metavar="NAME")
+    p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
+    p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
+    p.add_argument("--tolerance-px", type=float, metavar="PX",
+                   help="reprojection residual over which a camera is dropped for a marker")
+    p.add_argument("--no-feedback", action="store_true",
+                   help="do not feed 3D predictions back to the 2D trackers")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)
+    return p
+
+
+def settings_from_args(args: argparse.Namespace) -> PipelineSettings:
+    detector: dict[str, object] = {}
+    if args.threshold is not None:
+        if not 0 <= args.threshold <= 255:
+            raise InputError(f"{args.threshold} is outside 0-255", "--threshold")
+        detector["threshold"] = args.threshold
+    for flag, key in (("min_area", "min_area"), ("max_area", "max_area")):
+        value = getattr(args, flag)
+        if value is not None:
+            if value < 0:
+                raise InputError(f"{value} is negative", f"--{flag.replace('_', '-')}")
+            detector[key] = value
+            detector["area_unit"] = "px"
+    if detector.get("area_unit") == "px":
+        # One flag given in px: the other keeps its default, converted by the detector
+        # only if it is in px too; so give both in px.
+        detector.setdefault("min_area", 0.0)
+        detector.setdefault("max_area", float("inf"))
+    reconstructor: dict[str, object] = {}
+    if args.tolerance_px is not None:
+        reconstructor["tolerance_px"] = args.tolerance_px
+    return PipelineSettings(
+        detector=args.detector,
+        tracker=args.tracker,
+        reconstructor=args.reconstructor,
+        detector_params=detector,
+        reconstructor_params=reconstructor,
+        feedback=not args.no_feedback,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    take = read_take(args.take)
+    calibration = read_calibration(args.calibration)
+    labels = read_labels(args.labels)
+    settings = settings_from_args(args)
+    # Build every stage before the output exists: a bad name or parameter leaves no file.
+    settings.make_detector(), settings.make_tracker(), settings.make_reconstructor()
+    writer: AbstractOutputWriter = writer_for_path(args.output)
+    out = Path(args.output)
+    from openmocap_studio.pipeline.runner import validate_inputs
+
+    validate_inputs(take, calibration, labels, args.calibration, args.labels)
+    bar = ProgressBar("process", force=False) if not args.quiet else None
+    writer.open(out, session_names(labels), take.fps, calibration.units)
+    try:
+        summary = run_take(take, calibration, labels, [writer], settings, progress=bar)
+    finally:
+        writer.close()
+    if bar is not None:
+        pct = 100.0 * summary.reconstructed / max(summary.marker_frames, 1)
+        bar.finish(f"{summary.frame_sets_per_s:.0f} frame sets/s, {pct:.1f} % marker-frames")
+    for cam_id, names in summary.unmatched_clicks.items():
+        print(
+            f"warning: {cam_id}: no POI near the click for {', '.join(names)}", file=sys.stderr
+        )
+    print(out)
+    return 0

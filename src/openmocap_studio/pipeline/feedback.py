@@ -1,0 +1,100 @@
+"""3D → 2D feedback: what the reconstruction tells each camera's tracker.
+
+Two things flow back from the 3D result to the per-camera trackers (this is what
+makes N cameras better than two; see docs/architecture.md):
+
+- *hints* for the next frame: each marker's constant-velocity 3D prediction
+  reprojected into every camera, so a tracker follows a marker through a crossing
+  in its own view and picks up a marker that came into view;
+- *repairs* for this frame: where a camera's 2D point for a marker was rejected
+  by the robust reconstruction (a label swapped in that view), the reprojection
+  of the 3D point says where the label belongs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.model.reconstruction import Reconstruction
+
+Points2D = dict[str, tuple[float, float]]
+
+
+def project_markers(calibration: Calibration, xyz: np.ndarray) -> np.ndarray:
+    """``(M, 3)`` world points → ``(C, M, 2)`` distorted px in calibration camera order;
+    NaN where a point is missing, behind the camera or outside the image."""
+    out = np.full((len(calibration), len(xyz), 2), np.nan)
+    valid = np.all(np.isfinite(xyz), axis=1)
+    if not np.any(valid):
+        return out
+    for c, cam in enumerate(calibration.cameras):
+        px = cam.project(xyz[valid])
+        px[~cam.in_image(px)] = np.nan
+        out[c, valid] = px
+    return out
+
+
+class MarkerPredictor:
+    """Constant-velocity 3D prediction of every marker from its last two positions.
+
+    A marker lost for more than ``max_gap`` frames gets no prediction (its last
+    position is too old to guide a tracker).
+    """
+
+    def __init__(self, n_markers: int, max_gap: int = 3) -> None:
+        self.max_gap = max_gap
+        self._last = np.full((n_markers, 3), np.nan)
+        self._velocity = np.zeros((n_markers, 3))
+        self._age = np.full(n_markers, np.iinfo(np.int32).max // 2, np.int64)
+
+    def observe(self, xyz: np.ndarray) -> None:
+        """Feed one frame's ``(M, 3)`` result (NaN = not reconstructed)."""
+        valid = np.all(np.isfinite(xyz), axis=1)
+        fresh = valid & (self._age == 0)  # seen last frame too: velocity is one frame's motion
+        self._velocity[fresh] = xyz[fresh] - self._last[fresh]
+        self._velocity[valid & ~fresh] = 0.0
+        self._last[valid] = xyz[valid]
+        self._age[valid] = 0
+        self._age[~valid] += 1
+
+    def predict(self) -> np.ndarray:
+        """``(M, 3)`` expected positions at the next frame, NaN where unknown."""
+        out = self._last + self._velocity * (self._age[:, None] + 1)
+        out[self._age > self.max_gap] = np.nan
+        return out
+
+
+def hints_by_camera(
+    calibration: Calibration, names: tuple[str, ...], xyz: np.ndarray
+) -> dict[str, Points2D]:
+    """Reproject ``(M, 3)`` predictions into every camera: ``{camera_id: {name: (x, y)}}``."""
+    projected = project_markers(calibration, xyz)
+    out: dict[str, Points2D] = {}
+    for c, cam in enumerate(calibration.cameras):
+        ok = np.all(np.isfinite(projected[c]), axis=1)
+        out[cam.id] = {
+            names[m]: (float(projected[c, m, 0]), float(projected[c, m, 1]))
+            for m in np.flatnonzero(ok)
+        }
+    return out
+
+
+def repairs_by_camera(
+    calibration: Calibration, reconstruction: Reconstruction
+) -> dict[str, Points2D]:
+    """Where a camera's point was rejected, the reprojection of the 3D marker:
+    ``{camera_id: {name: (x, y)}}`` (only cameras with something to repair)."""
+    out: dict[str, Points2D] = {}
+    rejected = reconstruction.rejected & reconstruction.valid[:, None]
+    if not np.any(rejected):
+        return out
+    projected = project_markers(calibration, reconstruction.xyz)
+    for c, cam in enumerate(calibration.cameras):
+        ms = np.flatnonzero(rejected[:, c] & np.all(np.isfinite(projected[c]), axis=1))
+        if len(ms):
+            out[cam.id] = {
+                reconstruction.names[m]: (float(projected[c, m, 0]), float(projected[c, m, 1]))
+                for m in ms
+            }
+    return out

@@ -1,0 +1,412 @@
+"""The capture pipeline, pure (no Qt): detector → tracker → reconstructor → writers.
+
+The same objects run offline over a take (:func:`run_take`, the ``process``
+command) and live in the studio's threads: a :class:`CameraStage` per camera
+(VideoController thread) and one :class:`CaptureStage` (CaptureController
+thread). :class:`MocapPipeline` wires them together sequentially.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from openmocap_studio.errors import InputError
+from openmocap_studio.io.take import TakeInfo, read_frame
+from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.model.labels import InitialLabels
+from openmocap_studio.model.pois import POIs
+from openmocap_studio.model.reconstruction import Reconstruction
+from openmocap_studio.model.tracked import TrackedPoints
+from openmocap_studio.pipeline.detection import DETECTORS, AbstractPOIDetector
+from openmocap_studio.pipeline.feedback import (
+    MarkerPredictor,
+    Points2D,
+    hints_by_camera,
+    repairs_by_camera,
+)
+from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS, AbstractReconstructor
+from openmocap_studio.pipeline.timings import StageTimings
+from openmocap_studio.pipeline.tracking import TRACKERS, AbstractTracker
+
+Progress = Callable[[int, int], None]
+
+
+def _load_implementations() -> None:
+    """Import the concrete stages so their registry entries exist."""
+    import openmocap_studio.pipeline.detection.threshold_cc  # noqa: F401
+    import openmocap_studio.pipeline.reconstruction.linear_eigen  # noqa: F401
+    import openmocap_studio.pipeline.tracking.alpha_beta  # noqa: F401
+    import openmocap_studio.pipeline.tracking.kalman  # noqa: F401
+
+
+@dataclass(frozen=True)
+class PipelineSettings:
+    """Which implementation runs each stage, by registry name, and its parameters
+    (field → value overrides of the stage's ``Params``). ``feedback`` turns the
+    3D → 2D hints and label repairs on (see pipeline/feedback.py)."""
+
+    detector: str = "threshold-cc"
+    tracker: str = "alpha-beta"
+    reconstructor: str = "linear-eigen"
+    detector_params: Mapping[str, Any] = field(default_factory=dict)
+    tracker_params: Mapping[str, Any] = field(default_factory=dict)
+    reconstructor_params: Mapping[str, Any] = field(default_factory=dict)
+    feedback: bool = True
+
+    def make_detector(self) -> AbstractPOIDetector:
+        _load_implementations()
+        return _create(DETECTORS, self.detector, self.detector_params)
+
+    def make_tracker(self) -> AbstractTracker:
+        _load_implementations()
+        return _create(TRACKERS, self.tracker, self.tracker_params)
+
+    def make_reconstructor(self) -> AbstractReconstructor:
+        _load_implementations()
+        return _create(RECONSTRUCTORS, self.reconstructor, self.reconstructor_params)
+
+
+def _create(registry: Any, name: str, params: Mapping[str, Any]) -> Any:
+    cls = registry.get(name)
+    try:
+        return cls(**dict(params))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"bad parameters for {registry.stage} {name!r}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class CameraResult:
+    """One camera's output for one frame."""
+
+    camera_id: str
+    index: int
+    pois: POIs
+    tracked: TrackedPoints
+
+
+class CameraStage:
+    """Detector + tracker of one camera (runs on that camera's thread)."""
+
+    def __init__(
+        self,
+        camera_id: str,
+        width: int,
+        height: int,
+        detector: AbstractPOIDetector,
+        tracker: AbstractTracker,
+    ) -> None:
+        self.camera_id = camera_id
+        self.width, self.height = int(width), int(height)
+        self.detector = detector
+        self.tracker = tracker
+        self.tracker.reset(self.width, self.height)
+        self.timings = StageTimings()
+
+    def process(self, image: np.ndarray, index: int, hints: Points2D | None = None) -> CameraResult:
+        """Detect and track one ``(H, W)`` uint8 frame."""
+        if image.shape != (self.height, self.width):
+            raise InputError(
+                f"frame {index} is {image.shape[1]}x{image.shape[0]} px, "
+                f"expected {self.width}x{self.height}",
+                self.camera_id,
+            )
+        with self.timings.measure("detect"):
+            pois = self.detector.detect(image)
+        with self.timings.measure("track"):
+            tracked = self.tracker.update(pois, hints or None)
+        return CameraResult(self.camera_id, index, pois, tracked)
+
+    def apply_clicks(self, clicks: Sequence[tuple[str, float, float]]) -> list[str]:
+        """Name the POIs nearest each ``(name, x, y)`` of the current frame; returns
+        the names that found no POI near enough."""
+        missed = [n for n, x, y in clicks if not self.tracker.set_label(n, x, y)]
+        return missed
+
+    def current(self, index: int) -> CameraResult:
+        tracked = self.tracker.current()
+        return CameraResult(self.camera_id, index, tracked.pois, tracked)
+
+
+class CaptureStage:
+    """Reconstruction of frame sets and the 3D → 2D feedback (the capture thread)."""
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        names: Sequence[str],
+        reconstructor: AbstractReconstructor,
+        *,
+        feedback: bool = True,
+    ) -> None:
+        self.calibration = calibration
+        self.reconstructor = reconstructor
+        self.feedback = feedback
+        self.timings = StageTimings()
+        self.set_names(names)
+
+    def set_names(self, names: Sequence[str]) -> None:
+        """The marker names of the session (new names start with no history)."""
+        old = getattr(self, "names", ())
+        self.names: tuple[str, ...] = tuple(dict.fromkeys(names))
+        self._slot = {n: i for i, n in enumerate(self.names)}
+        if self.names != old:
+            self._predictor = MarkerPredictor(len(self.names))
+
+    def hints(self) -> dict[str, Points2D]:
+        """Where each marker should be next frame, per camera (empty without feedback)."""
+        if not self.feedback:
+            return {}
+        return hints_by_camera(self.calibration, self.names, self._predictor.predict())
+
+    def reconstruct(
+        self, results: Mapping[str, CameraResult | None], index: int, time_s: float
+    ) -> tuple[Reconstruction, dict[str, Points2D]]:
+        """Triangulate the measured labels of every camera → (Reconstruction, repairs).
+
+        ``repairs`` maps a camera id to ``{name: (x, y)}`` for labels that camera
+        should move (pass them to its tracker's ``correct``)."""
+        cams = self.calibration.cameras
+        points = np.full((len(cams), len(self.names), 2), np.nan)
+        for c, cam in enumerate(cams):
+            result = results.get(cam.id)
+            if result is None:
+                continue
+            tracked = result.tracked
+            for name, xy, poi in zip(tracked.names, tracked.xy, tracked.poi_index, strict=True):
+                m = self._slot.get(name)
+                if m is not None and poi >= 0:
+                    points[c, m] = xy
+        with self.timings.measure("reconstruct"):
+            rec = self.reconstructor.reconstruct(
+                points, self.calibration, self.names, index=index, time_s=time_s
+            )
+        self._predictor.observe(rec.xyz)
+        repairs = repairs_by_camera(self.calibration, rec) if self.feedback else {}
+        return rec, repairs
+
+
+@dataclass(frozen=True)
+class FrameSetResult:
+    index: int
+    time_s: float
+    cameras: dict[str, CameraResult]
+    reconstruction: Reconstruction
+
+
+class MocapPipeline:
+    """Every camera's stage and the capture stage, run one frame set at a time."""
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        names: Sequence[str],
+        settings: PipelineSettings | None = None,
+    ) -> None:
+        self.settings = settings or PipelineSettings()
+        self.calibration = calibration
+        self.cameras = {
+            cam.id: CameraStage(
+                cam.id,
+                cam.width,
+                cam.height,
+                self.settings.make_detector(),
+                self.settings.make_tracker(),
+            )
+            for cam in calibration.cameras
+        }
+        self.capture = CaptureStage(
+            calibration,
+            names,
+            self.settings.make_reconstructor(),
+            feedback=self.settings.feedback,
+        )
+        self._pending_labels: InitialLabels | None = None
+        self.unmatched_clicks: dict[str, list[str]] = {}
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.capture.names
+
+    def schedule_labels(self, labels: InitialLabels) -> None:
+        """Apply these clicks when frame ``labels.frame`` is processed; their names
+        join the session's names now."""
+        unknown = sorted(set(labels.cameras) - set(self.cameras))
+        if unknown:
+            raise InputError(f"labels name camera(s) {', '.join(unknown)} not in the calibration")
+        self._pending_labels = labels
+        self.capture.set_names([*self.capture.names, *labels.names])
+
+    def process(
+        self, images: Mapping[str, np.ndarray | None], index: int, time_s: float
+    ) -> FrameSetResult:
+        """One frame set: ``images`` maps camera id → ``(H, W)`` uint8 or None (dropped)."""
+        hints = self.capture.hints()
+        results: dict[str, CameraResult] = {}
+        for cam_id, stage in self.cameras.items():
+            image = images.get(cam_id)
+            if image is not None:
+                results[cam_id] = stage.process(image, index, hints.get(cam_id))
+        labels = self._pending_labels
+        if labels is not None and index >= labels.frame:
+            self._pending_labels = None
+            for cam_id, clicks in labels.cameras.items():
+                if cam_id not in results:
+                    continue
+                missed = self.cameras[cam_id].apply_clicks([(c.name, c.x, c.y) for c in clicks])
+                if missed:
+                    self.unmatched_clicks[cam_id] = missed
+                results[cam_id] = self.cameras[cam_id].current(index)
+        rec, repairs = self.capture.reconstruct(results, index, time_s)
+        for cam_id, fixes in repairs.items():
+            tracker = self.cameras[cam_id].tracker
+            for name, (x, y) in fixes.items():
+                tracker.correct(name, x, y)
+        return FrameSetResult(index, time_s, results, rec)
+
+    def timings(self) -> StageTimings:
+        """Sum of every stage's time over all cameras and frames."""
+        total = StageTimings()
+        for stage in self.cameras.values():
+            total.merge(stage.timings)
+        total.merge(self.capture.timings)
+        return total
+
+
+# ---------------------------------------------------------------------- takes
+@dataclass
+class RunSummary:
+    """What a run over a take did."""
+
+    frames: int
+    names: tuple[str, ...]
+    marker_frames: int
+    reconstructed: int
+    dropped_frames: dict[str, int]
+    timings: StageTimings
+    wall_s: float
+    unmatched_clicks: dict[str, list[str]]
+
+    @property
+    def frame_sets_per_s(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def validate_inputs(take: TakeInfo, calibration: Calibration, labels: InitialLabels | None,
+                    calibration_source: str | Path = "calibration",
+                    labels_source: str | Path = "labels") -> None:
+    """The take, calibration and labels belong together, or InputError naming the file."""
+    for cam in take.cameras:
+        if cam.id not in calibration:
+            raise InputError(
+                f"has no camera {cam.id!r} of the take {take.path} "
+                f"(it has {', '.join(calibration.ids) or 'none'})",
+                calibration_source,
+            )
+        model = calibration.camera(cam.id)
+        if (model.width, model.height) != (cam.width, cam.height):
+            raise InputError(
+                f"camera {cam.id!r} is {model.width}x{model.height} px but the take's is "
+                f"{cam.width}x{cam.height}",
+                calibration_source,
+            )
+    if labels is not None:
+        unknown = sorted(set(labels.cameras) - set(take.ids))
+        if unknown:
+            raise InputError(
+                f"names camera(s) {', '.join(unknown)} that are not in the take "
+                f"(it has {', '.join(take.ids)})",
+                labels_source,
+            )
+        if labels.frame >= take.frame_count:
+            raise InputError(
+                f"frame {labels.frame} is past the take's last frame {take.frame_count - 1}",
+                labels_source,
+            )
+        if not labels.names:
+            raise InputError("has no labels: click at least one marker", labels_source)
+
+
+def iter_frame_sets(
+    take: TakeInfo, camera_ids: Sequence[str], timings: StageTimings, *, workers: int = 2,
+    lookahead: int = 8,
+) -> Iterator[tuple[int, float, dict[str, np.ndarray | None]]]:
+    """Decode a take's frames ahead in a thread pool (PNG decoding releases the GIL):
+    yields ``(index, time_s, {camera_id: image or None})`` for every index."""
+    times = {cid: take.timestamps(cid) for cid in camera_ids}
+
+    def load(index: int) -> tuple[dict[str, np.ndarray | None], float]:
+        start = time.perf_counter()
+        images = {cid: read_frame(take, cid, index) for cid in camera_ids}
+        return images, time.perf_counter() - start
+
+    with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="decode") as pool:
+        pending = [pool.submit(load, i) for i in range(min(lookahead, take.frame_count))]
+        for index in range(take.frame_count):
+            images, seconds = pending[index].result()
+            pending[index] = None  # type: ignore[call-overload]  # free the images
+            nxt = index + lookahead
+            if nxt < take.frame_count:
+                pending.append(pool.submit(load, nxt))
+            timings.add("decode", seconds, len(camera_ids))
+            t = next((times[c][index] for c in camera_ids if index in times[c]), index / take.fps)
+            yield index, t, images
+
+
+def run_take(
+    take: TakeInfo,
+    calibration: Calibration,
+    labels: InitialLabels,
+    writers: Sequence[Any] = (),
+    settings: PipelineSettings | None = None,
+    *,
+    progress: Progress | None = None,
+    on_frame: Callable[[FrameSetResult], None] | None = None,
+) -> RunSummary:
+    """Process every frame of ``take``; each writer gets every frame's Reconstruction
+    (writers must be opened by the caller with the pipeline's names: see
+    :func:`session_names`)."""
+    validate_inputs(take, calibration, labels)
+    pipeline = MocapPipeline(calibration.subset(take.ids), labels.names, settings)
+    pipeline.schedule_labels(labels)
+    io_timings = StageTimings()
+    dropped = dict.fromkeys(take.ids, 0)
+    marker_frames = reconstructed = 0
+    start = time.perf_counter()
+    for index, time_s, images in iter_frame_sets(take, take.ids, io_timings):
+        for cid, image in images.items():
+            dropped[cid] += image is None
+        result = pipeline.process(images, index, time_s)
+        rec = result.reconstruction
+        marker_frames += len(rec.names)
+        reconstructed += int(rec.valid.sum())
+        with io_timings.measure("write"):
+            for writer in writers:
+                writer.write_frame(rec)
+        if on_frame is not None:
+            on_frame(result)
+        if progress is not None:
+            progress(index + 1, take.frame_count)
+    timings = pipeline.timings()
+    timings.merge(io_timings)
+    return RunSummary(
+        frames=take.frame_count,
+        names=pipeline.names,
+        marker_frames=marker_frames,
+        reconstructed=reconstructed,
+        dropped_frames=dropped,
+        timings=timings,
+        wall_s=time.perf_counter() - start,
+        unmatched_clicks=pipeline.unmatched_clicks,
+    )
+
+
+def session_names(labels: InitialLabels) -> tuple[str, ...]:
+    """The marker names a take processed with these labels will have, in order."""
+    return tuple(labels.names)
