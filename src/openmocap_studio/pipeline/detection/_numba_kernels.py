@@ -1,0 +1,348 @@
+"""Compiled POI detection: threshold, 8-connected labelling and weighted centroids in one pass.
+
+Imported lazily by :mod:`threshold_cc` (importing numba costs about half a second).
+All kernels are ``nogil`` so one detector per camera thread runs in parallel, and
+``cache=True`` so the compilation happens once per machine, not once per process.
+
+The algorithm is the same as the OpenCV backend (:mod:`centroid`), step by step,
+so the two agree to rounding:
+
+1. Scan rows in 32-pixel chunks; a chunk whose maximum is below the threshold is
+   skipped after one vectorised pass (nearly all of a mocap frame is dark). Inside
+   the others, runs of pixels ``>= threshold`` (and not masked) are recorded.
+2. Runs are merged with the runs of the previous row they touch (8-connectivity:
+   overlapping or diagonal) by union-find; components are numbered by their first
+   run in raster order.
+3. Per component whose area is in range: the weighted centroid over its bounding
+   box padded by ``pad`` px, see :func:`_blob_centroid`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_CHUNK = 32
+_FAR = 1 << 20  # "no such pixel in the patch" for the chessboard distances
+
+# Columns of the run table.
+_Y, _X0, _X1, _MAX, _PARENT = 0, 1, 2, 3, 4
+
+
+@njit(cache=True, nogil=True)
+def _find(runs: np.ndarray, r: int) -> int:
+    while runs[r, _PARENT] != r:
+        runs[r, _PARENT] = runs[runs[r, _PARENT], _PARENT]  # path halving
+        r = runs[r, _PARENT]
+    return r
+
+
+@njit(cache=True, nogil=True)
+def _append_run(runs: np.ndarray, n: int, y: int, x0: int, x1: int, vmax: int) -> np.ndarray:
+    if n == runs.shape[0]:
+        bigger = np.empty((2 * n, 5), np.int32)
+        bigger[:n] = runs
+        runs = bigger
+    runs[n, _Y] = y
+    runs[n, _X0] = x0
+    runs[n, _X1] = x1
+    runs[n, _MAX] = vmax
+    runs[n, _PARENT] = n
+    return runs
+
+
+@njit(cache=True, nogil=True)
+def _link_run(runs: np.ndarray, new: int, p: int, prev_end: int) -> int:
+    """Union run ``new`` with the previous row's runs it touches; returns the first
+    previous run that a later run of this row can still touch."""
+    x0 = runs[new, _X0]
+    x1 = runs[new, _X1]
+    while p < prev_end and runs[p, _X1] < x0 - 1:
+        p += 1
+    q = p
+    while q < prev_end and runs[q, _X0] <= x1 + 1:
+        a = _find(runs, q)
+        b = _find(runs, new)
+        if a != b:
+            if a < b:
+                runs[b, _PARENT] = a
+            else:
+                runs[a, _PARENT] = b
+        q += 1
+    return p
+
+
+@njit(cache=True, nogil=True)
+def _scan_runs(
+    image: np.ndarray, mask: np.ndarray, use_mask: bool, threshold: int
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """Runs of pixels ``>= threshold`` (``(n, 5)`` int32: y, x0, x1 inclusive, max, parent),
+    their count, and ``(H + 1,)`` the first run of each row."""
+    h, w = image.shape
+    runs = np.empty((1024, 5), np.int32)
+    n = 0
+    row_start = np.empty(h + 1, np.int64)
+    for y in range(h):
+        row_start[y] = n
+        prev_begin = row_start[y - 1] if y > 0 else 0
+        p = prev_begin
+        prev_end = n
+        in_run = False
+        start = 0
+        vmax = 0
+        for c0 in range(0, w, _CHUNK):
+            c1 = min(c0 + _CHUNK, w)
+            m = 0
+            for i in range(c0, c1):  # vectorised by LLVM: the cost floor
+                v = image[y, i]
+                if v > m:
+                    m = v
+            if m < threshold:
+                if in_run:
+                    runs = _append_run(runs, n, y, start, c0 - 1, vmax)
+                    if y > 0:
+                        p = _link_run(runs, n, p, prev_end)
+                    n += 1
+                    in_run = False
+                continue
+            for i in range(c0, c1):
+                v = image[y, i]
+                on = v >= threshold and not (use_mask and mask[y, i])
+                if on:
+                    if not in_run:
+                        in_run = True
+                        start = i
+                        vmax = v
+                    elif v > vmax:
+                        vmax = v
+                elif in_run:
+                    runs = _append_run(runs, n, y, start, i - 1, vmax)
+                    if y > 0:
+                        p = _link_run(runs, n, p, prev_end)
+                    n += 1
+                    in_run = False
+        if in_run:
+            runs = _append_run(runs, n, y, start, w - 1, vmax)
+            if y > 0:
+                p = _link_run(runs, n, p, prev_end)
+            n += 1
+    row_start[h] = n
+    return runs, n, row_start
+
+
+@njit(cache=True, nogil=True)
+def _chessboard_distance(targets: np.ndarray) -> np.ndarray:
+    """``(h, w)`` bool → int32 L∞ distance of every pixel to the nearest True pixel
+    (``_FAR`` when none): the exact two-pass chamfer with unit 3x3 weights."""
+    h, w = targets.shape
+    d = np.empty((h, w), np.int32)
+    for y in range(h):
+        for x in range(w):
+            d[y, x] = 0 if targets[y, x] else _FAR
+    for y in range(h):
+        for x in range(w):
+            v = d[y, x]
+            if x > 0:
+                v = min(v, d[y, x - 1] + 1)
+            if y > 0:
+                v = min(v, d[y - 1, x] + 1)
+                if x > 0:
+                    v = min(v, d[y - 1, x - 1] + 1)
+                if x < w - 1:
+                    v = min(v, d[y - 1, x + 1] + 1)
+            d[y, x] = v
+    for y in range(h - 1, -1, -1):
+        for x in range(w - 1, -1, -1):
+            v = d[y, x]
+            if x < w - 1:
+                v = min(v, d[y, x + 1] + 1)
+            if y < h - 1:
+                v = min(v, d[y + 1, x] + 1)
+                if x > 0:
+                    v = min(v, d[y + 1, x - 1] + 1)
+                if x < w - 1:
+                    v = min(v, d[y + 1, x + 1] + 1)
+            d[y, x] = v
+    return np.minimum(d, _FAR)
+
+
+@njit(cache=True, nogil=True)
+def _blob_centroid(
+    image: np.ndarray,
+    mask: np.ndarray,
+    use_mask: bool,
+    runs: np.ndarray,
+    n_runs: int,
+    row_start: np.ndarray,
+    comp_of_run: np.ndarray,
+    comp: int,
+    bx: tuple[int, int, int, int],
+    pad: int,
+) -> tuple[float, float]:
+    """Intensity-weighted centroid ``(x, y)`` px of component ``comp``.
+
+    Weights ``max(I - background, 0)`` over its bounding box ``bx`` = (x0, y0, x1, y1)
+    padded by ``pad``: its own pixels and the unlabelled, unmasked ones (the soft
+    edge below the threshold), minus those nearer (L∞, within ``pad``) to another
+    component. The background is the median of those free pixels on the box's
+    outer ring.
+    """
+    h, w = image.shape
+    x0 = max(bx[0] - pad, 0)
+    y0 = max(bx[1] - pad, 0)
+    x1 = min(bx[2] + pad, w - 1)
+    y1 = min(bx[3] + pad, h - 1)
+    # The patch reaches ``pad`` further so that every other-component pixel within
+    # ``pad`` of a box pixel is seen.
+    ex0 = max(x0 - pad, 0)
+    ey0 = max(y0 - pad, 0)
+    ex1 = min(x1 + pad, w - 1)
+    ey1 = min(y1 + pad, h - 1)
+    ph = ey1 - ey0 + 1
+    pw = ex1 - ex0 + 1
+    # 0 free, 1 own, 2 other component, 3 masked
+    state = np.zeros((ph, pw), np.uint8)
+    has_other = False
+    for yy in range(ey0, ey1 + 1):
+        for r in range(row_start[yy], row_start[yy + 1]):
+            rx0 = runs[r, _X0]
+            rx1 = runs[r, _X1]
+            if rx1 < ex0:
+                continue
+            if rx0 > ex1:
+                break
+            code = 1 if comp_of_run[r] == comp else 2
+            if code == 2:
+                has_other = True
+            for xx in range(max(rx0, ex0), min(rx1, ex1) + 1):
+                state[yy - ey0, xx - ex0] = code
+        if use_mask:
+            for xx in range(ex0, ex1 + 1):
+                if mask[yy, xx] and state[yy - ey0, xx - ex0] == 0:
+                    state[yy - ey0, xx - ex0] = 3
+    if has_other:
+        d_own = _chessboard_distance(state == 1)
+        d_oth = _chessboard_distance(state == 2)
+        for py in range(ph):
+            for px in range(pw):
+                if state[py, px] == 0 and d_oth[py, px] <= pad and d_oth[py, px] < d_own[py, px]:
+                    state[py, px] = 4  # the soft edge of a neighbour
+    # Background: median of the free pixels on the box's outer ring.
+    bh = y1 - y0 + 1
+    bw = x1 - x0 + 1
+    ring = np.empty(2 * (bh + bw), np.float64)
+    n_ring = 0
+    for yy in range(y0, y1 + 1):
+        edge_row = yy == y0 or yy == y1
+        for xx in range(x0, x1 + 1):
+            if edge_row or xx == x0 or xx == x1:
+                if state[yy - ey0, xx - ex0] == 0:
+                    ring[n_ring] = image[yy, xx]
+                    n_ring += 1
+    background = 0.0
+    if n_ring > 0:
+        vals = np.sort(ring[:n_ring])
+        half = n_ring // 2
+        if n_ring % 2 == 1:
+            background = vals[half]
+        else:
+            background = (vals[half - 1] + vals[half]) / 2.0
+    sw = 0.0
+    sx = 0.0
+    sy = 0.0
+    for yy in range(y0, y1 + 1):
+        for xx in range(x0, x1 + 1):
+            s = state[yy - ey0, xx - ex0]
+            if s <= 1:
+                wt = image[yy, xx] - background
+                if wt > 0.0:
+                    sw += wt
+                    sx += wt * (xx - x0)
+                    sy += wt * (yy - y0)
+    if sw > 0.0:
+        return x0 + sx / sw, y0 + sy / sw
+    # Flat box (e.g. background as bright as the blob): the plain mean of its pixels.
+    cnt = 0.0
+    sx = 0.0
+    sy = 0.0
+    for yy in range(y0, y1 + 1):
+        for xx in range(x0, x1 + 1):
+            if state[yy - ey0, xx - ex0] == 1:
+                cnt += 1.0
+                sx += xx - x0
+                sy += yy - y0
+    return x0 + sx / cnt, y0 + sy / cnt
+
+
+@njit(cache=True, nogil=True)
+def detect_numba(
+    image: np.ndarray,
+    mask: np.ndarray,
+    use_mask: bool,
+    threshold: int,
+    min_area: float,
+    max_area: float,
+    pad: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(H, W)`` uint8 image, ``(H, W)`` bool mask (used when ``use_mask``) →
+    ``(N, 2)`` float64 centroids px, ``(N,)`` area px, ``(N,)`` peak, unsorted."""
+    runs, n_runs, row_start = _scan_runs(image, mask, use_mask, threshold)
+    comp_of_run = np.empty(n_runs, np.int32)
+    root_comp = np.full(n_runs, -1, np.int32)
+    n_comp = 0
+    for r in range(n_runs):
+        root = _find(runs, r)
+        if root_comp[root] < 0:
+            root_comp[root] = n_comp
+            n_comp += 1
+        comp_of_run[r] = root_comp[root]
+    area = np.zeros(n_comp, np.int64)
+    peak = np.zeros(n_comp, np.int64)
+    box = np.empty((n_comp, 4), np.int64)  # x0, y0, x1, y1
+    box[:, 0] = image.shape[1]
+    box[:, 1] = image.shape[0]
+    box[:, 2] = -1
+    box[:, 3] = -1
+    for r in range(n_runs):
+        c = comp_of_run[r]
+        area[c] += runs[r, _X1] - runs[r, _X0] + 1
+        peak[c] = max(peak[c], runs[r, _MAX])
+        box[c, 0] = min(box[c, 0], runs[r, _X0])
+        box[c, 1] = min(box[c, 1], runs[r, _Y])
+        box[c, 2] = max(box[c, 2], runs[r, _X1])
+        box[c, 3] = max(box[c, 3], runs[r, _Y])
+    n_keep = 0
+    for c in range(n_comp):
+        if min_area <= area[c] <= max_area:
+            n_keep += 1
+    xy = np.empty((n_keep, 2), np.float64)
+    out_area = np.empty(n_keep, np.float64)
+    out_peak = np.empty(n_keep, np.float64)
+    k = 0
+    for c in range(n_comp):
+        if not (min_area <= area[c] <= max_area):
+            continue
+        bx = (box[c, 0], box[c, 1], box[c, 2], box[c, 3])
+        cx, cy = _blob_centroid(
+            image, mask, use_mask, runs, n_runs, row_start, comp_of_run, c, bx, pad
+        )
+        xy[k, 0] = cx
+        xy[k, 1] = cy
+        out_area[k] = area[c]
+        out_peak[k] = peak[c]
+        k += 1
+    return xy, out_area, out_peak
+
+
+_NO_MASK = np.zeros((1, 1), np.bool_)
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time on this machine) the kernels: call it at start
+    so the first camera frame does not pay for it."""
+    image = np.zeros((8, 70), np.uint8)
+    image[2:5, 1:4] = 255
+    image[2:4, 30:40] = 250
+    image[3:6, 38:41] = 240
+    detect_numba(image, _NO_MASK, False, 230, 1.0, 1e9, 2)
+    detect_numba(image, image > 245, True, 230, 1.0, 1e9, 2)
