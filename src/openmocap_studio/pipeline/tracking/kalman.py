@@ -1,0 +1,88 @@
+"""Constant-velocity Kalman tracker with Mahalanobis gating."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from openmocap_studio.pipeline.tracking.base import TRACKERS
+from openmocap_studio.pipeline.tracking.label_book import (
+    LabelledTracker,
+    TrackerParams,
+    _check_positive,
+)
+
+
+@dataclass(frozen=True)
+class KalmanParams(TrackerParams):
+    """Noise model of the constant-velocity Kalman filter plus the shared parameters.
+
+    Attributes:
+        q: process noise, standard deviation of the acceleration, px/frame².
+        r: measurement noise, standard deviation of a POI centroid, px.
+        gate_sigma: a POI is allowed to a label within this many standard
+            deviations of the innovation (Mahalanobis distance), and never
+            beyond ``search_radius``.
+        initial_velocity_std: velocity uncertainty of a label just started on a
+            POI, px/frame.
+    """
+
+    q: float = 3.0
+    r: float = 0.5
+    gate_sigma: float = 5.0
+    initial_velocity_std: float = 10.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("q", "r", "gate_sigma", "initial_velocity_std"):
+            _check_positive(name, getattr(self, name))
+
+
+@TRACKERS.register("kalman")
+class KalmanTracker(LabelledTracker):
+    """Per label: state ``(x, y, vx, vy)`` with ``F = [[I, I], [0, I]]`` (one frame),
+    ``H = [I, 0]``, white-noise acceleration ``Q = q² [[I/4, I/2], [I/2, I]]`` and
+    ``R = r² I``.
+
+    The x and y axes have the same model and start with the same covariance, so
+    they keep the same covariance: it is stored once per label as
+    ``extra = (P_pp, P_pv, P_vv)`` px², px²/frame, px²/frame². The innovation
+    covariance is then isotropic, ``S = (P_pp + r²) I``, and the Mahalanobis gate
+    is a circle of radius ``gate_sigma * sqrt(P_pp + r²)`` px.
+    """
+
+    Params: ClassVar[type] = KalmanParams
+    params: KalmanParams
+    extra_width: ClassVar[int] = 3
+
+    def _predict(
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q2 = self.params.q**2
+        a, b, c = extra[:, 0], extra[:, 1], extra[:, 2]
+        cov = np.stack([a + 2 * b + c + q2 / 4, b + c + q2 / 2, c + q2], axis=1)
+        return pos + vel, vel.copy(), cov
+
+    def _measure(
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, z: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r2 = self.params.r**2
+        a, b, c = extra[:, 0], extra[:, 1], extra[:, 2]
+        s = a + r2
+        residual = z - pos
+        k_pos, k_vel = (a / s)[:, None], (b / s)[:, None]
+        cov = np.stack([a * r2 / s, b * r2 / s, c - b * b / s], axis=1)
+        return pos + k_pos * residual, vel + k_vel * residual, cov
+
+    def _gate(self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray) -> np.ndarray:
+        sigma = np.sqrt(extra[:, 0] + self.params.r**2)
+        return np.minimum(self.params.gate_sigma * sigma, self.search_radius_px)
+
+    def _fresh(self, n: int) -> np.ndarray:
+        cov = [self.params.r**2, 0.0, self.params.initial_velocity_std**2]
+        return np.tile(np.array(cov, np.float64), (n, 1))
+
+
+__all__ = ["KalmanParams", "KalmanTracker"]

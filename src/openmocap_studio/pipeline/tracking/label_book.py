@@ -1,0 +1,395 @@
+"""Label bookkeeping shared by every tracker: who holds which POI, hints, clicks, corrections.
+
+A concrete tracker only says how its per-label motion state is predicted and
+updated (:meth:`LabelledTracker._predict`, :meth:`LabelledTracker._measure`,
+:meth:`LabelledTracker._gate`, :meth:`LabelledTracker._fresh`); everything
+else (association, coasting, dropping, acquiring from hints, the user's
+clicks, the 3D corrections, building :class:`TrackedPoints`) lives here once.
+
+Per-label state, one row per held label in insertion order:
+``pos`` ``(M, 2)`` px, ``vel`` ``(M, 2)`` px/frame, ``extra`` ``(M, K)`` the
+tracker's own extra state (the Kalman covariance), ``coast`` ``(M,)`` frames
+since the last POI, ``poi`` ``(M,)`` index of this frame's POI or -1.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from openmocap_studio.errors import InputError
+from openmocap_studio.model.pois import POIs
+from openmocap_studio.model.tracked import TrackedPoints
+from openmocap_studio.pipeline.tracking.association import associate
+from openmocap_studio.pipeline.tracking.base import AbstractTracker, Hints
+
+_SOURCE = "tracker"
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"{name} must be a positive number, got {value!r}", _SOURCE)
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Parameters every tracker shares.
+
+    Attributes:
+        search_radius: gate of a label without a hint, percent of the image
+            diagonal (5 % as in the original OpenMoCap: 40 px at 640x480).
+        max_coast_frames: frames a label may go without a POI (moving on its
+            prediction) before it is dropped.
+        hint_radius_px: gate around a 3D hint, px.
+        acquire_radius_px: a label not held is picked up from its hint when an
+            unclaimed POI lies within this distance, px.
+        click_radius_px: :meth:`set_label` names the nearest POI within this
+            distance of the click, px.
+    """
+
+    search_radius: float = 5.0
+    max_coast_frames: int = 10
+    hint_radius_px: float = 6.0
+    acquire_radius_px: float = 3.0
+    click_radius_px: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check_positive("search_radius", self.search_radius)
+        if self.search_radius > 100:
+            raise InputError(
+                f"search_radius is a percent of the image diagonal, got {self.search_radius}",
+                _SOURCE,
+            )
+        if int(self.max_coast_frames) != self.max_coast_frames or self.max_coast_frames < 0:
+            raise InputError(
+                f"max_coast_frames must be a whole number ≥ 0, got {self.max_coast_frames!r}",
+                _SOURCE,
+            )
+        _check_positive("hint_radius_px", self.hint_radius_px)
+        _check_positive("acquire_radius_px", self.acquire_radius_px)
+        _check_positive("click_radius_px", self.click_radius_px)
+
+
+class LabelledTracker(AbstractTracker):
+    """Label bookkeeping over a per-label motion model given by the subclass.
+
+    Call :meth:`reset` with the image size before the first :meth:`update`
+    (the search radius is a fraction of the image diagonal).
+    """
+
+    Params: ClassVar[type] = TrackerParams
+    extra_width: ClassVar[int] = 0
+    """Columns of the subclass's extra per-label state."""
+
+    def __init__(self, params: TrackerParams | None = None, **overrides: object) -> None:
+        super().__init__(params, **overrides)
+        self.width = 0
+        self.height = 0
+        self._pois = POIs()
+        self._frame = -1
+        # correct(): where and when each label was last put by the 3D.
+        self._anchors: dict[str, tuple[int, np.ndarray]] = {}
+        self.clear_labels()
+
+    # -- the motion model (subclass) ------------------------------------------------
+
+    @abstractmethod
+    def _predict(
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One frame ahead: ``(M, 2), (M, 2), (M, K)`` → new arrays of the same shapes."""
+
+    @abstractmethod
+    def _measure(
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, z: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Update predicted states with their POI centroids ``z`` ``(L, 2)`` px → new arrays."""
+
+    def _gate(self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray) -> np.ndarray:
+        """``(M,)`` px gate radius around each prediction (labels without hint)."""
+        return np.full(len(pos), self.search_radius_px)
+
+    def _fresh(self, n: int) -> np.ndarray:
+        """``(n, K)`` extra state of labels just (re)started on a POI."""
+        return np.zeros((n, self.extra_width))
+
+    # -- public API ---------------------------------------------------------------
+
+    @property
+    def search_radius_px(self) -> float:
+        """The search radius in px for the current image size."""
+        return self.params.search_radius / 100.0 * math.hypot(self.width, self.height)
+
+    def reset(self, width: int, height: int) -> None:
+        """Forget every label; the image is ``width`` x ``height`` px."""
+        if int(width) <= 0 or int(height) <= 0:
+            raise InputError(f"image size must be positive, got {width}x{height}", _SOURCE)
+        super().reset(width, height)
+        self._pois = POIs()
+        self._frame = -1
+
+    @property
+    def labels(self) -> list[str]:
+        """Names currently held (measured or coasting), in the order they were first held."""
+        return list(self._names)
+
+    @property
+    def tracked(self) -> TrackedPoints:
+        """The labels of the last frame, including the effect of later
+        :meth:`set_label` / :meth:`correct` calls."""
+        return TrackedPoints(tuple(self._names), self._pos.copy(), self._poi.copy(), self._pois)
+
+    def clear_labels(self) -> None:
+        """Drop every label."""
+        self._names: list[str] = []
+        self._rows: dict[str, int] = {}
+        self._pos = np.zeros((0, 2))
+        self._vel = np.zeros((0, 2))
+        self._extra = np.zeros((0, self.extra_width))
+        self._coast = np.zeros(0, np.int64)
+        self._poi = np.zeros(0, np.int64)
+        # The predicted state of this frame before its POI was applied, so a POI
+        # taken away by correct() leaves its old holder coasting; prior coast -1
+        # marks a label that began this frame (it is dropped instead).
+        self._prior_pos = np.zeros((0, 2))
+        self._prior_vel = np.zeros((0, 2))
+        self._prior_extra = np.zeros((0, self.extra_width))
+        self._prior_coast = np.zeros(0, np.int64)
+        self._anchors.clear()
+
+    def remove_label(self, name: str) -> None:
+        """Drop one label (nothing happens when it is not held)."""
+        self._anchors.pop(name, None)
+        row = self._rows.get(name)
+        if row is not None:
+            keep = np.ones(len(self._names), bool)
+            keep[row] = False
+            self._keep(keep)
+
+    def update(self, pois: POIs, hints: Hints | None = None) -> TrackedPoints:
+        """Advance one frame: associate the held labels with ``pois``, coast or drop
+        the rest, and acquire labels not held from their ``hints``.
+
+        Args:
+            pois: this frame's POIs (centroids ``(N, 2)`` px).
+            hints: ``{label: (x, y)}`` px, the reprojected 3D prediction of some
+                labels in this camera. A hint replaces the label's own prediction
+                and narrows its gate to ``hint_radius_px``; non-finite hints are
+                ignored (no 3D prediction).
+
+        Returns:
+            Every held label: measured ones at their POI's centroid, coasting ones
+            at their predicted position (the hint when given) with ``poi_index`` -1.
+        """
+        if self.width <= 0 or self.height <= 0:
+            raise InputError(
+                "call reset(width, height) before update(): the search radius is "
+                "a percent of the image diagonal",
+                self.name or _SOURCE,
+            )
+        if not isinstance(pois, POIs):
+            pois = POIs(np.asarray(pois, np.float64))
+        xy = pois.xy
+        self._frame += 1
+        self._pois = pois
+        hint_rows, hint_xy, new_hints = self._split_hints(hints)
+
+        pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra)
+        centers = pos_p.copy()
+        gates = np.asarray(self._gate(pos_p, vel_p, ext_p), np.float64).copy()
+        centers[hint_rows] = hint_xy
+        gates[hint_rows] = self.params.hint_radius_px
+        assign = associate(centers, gates, xy)
+
+        meas = assign >= 0
+        pos, vel, ext = pos_p.copy(), vel_p.copy(), ext_p.copy()
+        if meas.any():
+            pos[meas], vel[meas], ext[meas] = self._measure(
+                pos_p[meas], vel_p[meas], ext_p[meas], xy[assign[meas]]
+            )
+        # A coasting label with a hint sits on the hint: the other cameras see it.
+        hinted = np.zeros(len(pos), bool)
+        hinted[hint_rows] = True
+        coast_hint = hinted & ~meas
+        pos[coast_hint] = centers[coast_hint]
+
+        self._prior_pos, self._prior_vel, self._prior_extra = pos_p, vel_p, ext_p
+        self._prior_coast = self._coast
+        self._pos, self._vel, self._extra = pos, vel, ext
+        self._coast = np.where(meas, 0, self._coast + 1)
+        self._poi = assign
+        self._keep(self._coast <= self.params.max_coast_frames)
+        if new_hints:
+            self._acquire(new_hints, xy)
+        return self.tracked
+
+    def set_label(self, name: str, x: float, y: float) -> bool:
+        """Name the POI of the last frame nearest to ``(x, y)`` px (within
+        ``click_radius_px``). The name leaves any other POI; a label the POI had
+        under another name is renamed (it keeps its motion state). Returns False,
+        changing nothing, when no POI is near enough."""
+        j, d = self._pois.nearest(float(x), float(y))
+        if j < 0 or d > self.params.click_radius_px:
+            return False
+        holder = self._holder(j)
+        if holder == name:
+            return True
+        self._anchors.pop(name, None)
+        if holder is not None:
+            # The same physical marker under a new name: keep its state.
+            self.remove_label(name)
+            self._anchors.pop(holder, None)
+            row = self._rows.pop(holder)
+            self._names[row] = name
+            self._rows[name] = row
+            return True
+        self._place(name, self._pois.xy[j], np.zeros(2), j)
+        return True
+
+    def correct(self, name: str, x: float, y: float) -> None:
+        """The 3D reconstruction says ``name`` is at ``(x, y)`` px this frame.
+
+        The label moves to the POI nearest to that point within
+        ``hint_radius_px``, taking it from any label that had it (that label
+        coasts from its prediction, and its hint brings it back next frame). With
+        no POI that near, the label coasts from ``(x, y)``. Its velocity becomes
+        the one implied by the previous :meth:`correct` of this label (when it was
+        at most ``max_coast_frames`` frames ago), else zero. A label not held is
+        added.
+        """
+        target = np.array([float(x), float(y)])
+        if not np.isfinite(target).all():
+            raise InputError(f"correct({name!r}) got a non-finite position {x}, {y}", _SOURCE)
+        vel = np.zeros(2)
+        anchor = self._anchors.get(name)
+        if anchor is not None:
+            dt = self._frame - anchor[0]
+            if 0 < dt <= self.params.max_coast_frames:
+                vel = (target - anchor[1]) / dt
+        self._anchors[name] = (self._frame, target)
+
+        j, d = self._pois.nearest(target[0], target[1])
+        if j < 0 or d > self.params.hint_radius_px:
+            self._place(name, target, vel, -1)
+            return
+        holder = self._holder(j)
+        if holder is not None and holder != name:
+            self._evict(holder)
+        self._place(name, self._pois.xy[j], vel, j)
+
+    # -- internals ------------------------------------------------------------------
+
+    def _split_hints(
+        self, hints: Hints | None
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Rows of held labels with a hint, their hints ``(H, 2)``, and the hints of
+        labels not held."""
+        rows: list[int] = []
+        held_xy: list[tuple[float, float]] = []
+        new: dict[str, np.ndarray] = {}
+        for label, value in (hints or {}).items():
+            try:
+                x, y = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"hint for {label!r} is not an (x, y) pair: {value!r}", _SOURCE
+                ) from None
+            if not (math.isfinite(x) and math.isfinite(y)):
+                continue
+            row = self._rows.get(label)
+            if row is None:
+                new[label] = np.array([x, y])
+            else:
+                rows.append(row)
+                held_xy.append((x, y))
+        return (
+            np.asarray(rows, np.int64),
+            np.asarray(held_xy, np.float64).reshape(-1, 2),
+            new,
+        )
+
+    def _acquire(self, hints: dict[str, np.ndarray], xy: np.ndarray) -> None:
+        """Start labels not held on the unclaimed POIs within ``acquire_radius_px`` of
+        their hints (one optimal assignment, after the held labels took theirs)."""
+        free = np.ones(len(xy), bool)
+        free[self._poi[self._poi >= 0]] = False
+        free_idx = np.flatnonzero(free)
+        if not len(free_idx):
+            return
+        names = list(hints)
+        centers = np.array([hints[n] for n in names])
+        got = associate(centers, np.full(len(names), self.params.acquire_radius_px), xy[free_idx])
+        for k in np.flatnonzero(got >= 0):
+            j = int(free_idx[got[k]])
+            self._place(names[k], xy[j], np.zeros(2), j)
+
+    def _holder(self, j: int) -> str | None:
+        """The label fed by POI ``j`` this frame, if any."""
+        rows = np.flatnonzero(self._poi == j)
+        return self._names[int(rows[0])] if len(rows) else None
+
+    def _evict(self, name: str) -> None:
+        """``name`` loses its POI this frame: back to its prediction, coasting (or
+        dropped when it began this frame or has coasted too long)."""
+        row = self._rows[name]
+        prior_coast = int(self._prior_coast[row])
+        if prior_coast < 0 or prior_coast + 1 > self.params.max_coast_frames:
+            self.remove_label(name)
+            return
+        self._pos[row] = self._prior_pos[row]
+        self._vel[row] = self._prior_vel[row]
+        self._extra[row] = self._prior_extra[row]
+        self._coast[row] = prior_coast + 1
+        self._poi[row] = -1
+
+    def _place(self, name: str, xy: np.ndarray, vel: np.ndarray, poi: int) -> None:
+        """Put ``name`` at ``xy`` px with velocity ``vel`` px/frame and a fresh model
+        state, on POI ``poi`` (-1: coasting from there); adds the label if needed."""
+        row = self._rows.get(name)
+        if row is None:
+            row = len(self._names)
+            self._names.append(name)
+            self._rows[name] = row
+            self._pos = np.vstack([self._pos, np.zeros((1, 2))])
+            self._vel = np.vstack([self._vel, np.zeros((1, 2))])
+            self._extra = np.vstack([self._extra, np.zeros((1, self.extra_width))])
+            self._coast = np.append(self._coast, 0)
+            self._poi = np.append(self._poi, -1)
+            self._prior_pos = np.vstack([self._prior_pos, np.zeros((1, 2))])
+            self._prior_vel = np.vstack([self._prior_vel, np.zeros((1, 2))])
+            self._prior_extra = np.vstack([self._prior_extra, np.zeros((1, self.extra_width))])
+            self._prior_coast = np.append(self._prior_coast, -1)
+        self._pos[row] = xy
+        self._vel[row] = vel
+        self._extra[row] = self._fresh(1)[0]
+        self._poi[row] = poi
+        # Losing this POI later in the frame leaves the label coasting from here.
+        self._prior_pos[row] = xy
+        self._prior_vel[row] = vel
+        self._prior_extra[row] = self._extra[row]
+        self._coast[row] = 0 if poi >= 0 else max(int(self._coast[row]), 0) + 1
+
+    def _keep(self, keep: np.ndarray) -> None:
+        """Keep only the label rows where ``keep`` ``(M,)`` bool is True."""
+        if keep.all():
+            return
+        for attr in (
+            "_pos",
+            "_vel",
+            "_extra",
+            "_coast",
+            "_poi",
+            "_prior_pos",
+            "_prior_vel",
+            "_prior_extra",
+            "_prior_coast",
+        ):
+            setattr(self, attr, getattr(self, attr)[keep])
+        self._names = [n for n, k in zip(self._names, keep, strict=True) if k]
+        self._rows = {n: i for i, n in enumerate(self._names)}
+        for gone in set(self._anchors) - set(self._rows):
+            del self._anchors[gone]
