@@ -137,10 +137,9 @@ class LabelledTracker(AbstractTracker):
         """Names currently held (measured or coasting), in the order they were first held."""
         return list(self._names)
 
-    @property
-    def tracked(self) -> TrackedPoints:
-        """The labels of the last frame, including the effect of later
-        :meth:`set_label` / :meth:`correct` calls."""
+    def current(self) -> TrackedPoints:
+        """The labels of the last frame as they stand now: the last :meth:`update`
+        plus any later :meth:`set_label` / :meth:`correct`."""
         return TrackedPoints(tuple(self._names), self._pos.copy(), self._poi.copy(), self._pois)
 
     def clear_labels(self) -> None:
@@ -225,7 +224,7 @@ class LabelledTracker(AbstractTracker):
         self._keep(self._coast <= self.params.max_coast_frames)
         if new_hints:
             self._acquire(new_hints, xy)
-        return self.tracked
+        return self.current()
 
     def set_label(self, name: str, x: float, y: float) -> bool:
         """Name the POI of the last frame nearest to ``(x, y)`` px (within
