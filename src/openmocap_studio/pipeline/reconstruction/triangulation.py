@@ -1,0 +1,344 @@
+"""Multi-view triangulation and reprojection: pure, vectorised functions.
+
+Shared by the reconstructors and the calibration (bundle initialisation, checks).
+Conventions: ``x_cam = R X + t``; normalized coordinates are undistorted
+``(x/z, y/z)`` in the camera frame (:meth:`CameraModel.normalize`); pixels are
+distorted image px; world points are in calibration units (mm).
+
+The linear-eigen (DLT) system is built in normalized coordinates (K removed) and
+in a world frame centred on the cameras and scaled by their spread, so every
+column of the system is O(1). Each row is divided by the norm of its rotation
+part, which makes ``row · [X; 1]`` the distance (in world units) from X to the
+plane through the camera centre and the image line ``x = const`` (or
+``y = const``): the SVD minimises a sum of squared metric distances instead of an
+algebraic error that grows with the image coordinate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from openmocap_studio.model.camera_model import CameraModel
+
+# |w| of the homogeneous solution below this (in the normalised world frame,
+# where the cameras are ~1 unit apart) means rays (nearly) parallel: a point at
+# infinity, not a 3D position.
+_MIN_W = 1e-12
+# Inverse iteration for the smallest eigenvector (see _solve): a fixed number of
+# steps; a (unit) iterate that still moved more than _EIGEN_TOL in the last one is
+# recomputed by SVD. Each step multiplies the error by r = λ4/λ3, and the last move
+# is ~r² (error r³): the threshold passes only r < 3e-5, i.e. errors < 1e-13.
+_EIGEN_TOL = 1e-9
+_INVERSE_ITERATIONS = 3
+_DIAG = np.arange(4)
+
+
+def poses_of(cameras: Iterable[CameraModel]) -> np.ndarray:
+    """``[R | t]`` of each camera: ``(C, 3, 4)`` float64 (a Calibration is iterable)."""
+    cams = tuple(cameras)
+    if not cams:
+        return np.zeros((0, 3, 4))
+    return np.stack([np.hstack([c.R, c.t[:, None]]) for c in cams])
+
+
+def normalize_points(cameras: Iterable[CameraModel], points_px: np.ndarray) -> np.ndarray:
+    """Distorted pixels ``(C, M, 2)`` → undistorted normalized coordinates ``(C, M, 2)``
+    (NaN stays NaN), camera c through ``cameras[c].normalize``."""
+    cams = tuple(cameras)
+    points_px = np.asarray(points_px, np.float64)
+    out = np.full(points_px.shape, np.nan)
+    for c, cam in enumerate(cams):
+        out[c] = cam.normalize(points_px[c])
+    return out
+
+
+def _world_normalisation(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """``[R | t]`` ``(C, 3, 4)`` of the world ``X' = (X - center) / scale``, with the
+    centre ``(3,)`` and spread (scale) of the camera centres, for conditioning."""
+    R = poses[:, :, :3]
+    centers = -np.einsum("cji,cj->ci", R, poses[:, :, 3])  # -R^T t
+    center = centers.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.sum((centers - center) ** 2, axis=1))))
+    if not np.isfinite(scale) or scale <= 0.0:
+        scale = 1.0
+    t = (np.einsum("cij,j->ci", R, center) + poses[:, :, 3]) / scale
+    return np.concatenate([R, t[:, :, None]], axis=2), center, scale
+
+
+def _dlt_system(
+    points_norm: np.ndarray, P: np.ndarray, weights: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of the DLT system ``(M, C, 2, 4)`` for normalised-world poses ``P``
+    (zero rows for missing / zero-weight views) and the ``(M, C)`` bool of
+    contributing views."""
+    xy = points_norm.transpose(1, 0, 2)  # (M, C, 2)
+    ok = ~np.isnan(xy).any(axis=2)  # (M, C); ±inf would be invalid input upstream
+    if weights is not None:
+        w = np.broadcast_to(np.asarray(weights, np.float64), points_norm.shape[:2]).T
+        ok &= w > 0
+    xy = np.where(ok[:, :, None], xy, 0.0)
+    # x * P[2] - P[0] and y * P[2] - P[1] for each marker and camera.
+    rows = xy[:, :, :, None] * P[None, :, 2:3, :] - P[None, :, 0:2, :]
+    # Divide by the rotation part's norm (sqrt(1 + x^2) for orthonormal R): each
+    # row then measures a point-to-plane distance in (normalised) world units.
+    r = rows[..., :3]
+    gain = 1.0 / np.sqrt(np.einsum("mcki,mcki->mck", r, r))
+    gain *= ok[:, :, None] if weights is None else np.where(ok, w, 0.0)[:, :, None]
+    rows *= gain[..., None]
+    return rows, ok
+
+
+def _solve(A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float) -> np.ndarray:
+    """Linear-eigen solution of ``A`` ``(..., R, 4)`` → points ``(..., 3)`` in world units;
+    NaN where fewer than 2 views or the solution is at infinity.
+
+    The solution is the right singular vector of ``A`` of the smallest singular
+    value, i.e. the eigenvector of the smallest eigenvalue of ``N = AᵀA`` (4x4). A
+    batched ``np.linalg.svd`` pays LAPACK's per-matrix overhead (~130 µs for 40
+    markers of 8 views); inverse iteration with one batched 4x4 inverse of N reaches
+    the same vector to machine precision in 3 steps when the views agree (each
+    step shrinks the error by λ4/λ3, the squared ratio of 3D misfit to view
+    geometry, ~1e-6 for px noise), in a fraction of the time; markers whose views
+    disagree (slow convergence) fall back to the SVD of their own system.
+    """
+    batch = A.shape[:-2]
+    A = A.reshape(-1, *A.shape[-2:])
+    N = np.matmul(A.transpose(0, 2, 1), A)
+    good = n_views.reshape(-1) >= 2
+    # A relative ridge keeps an exactly consistent (noise-free) system regular; it
+    # shifts the eigenvalue by ~1e-14 of the largest, not the eigenvector. The floor
+    # keeps a view-less (all-zero) system regular (NaN anyway): N is O(1) per view.
+    N[:, _DIAG, _DIAG] += (1e-14 * np.trace(N, axis1=1, axis2=2) + 1e-30)[:, None]
+    # Inverse iteration from e4 (the cameras' centroid, not far from any point they
+    # all see): the first step is N⁻¹'s last column, the next ones products with N⁻¹
+    # (|N⁻¹| <= 1e30, so three unnormalised steps cannot overflow).
+    inv = np.linalg.inv(N)
+    v = inv[:, :, 3]
+    for _ in range(_INVERSE_ITERATIONS - 1):
+        y, v = v, np.einsum("nij,nj->ni", inv, v)
+    y = y / np.sqrt(np.einsum("ni,ni->n", y, y))[:, None]
+    v = v / np.sqrt(np.einsum("ni,ni->n", v, v))[:, None]
+    v *= np.where(np.einsum("ni,ni->n", v, y) < 0.0, -1.0, 1.0)[:, None]  # align signs
+    moved = np.max(np.abs(v - y), axis=1)
+    v *= np.where(v[:, 3:4] < 0.0, -1.0, 1.0)  # the sign is arbitrary: w >= 0
+    # Still moving after the last step: the gap is small (rays that nearly miss each
+    # other, i.e. outliers, or near-parallel rays): take the exact SVD for those.
+    slow = good & (moved > _EIGEN_TOL)
+    if np.any(slow):
+        vh = np.linalg.svd(A[slow], full_matrices=False)[2][:, -1, :]
+        v[slow] = vh * np.where(vh[:, 3:4] < 0.0, -1.0, 1.0)
+    w = v[:, 3]
+    good &= w > _MIN_W
+    xyz = v[:, :3] / np.where(good, w, 1.0)[:, None] * scale + center
+    xyz[~good] = np.nan
+    return xyz.reshape((*batch, 3))
+
+
+def _check_points_poses(points_norm: np.ndarray, poses: np.ndarray) -> None:
+    if points_norm.ndim != 3 or points_norm.shape[2] != 2:
+        raise ValueError(f"points_norm must be (C, M, 2), got {points_norm.shape}")
+    if poses.shape != (points_norm.shape[0], 3, 4):
+        raise ValueError(f"poses must be ({points_norm.shape[0]}, 3, 4), got {poses.shape}")
+
+
+def _triangulate(
+    points_norm: np.ndarray,
+    P: np.ndarray,
+    center: np.ndarray,
+    scale: float,
+    weights: np.ndarray | None,
+) -> np.ndarray:
+    n_cams, n_points = points_norm.shape[:2]
+    if n_cams == 0 or n_points == 0:
+        return np.full((n_points, 3), np.nan)
+    rows, ok = _dlt_system(points_norm, P, weights)
+    return _solve(rows.reshape(n_points, 2 * n_cams, 4), ok.sum(axis=1), center, scale)
+
+
+def _triangulate_pairs(
+    points_norm: np.ndarray,
+    P: np.ndarray,
+    center: np.ndarray,
+    scale: float,
+    pairs: np.ndarray,
+    weights: np.ndarray | None,
+) -> np.ndarray:
+    n_points = points_norm.shape[1]
+    if len(pairs) == 0 or n_points == 0:
+        return np.full((len(pairs), n_points, 3), np.nan)
+    rows, ok = _dlt_system(points_norm, P, weights)  # (M, C, 2, 4), (M, C)
+    A = rows[:, pairs].reshape(n_points, len(pairs), 4, 4).transpose(1, 0, 2, 3)
+    n_views = (ok[:, pairs[:, 0]].astype(np.intp) + ok[:, pairs[:, 1]]).T  # (P, M)
+    return _solve(A, n_views, center, scale)
+
+
+def triangulate_dlt(
+    points_norm: np.ndarray, poses: np.ndarray, weights: np.ndarray | None = None
+) -> np.ndarray:
+    """Linear-eigen (DLT) triangulation of M points from C views, batched over points.
+
+    Args:
+        points_norm: ``(C, M, 2)`` float64 undistorted normalized coordinates, NaN
+            where camera c does not see point m.
+        poses: ``(C, 3, 4)`` float64 ``[R | t]`` (world → camera).
+        weights: optional ``(C, M)`` (or broadcastable, e.g. ``(C, 1)``) float or
+            bool: a view's rows are multiplied by it; 0 / False leaves the view out.
+
+    Returns:
+        ``(M, 3)`` float64 world points (units of t); NaN for points with fewer than
+        2 contributing views or (nearly) parallel rays.
+    """
+    points_norm = np.asarray(points_norm, np.float64)
+    poses = np.asarray(poses, np.float64)
+    _check_points_poses(points_norm, poses)
+    if len(poses) == 0:
+        return np.full((points_norm.shape[1], 3), np.nan)
+    return _triangulate(points_norm, *_world_normalisation(poses), weights)
+
+
+def camera_pairs(n_cameras: int) -> np.ndarray:
+    """Every unordered pair of ``n_cameras`` cameras: ``(C(C-1)/2, 2)`` int, i < j."""
+    i, j = np.triu_indices(int(n_cameras), k=1)
+    return np.stack([i, j], axis=1).astype(np.intp)
+
+
+def _check_pairs(pairs: np.ndarray | None, n_cams: int) -> np.ndarray:
+    pairs = camera_pairs(n_cams) if pairs is None else np.asarray(pairs, np.intp).reshape(-1, 2)
+    if len(pairs) and (pairs.min() < 0 or pairs.max() >= n_cams):
+        raise ValueError(f"pairs index cameras outside 0..{n_cams - 1}")
+    return pairs
+
+
+def triangulate_pairs(
+    points_norm: np.ndarray,
+    poses: np.ndarray,
+    pairs: np.ndarray | None = None,
+    weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Two-view linear-eigen triangulation of every point from each camera pair, batched.
+
+    Args:
+        points_norm: ``(C, M, 2)`` undistorted normalized coordinates, NaN-missing.
+        poses: ``(C, 3, 4)`` ``[R | t]``.
+        pairs: ``(P, 2)`` int camera indices; default every pair (:func:`camera_pairs`).
+        weights: optional ``(C, M)`` as in :func:`triangulate_dlt`.
+
+    Returns:
+        ``(P, M, 3)`` world points; NaN where either camera misses the point.
+    """
+    points_norm = np.asarray(points_norm, np.float64)
+    poses = np.asarray(poses, np.float64)
+    _check_points_poses(points_norm, poses)
+    pairs = _check_pairs(pairs, len(poses))
+    if len(pairs) == 0:
+        return np.full((0, points_norm.shape[1], 3), np.nan)
+    return _triangulate_pairs(points_norm, *_world_normalisation(poses), pairs, weights)
+
+
+class CameraArrays:
+    """The C cameras of a rig stacked into arrays, for per-frame work in one
+    vectorised pass (instead of C calls, each with its own Python overhead).
+
+    Attributes: ``cameras`` (tuple), ``poses`` ``(C, 3, 4)`` ``[R | t]``, ``K``
+    ``(C, 3, 3)``, ``dist`` ``(C, 5)``, ``focal_px`` ``(C,)`` mean of fx, fy. Build
+    once per calibration (cameras are immutable) and reuse.
+    """
+
+    def __init__(self, cameras: Iterable[CameraModel]) -> None:
+        self.cameras: tuple[CameraModel, ...] = tuple(cameras)
+        C = len(self.cameras)
+        self.poses = poses_of(self.cameras)
+        self.K = np.stack([c.K for c in self.cameras]) if C else np.zeros((0, 3, 3))
+        self.dist = np.stack([c.dist for c in self.cameras]) if C else np.zeros((0, 5))
+        self.focal_px = 0.5 * (self.K[:, 0, 0] + self.K[:, 1, 1])
+        self.pairs = camera_pairs(C)
+        self._has_distortion = bool(np.any(self.dist != 0.0))
+        if C:
+            self._norm_poses, self._center, self._scale = _world_normalisation(self.poses)
+
+    def __len__(self) -> int:
+        return len(self.cameras)
+
+    def _check(self, points: np.ndarray, what: str) -> np.ndarray:
+        points = np.asarray(points, np.float64)
+        if points.ndim != 3 or points.shape[0] != len(self) or points.shape[2] != 2:
+            raise ValueError(f"{what} must be ({len(self)}, M, 2), got {points.shape}")
+        return points
+
+    def normalize(self, points_px: np.ndarray) -> np.ndarray:
+        """Distorted pixels ``(C, M, 2)`` → undistorted normalized ``(C, M, 2)``."""
+        return normalize_points(self.cameras, self._check(points_px, "points_px"))
+
+    def triangulate(self, points_norm: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+        """:func:`triangulate_dlt` with these cameras' poses: ``(C, M, 2)`` → ``(M, 3)``."""
+        points_norm = self._check(points_norm, "points_norm")
+        if len(self) == 0:
+            return np.full((points_norm.shape[1], 3), np.nan)
+        return _triangulate(points_norm, self._norm_poses, self._center, self._scale, weights)
+
+    def triangulate_pairs(
+        self,
+        points_norm: np.ndarray,
+        pairs: np.ndarray | None = None,
+        weights: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:func:`triangulate_pairs` with these cameras: ``(C, M, 2)`` → ``(P, M, 3)``."""
+        points_norm = self._check(points_norm, "points_norm")
+        pairs = self.pairs if pairs is None else _check_pairs(pairs, len(self))
+        if len(pairs) == 0:
+            return np.full((0, points_norm.shape[1], 3), np.nan)
+        return _triangulate_pairs(
+            points_norm, self._norm_poses, self._center, self._scale, pairs, weights
+        )
+
+    def project(self, xyz: np.ndarray) -> np.ndarray:
+        """World points ``(M, 3)`` → distorted pixels ``(C, M, 2)`` in every camera; NaN
+        for NaN points and points at or behind a camera. Same model and numbers as
+        :meth:`CameraModel.project` (pinned by the tests)."""
+        xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+        R, t = self.poses[:, :, :3], self.poses[:, :, 3]
+        pc = np.matmul(xyz, R.transpose(0, 2, 1)) + t[:, None, :]  # (C, M, 3)
+        z = pc[:, :, 2]
+        # NaN depth for points behind: they come out NaN without a warning.
+        z = np.where(z > 1e-9, z, np.nan)
+        x = pc[:, :, 0] / z
+        y = pc[:, :, 1] / z
+        if self._has_distortion:
+            k1, k2, p1, p2, k3 = (self.dist[:, i : i + 1] for i in range(5))
+            r2 = x * x + y * y
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            x, y = (
+                x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+            )
+        K = self.K
+        out = np.empty((*pc.shape[:2], 2))
+        out[:, :, 0] = K[:, 0, 0, None] * x + K[:, 0, 1, None] * y + K[:, 0, 2, None]
+        out[:, :, 1] = K[:, 1, 1, None] * y + K[:, 1, 2, None]
+        return out
+
+
+def reprojection_px(cameras: Iterable[CameraModel] | CameraArrays, xyz: np.ndarray) -> np.ndarray:
+    """World points ``(M, 3)`` → distorted pixels in every camera ``(C, M, 2)``; NaN for
+    NaN points and points at or behind a camera. ``cameras``: a Calibration, a
+    sequence of CameraModel, or a prebuilt :class:`CameraArrays` (fastest)."""
+    arrays = cameras if isinstance(cameras, CameraArrays) else CameraArrays(cameras)
+    return arrays.project(xyz)
+
+
+def pixel_distances(points_px: np.ndarray, projected_px: np.ndarray) -> np.ndarray:
+    """Euclidean distance ``(...)`` px between two ``(..., 2)`` pixel arrays; NaN where
+    either is missing."""
+    d = np.asarray(points_px, np.float64) - np.asarray(projected_px, np.float64)
+    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
+
+
+def reprojection_residuals(
+    cameras: Iterable[CameraModel] | CameraArrays, xyz: np.ndarray, points_px: np.ndarray
+) -> np.ndarray:
+    """Reprojection error ``(C, M)`` px of world points ``(M, 3)`` against the observed
+    distorted pixels ``(C, M, 2)``; NaN where the observation or the point is missing
+    (or the point is behind that camera)."""
+    return pixel_distances(points_px, reprojection_px(cameras, xyz))
