@@ -10,26 +10,30 @@ import numpy as np
 from openmocap_studio.pipeline.tracking.association import associate
 
 
+def _costs(centers: np.ndarray, gates: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Match costs ``(M, N)`` (inf beyond the gate) and the miss cost, as documented."""
+    sigma = gates / 3.0
+    d = np.hypot(*(centers[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    cost = 0.5 * (d / sigma[:, None]) ** 2 + 2 * np.log(sigma)[:, None]
+    ok = d <= gates[:, None]
+    miss = float(np.max(0.5 * 9 + 2 * np.log(sigma)[ok.any(axis=1)], initial=0.0))
+    return np.where(ok, cost, np.inf), miss
+
+
 def _brute_force_cost(centers: np.ndarray, gates: np.ndarray, points: np.ndarray) -> float:
-    """Smallest total over every one-to-one partial matching (miss costs 1)."""
-    m, n = len(centers), len(points)
-    cost = np.hypot(*(centers[:, None, :] - points[None, :, :]).transpose(2, 0, 1)) / gates[:, None]
-    best = float(m)
-    for choice in itertools.product(range(-1, n), repeat=m):
+    """Smallest total over every one-to-one partial matching."""
+    cost, miss = _costs(centers, gates, points)
+    best = np.inf
+    for choice in itertools.product(range(-1, len(points)), repeat=len(centers)):
         used = [j for j in choice if j >= 0]
-        if len(used) != len(set(used)):
-            continue
-        if any(j >= 0 and cost[i, j] > 1 for i, j in enumerate(choice)):
-            continue
-        best = min(best, sum(1.0 if j < 0 else cost[i, j] for i, j in enumerate(choice)))
-    return best
+        if len(used) == len(set(used)):
+            best = min(best, sum(miss if j < 0 else cost[i, j] for i, j in enumerate(choice)))
+    return float(best)
 
 
 def _cost(centers, gates, points, out) -> float:
-    return sum(
-        1.0 if j < 0 else float(np.hypot(*(centers[i] - points[j])) / gates[i])
-        for i, j in enumerate(out)
-    )
+    cost, miss = _costs(centers, gates, points)
+    return float(sum(miss if j < 0 else cost[i, j] for i, j in enumerate(out)))
 
 
 def test_one_poi_never_feeds_two_labels() -> None:
@@ -53,11 +57,14 @@ def test_gate_forbids_far_points() -> None:
 
 
 def test_narrow_gate_weighs_more() -> None:
-    # Label 0 has a 3D hint (gate 6 px) on POI 0; label 1 predicts 1 px from POI 0 with a
-    # 40 px gate and its own POI 8 px away. Plain distances would give POI 0 to label 1.
-    centers = np.array([[0.0, 0.0], [1.0, 0.0]])
-    points = np.array([[0.5, 0.0], [9.0, 0.0]])
+    # Label 0 has a 3D hint (gate 6 px) 0.4 px from POI 0; label 1 predicts 0.1 px from
+    # POI 0 with a 40 px gate, and POI 1 is beyond label 0's gate. Plain (or
+    # gate-normalised) distances would give POI 0 to label 1 and leave label 0 unmatched.
+    centers = np.array([[0.0, 0.0], [0.5, 0.0]])
+    points = np.array([[0.4, 0.0], [9.0, 0.0]])
     assert associate(centers, np.array([6.0, 40.0]), points).tolist() == [0, 1]
+    # Alone on POI 0, the hinted label still wins it.
+    assert associate(centers, np.array([6.0, 40.0]), points[:1]).tolist() == [0, -1]
 
 
 def test_matches_brute_force_optimum() -> None:

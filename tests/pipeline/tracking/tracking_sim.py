@@ -78,12 +78,16 @@ def run(
 
 
 def true_hints(
-    names: list[str], seed: int = 1, noise_px: float = 0.3
+    names: list[str], seed: int = 1, noise_px: float = 0.3, paths: np.ndarray | None = None
 ) -> Callable[[int, np.ndarray], dict[str, tuple[float, float]]]:
-    """Hints at the true positions plus noise (the reprojected 3D of other cameras)."""
+    """Hints at the true positions plus noise (the reprojected 3D of other cameras):
+    of the markers this camera sees, or of ``paths[t]`` ``(T, K, 2)`` when given
+    (markers hidden here but seen by the other cameras)."""
     rng = np.random.default_rng(seed)
 
     def hints(t: int, truth: np.ndarray) -> dict[str, tuple[float, float]]:
+        if paths is not None:
+            truth = paths[t]
         p = truth + rng.normal(0.0, noise_px, truth.shape)
         return {n: (float(x), float(y)) for n, (x, y) in zip(names, p, strict=True)}
 

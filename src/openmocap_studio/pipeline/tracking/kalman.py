@@ -76,9 +76,11 @@ class KalmanTracker(LabelledTracker):
         cov = np.stack([a * r2 / s, b * r2 / s, c - b * b / s], axis=1)
         return pos + k_pos * residual, vel + k_vel * residual, cov
 
-    def _gate(self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    def _gate(
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         sigma = np.sqrt(extra[:, 0] + self.params.r**2)
-        return np.minimum(self.params.gate_sigma * sigma, self.search_radius_px)
+        return np.minimum(self.params.gate_sigma * sigma, self.search_radius_px), sigma
 
     def _fresh(self, n: int) -> np.ndarray:
         cov = [self.params.r**2, 0.0, self.params.initial_velocity_std**2]

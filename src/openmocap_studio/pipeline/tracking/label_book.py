@@ -109,9 +109,13 @@ class LabelledTracker(AbstractTracker):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Update predicted states with their POI centroids ``z`` ``(L, 2)`` px → new arrays."""
 
-    def _gate(self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray) -> np.ndarray:
-        """``(M,)`` px gate radius around each prediction (labels without hint)."""
-        return np.full(len(pos), self.search_radius_px)
+    def _gate(
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Gate radius and spread (both ``(M,)`` px) around each prediction of a label
+        without hint: the search radius, and a third of it."""
+        gate = np.full(len(pos), self.search_radius_px)
+        return gate, gate / 3.0
 
     def _fresh(self, n: int) -> np.ndarray:
         """``(n, K)`` extra state of labels just (re)started on a POI."""
@@ -199,10 +203,11 @@ class LabelledTracker(AbstractTracker):
 
         pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra)
         centers = pos_p.copy()
-        gates = np.asarray(self._gate(pos_p, vel_p, ext_p), np.float64).copy()
+        gates, sigmas = (np.array(a, np.float64) for a in self._gate(pos_p, vel_p, ext_p))
         centers[hint_rows] = hint_xy
         gates[hint_rows] = self.params.hint_radius_px
-        assign = associate(centers, gates, xy)
+        sigmas[hint_rows] = self.params.hint_radius_px / 3.0
+        assign = associate(centers, gates, xy, sigmas)
 
         meas = assign >= 0
         pos, vel, ext = pos_p.copy(), vel_p.copy(), ext_p.copy()
