@@ -139,16 +139,17 @@ class TakeInfo:
             if cam.timestamps is None:
                 cached = {i: i / self.fps for i in range(self.frame_count)}
             else:
-                cached = read_timestamps(self.path / cam.timestamps)
+                cached = read_timestamps(self.path / cam.timestamps, cut=not self.complete)
             self._timestamps[camera_id] = cached
         return dict(cached)
 
 
-def read_timestamps(path: str | PathLike[str]) -> dict[int, float]:
+def read_timestamps(path: str | PathLike[str], *, cut: bool = False) -> dict[int, float]:
     """Parse a ``timestamps.csv`` (header ``index,time_s``) into ``{index: time_s}``.
 
-    An unparseable last line without a newline is the row a killed recorder was
-    writing and is dropped; anything else malformed raises InputError naming the
+    ``cut``: the file is from a recording that was never closed; a last line
+    without its newline is the row the recorder was writing when it died (perhaps
+    half a number) and is dropped. Anything malformed raises InputError naming the
     file and line.
     """
     path = Path(path)
@@ -159,10 +160,14 @@ def read_timestamps(path: str | PathLike[str]) -> dict[int, float]:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read timestamps ({exc})", path) from None
     lines = text.split("\n")
+    if cut and len(lines) == 1:
+        return {}  # killed before the header line was complete
     if lines[0].strip().replace(" ", "") != TIMESTAMPS_HEADER:
         raise InputError(
             f"line 1: expected the header {TIMESTAMPS_HEADER!r}, got {lines[0]!r}", path
         )
+    if cut and len(lines) > 1 and lines[-1]:
+        lines.pop()  # the writer ends every row with a newline: this one was cut
     out: dict[int, float] = {}
     for number, line in enumerate(lines[1:], start=2):
         if not line.strip():
@@ -175,8 +180,6 @@ def read_timestamps(path: str | PathLike[str]) -> dict[int, float]:
             if index < 0 or not math.isfinite(time_s):
                 raise ValueError
         except ValueError:
-            if number == len(lines):  # no newline after it: a row cut by a crash
-                break
             raise InputError(
                 f"line {number}: expected 'index,time_s' with index >= 0, got {line!r}", path
             ) from None
