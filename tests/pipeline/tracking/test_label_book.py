@@ -139,7 +139,7 @@ def test_correct_takes_the_poi_from_another_label(tracker: str) -> None:
     got = dict(zip(now.names, now.poi_index.tolist(), strict=True))
     assert got == {"A": 1, "B": -1}  # B coasts from its prediction
     assert np.allclose(now.xy[now.names.index("B")], [200, 100])
-    # Next frame B's hint brings it back onto POI 2... or wherever the 3D says.
+    # Next frame B's hint (its 3D reprojection) puts it on the POI the 3D says.
     out = trk.update(THREE, {"B": (100.2, 100.0)})
     assert dict(zip(out.names, out.poi_index.tolist(), strict=True)) == {"A": 1, "B": 0}
 
