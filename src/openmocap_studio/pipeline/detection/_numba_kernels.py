@@ -7,9 +7,10 @@ All kernels are ``nogil`` so one detector per camera thread runs in parallel, an
 The algorithm is the same as the OpenCV backend (:mod:`centroid`), step by step,
 so the two agree to rounding:
 
-1. Scan rows in 32-pixel chunks; a chunk whose maximum is below the threshold is
-   skipped after one vectorised pass (nearly all of a mocap frame is dark). Inside
-   the others, runs of pixels ``>= threshold`` (and not masked) are recorded.
+1. Scan rows in 128-pixel segments; a segment whose maximum is below the threshold
+   is skipped after one vectorised pass (nearly all of a mocap frame is dark). In
+   the others, runs of pixels ``>= threshold`` (and not masked) are recorded, 8
+   pixels at a time.
 2. Runs are merged with the runs of the previous row they touch (8-connectivity:
    overlapping or diagonal) by union-find; components are numbered by their first
    run in raster order.
@@ -22,7 +23,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_CHUNK = 32
+# Row segments whose maximum is taken first; long enough for LLVM's vector loop
+# (shorter trip counts run in its scalar remainder).
+_SEGMENT = 128
 _FAR = 1 << 20  # "no such pixel in the patch" for the chessboard distances
 
 # Columns of the run table.
@@ -38,17 +41,12 @@ def _find(runs: np.ndarray, r: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def _append_run(runs: np.ndarray, n: int, y: int, x0: int, x1: int, vmax: int) -> np.ndarray:
-    if n == runs.shape[0]:
-        bigger = np.empty((2 * n, 5), np.int32)
-        bigger[:n] = runs
-        runs = bigger
+def _append_run(runs: np.ndarray, n: int, y: int, x0: int, x1: int, vmax: int) -> None:
     runs[n, _Y] = y
     runs[n, _X0] = x0
     runs[n, _X1] = x1
     runs[n, _MAX] = vmax
     runs[n, _PARENT] = n
-    return runs
 
 
 @njit(cache=True, nogil=True)
@@ -73,58 +71,107 @@ def _link_run(runs: np.ndarray, new: int, p: int, prev_end: int) -> int:
 
 
 @njit(cache=True, nogil=True)
+def _segment_max(flat: np.ndarray, start: int, n: int) -> np.uint8:
+    """Brightest of ``flat[start:start + n]`` (1D uint8). Unsigned indices spare the
+    negative-index check, so LLVM vectorises the loop (slices would cost atomic
+    reference counts here): this pass over every pixel is the cost floor."""
+    m = np.uint8(0)
+    base = np.uint64(start)
+    for i in range(n):
+        m = max(m, flat[base + np.uint64(i)])
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _mark_on(
+    flat: np.ndarray, start: int, n: int, tm1: np.uint8, on: np.ndarray, at: int
+) -> None:
+    """``on[at + i]`` != 0 where ``flat[start + i] > tm1``, i < n (vectorised likewise)."""
+    base = np.uint64(start)
+    dst = np.uint64(at)
+    for i in range(n):
+        j = np.uint64(i)
+        on[dst + j] = max(flat[base + j], tm1) - tm1
+
+
+@njit(cache=True, nogil=True)
+def _close_run(
+    runs: np.ndarray, n: int, y: int, x0: int, x1: int, vmax: int, p: int, prev_end: int
+) -> int:
+    _append_run(runs, n, y, x0, x1, vmax)
+    if y > 0:
+        p = _link_run(runs, n, p, prev_end)
+    return p
+
+
+@njit(cache=True, nogil=True)
 def _scan_runs(
     image: np.ndarray, mask: np.ndarray, use_mask: bool, threshold: int
 ) -> tuple[np.ndarray, int, np.ndarray]:
-    """Runs of pixels ``>= threshold`` (``(n, 5)`` int32: y, x0, x1 inclusive, max, parent),
-    their count, and ``(H + 1,)`` the first run of each row."""
+    """Runs of pixels ``>= threshold`` and not masked (``(n, 5)`` int32: y, x0, x1
+    inclusive, max value, union-find parent), their count, and ``(H + 1,)`` int64 the
+    first run of each row. ``mask`` is ``(H, W)`` uint8, 1 where pixels are ignored."""
     h, w = image.shape
-    runs = np.empty((1024, 5), np.int32)
+    # Room for the most runs a row can hold (every other pixel), allocated but not
+    # touched: no growth, so no array is reassigned (and reference counted) in the loop.
+    runs = np.empty((h * ((w + 1) // 2), 5), np.int32)
     n = 0
     row_start = np.empty(h + 1, np.int64)
+    t8 = np.uint8(threshold)
+    tm1 = np.uint8(max(threshold - 1, 0))
+    n_words = (w + 7) // 8
+    # ``on[i]`` != 0 where pixel i of the current segment is in a blob; read 8 at a time.
+    on = np.zeros(n_words * 8, np.uint8)
+    words = on.view(np.uint64)
+    flat = image.reshape(-1)
+    mask_flat = mask.reshape(-1)
     for y in range(h):
         row_start[y] = n
-        prev_begin = row_start[y - 1] if y > 0 else 0
-        p = prev_begin
+        p = row_start[y - 1] if y > 0 else 0
         prev_end = n
+        row0 = y * w
         in_run = False
         start = 0
         vmax = 0
-        for c0 in range(0, w, _CHUNK):
-            c1 = min(c0 + _CHUNK, w)
-            m = 0
-            for i in range(c0, c1):  # vectorised by LLVM: the cost floor
-                v = image[y, i]
-                if v > m:
-                    m = v
-            if m < threshold:
+        for c0 in range(0, w, _SEGMENT):
+            c1 = min(c0 + _SEGMENT, w)
+            if _segment_max(flat, row0 + c0, c1 - c0) < t8:
                 if in_run:
-                    runs = _append_run(runs, n, y, start, c0 - 1, vmax)
-                    if y > 0:
-                        p = _link_run(runs, n, p, prev_end)
+                    p = _close_run(runs, n, y, start, c0 - 1, vmax, p, prev_end)
                     n += 1
                     in_run = False
                 continue
-            for i in range(c0, c1):
-                v = image[y, i]
-                on = v >= threshold and not (use_mask and mask[y, i])
-                if on:
-                    if not in_run:
-                        in_run = True
-                        start = i
-                        vmax = v
-                    elif v > vmax:
-                        vmax = v
-                elif in_run:
-                    runs = _append_run(runs, n, y, start, i - 1, vmax)
-                    if y > 0:
-                        p = _link_run(runs, n, p, prev_end)
-                    n += 1
-                    in_run = False
+            if threshold == 0:
+                for i in range(c0, c1):
+                    on[i] = 1
+            else:
+                _mark_on(flat, row0 + c0, c1 - c0, tm1, on, c0)
+            if use_mask:
+                for i in range(c0, c1):
+                    if mask_flat[row0 + i]:
+                        on[i] = 0
+            for k in range(c0 // 8, (c1 + 7) // 8):
+                if words[k] == 0:
+                    if in_run:
+                        p = _close_run(runs, n, y, start, 8 * k - 1, vmax, p, prev_end)
+                        n += 1
+                        in_run = False
+                    continue
+                for i in range(8 * k, min(8 * k + 8, c1)):
+                    if on[i]:
+                        v = flat[row0 + i]
+                        if not in_run:
+                            in_run = True
+                            start = i
+                            vmax = v
+                        elif v > vmax:
+                            vmax = v
+                    elif in_run:
+                        p = _close_run(runs, n, y, start, i - 1, vmax, p, prev_end)
+                        n += 1
+                        in_run = False
         if in_run:
-            runs = _append_run(runs, n, y, start, w - 1, vmax)
-            if y > 0:
-                p = _link_run(runs, n, p, prev_end)
+            p = _close_run(runs, n, y, start, w - 1, vmax, p, prev_end)
             n += 1
     row_start[h] = n
     return runs, n, row_start
@@ -284,7 +331,7 @@ def detect_numba(
     max_area: float,
     pad: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(H, W)`` uint8 image, ``(H, W)`` bool mask (used when ``use_mask``) →
+    """``(H, W)`` uint8 image, ``(H, W)`` uint8 mask (1 = ignored, used when ``use_mask``) →
     ``(N, 2)`` float64 centroids px, ``(N,)`` area px, ``(N,)`` peak, unsorted."""
     runs, n_runs, row_start = _scan_runs(image, mask, use_mask, threshold)
     comp_of_run = np.empty(n_runs, np.int32)
@@ -334,7 +381,7 @@ def detect_numba(
     return xy, out_area, out_peak
 
 
-_NO_MASK = np.zeros((1, 1), np.bool_)
+_NO_MASK = np.zeros((1, 1), np.uint8)
 
 
 def warm_up() -> None:
@@ -345,4 +392,4 @@ def warm_up() -> None:
     image[2:4, 30:40] = 250
     image[3:6, 38:41] = 240
     detect_numba(image, _NO_MASK, False, 230, 1.0, 1e9, 2)
-    detect_numba(image, image > 245, True, 230, 1.0, 1e9, 2)
+    detect_numba(image, (image > 245).view(np.uint8), True, 230, 1.0, 1e9, 2)

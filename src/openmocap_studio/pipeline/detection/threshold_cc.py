@@ -162,7 +162,7 @@ class ThresholdCCDetector(AbstractPOIDetector):
         image = np.ascontiguousarray(image)
         if self._kernels is not None:
             use_mask = mask is not None
-            m = mask if use_mask else self._kernels._NO_MASK
+            m = mask.view(np.uint8) if use_mask else self._kernels._NO_MASK
             xy, area, peak = self._kernels.detect_numba(
                 image, m, use_mask, p.threshold, min_px, max_px, p.pad_px
             )
