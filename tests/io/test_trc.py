@@ -179,6 +179,25 @@ def test_killed_writer_leaves_a_valid_file(tmp_path: Path) -> None:
     assert read_trc(path).n_frames == 5
 
 
+def test_row_cut_by_a_kill_is_dropped(tmp_path: Path) -> None:
+    """A kill in the middle of writing row 4: the header still counts 3 rows."""
+    path = tmp_path / "cut.trc"
+    writer = TrcWriter()
+    writer.open(path, NAMES, 100.0)
+    for i in range(3):
+        writer.write_frame(_rec(i, np.full((4, 3), 1.5 + i)))
+    with open(path, "a") as handle:
+        handle.write("4\t0.030000\t1.2")  # half a row, no newline
+    back = read_trc(path)
+    assert back.n_frames == 3
+    np.testing.assert_array_equal(back.xyz[2], np.full((4, 3), 3.5))
+    writer.close()
+    # A file from another tool without a final newline keeps its last row.
+    text = path.read_text().replace("\n4\t0.030000\t1.2", "")
+    path.write_text(text.rstrip("\n"))
+    assert read_trc(path).n_frames == 3
+
+
 def test_skipped_indices_become_empty_rows(tmp_path: Path) -> None:
     path = tmp_path / "jump.trc"
     with TrcWriter() as writer:

@@ -88,6 +88,14 @@ def _parse_number(cell: str, what: str, line_no: int, path: Path) -> float:
     return value
 
 
+def _declared_frames(header: dict[str, str]) -> int | None:
+    """NumFrames from the header (``"       151"`` -> 151), None if absent or not a number."""
+    try:
+        return int(header.get("NumFrames", ""))
+    except ValueError:
+        return None
+
+
 def read_trc(path: str | PathLike[str], *, zeros_as_missing: bool = False) -> MarkerTrajectories:
     """Read a TRC file into ``MarkerTrajectories`` ``(F, M, 3)`` in the file's units
     and axes (no axis conversion).
@@ -137,11 +145,21 @@ def read_trc(path: str | PathLike[str], *, zeros_as_missing: bool = False) -> Ma
     m = len(names)
     width = 2 + 3 * m
 
+    data = lines[5:]
+    if (
+        data
+        and data[-1].strip()
+        and _declared_frames(header) == sum(1 for d in data if d.strip()) - 1
+    ):
+        # The last row has no newline and the header does not count it: TrcWriter
+        # updates NumFrames only after a row is complete, so this row was being
+        # written when the process died (it may hold half a number).
+        data = data[:-1]
     frames: list[int] = []
     times: list[float] = []
     rows: list[list[float]] = []
     axes = ("X", "Y", "Z")
-    for line_no, line in enumerate(lines[5:], start=6):
+    for line_no, line in enumerate(data, start=6):
         if not line.strip():
             continue
         cells = line.split("\t")
