@@ -33,6 +33,7 @@ _MIN_W = 1e-12
 _EIGEN_TOL = 1e-9
 _INVERSE_ITERATIONS = 3
 _DIAG = np.arange(4)
+_START = np.array([0.1, 0.2, 0.3, 1.0])
 
 
 def poses_of(cameras: Iterable[CameraModel]) -> np.ndarray:
@@ -111,11 +112,12 @@ def _solve(A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float)
     # shifts the eigenvalue by ~1e-14 of the largest, not the eigenvector. The floor
     # keeps a view-less (all-zero) system regular (NaN anyway): N is O(1) per view.
     N[:, _DIAG, _DIAG] += (1e-14 * np.trace(N, axis1=1, axis2=2) + 1e-30)[:, None]
-    # Inverse iteration from e4 (the cameras' centroid, not far from any point they
-    # all see): the first step is N⁻¹'s last column, the next ones products with N⁻¹
-    # (|N⁻¹| <= 1e30, so three unnormalised steps cannot overflow).
+    # Inverse iteration (|N⁻¹| <= 1e30, so three unnormalised steps cannot overflow)
+    # from near e4, the cameras' centroid, which is not far from any point they all
+    # see; tilted off e4 so no direction has a zero start component (parallel rays
+    # put the solution, a point at infinity, orthogonal to e4).
     inv = np.linalg.inv(N)
-    v = inv[:, :, 3]
+    v = inv @ _START
     for _ in range(_INVERSE_ITERATIONS - 1):
         y, v = v, np.einsum("nij,nj->ni", inv, v)
     y = y / np.sqrt(np.einsum("ni,ni->n", y, y))[:, None]
