@@ -77,7 +77,7 @@ def match(found: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
 def binary_mean(image: np.ndarray, threshold: int) -> np.ndarray:
     """Centroids as the plain mean of the pixels >= threshold (the naive way)."""
-    n, _, stats, cents = cv2.connectedComponentsWithStats(
+    _, _, stats, cents = cv2.connectedComponentsWithStats(
         (image >= threshold).view(np.uint8), connectivity=8
     )
     return cents[1:][stats[1:, 4] >= 1]

@@ -83,9 +83,7 @@ def _segment_max(flat: np.ndarray, start: int, n: int) -> np.uint8:
 
 
 @njit(cache=True, nogil=True)
-def _mark_on(
-    flat: np.ndarray, start: int, n: int, tm1: np.uint8, on: np.ndarray, at: int
-) -> None:
+def _mark_on(flat: np.ndarray, start: int, n: int, tm1: np.uint8, on: np.ndarray, at: int) -> None:
     """``on[at + i]`` != 0 where ``flat[start + i] > tm1``, i < n (vectorised likewise)."""
     base = np.uint64(start)
     dst = np.uint64(at)
@@ -106,15 +104,15 @@ def _close_run(
 
 @njit(cache=True, nogil=True)
 def _scan_runs(
-    image: np.ndarray, mask: np.ndarray, use_mask: bool, threshold: int
-) -> tuple[np.ndarray, int, np.ndarray]:
-    """Runs of pixels ``>= threshold`` and not masked (``(n, 5)`` int32: y, x0, x1
-    inclusive, max value, union-find parent), their count, and ``(H + 1,)`` int64 the
-    first run of each row. ``mask`` is ``(H, W)`` uint8, 1 where pixels are ignored."""
+    image: np.ndarray, mask: np.ndarray, use_mask: bool, threshold: int, runs: np.ndarray
+) -> tuple[int, np.ndarray]:
+    """Fill ``runs`` (``(capacity, 5)`` int32: y, x0, x1 inclusive, max value,
+    union-find parent) with the runs of pixels ``>= threshold`` and not masked.
+    Returns their count (-1 when ``runs`` is too small) and ``(H + 1,)`` int64 the
+    first run of each row. ``mask`` is ``(H, W)`` uint8, 1 where pixels are ignored.
+    ``runs`` is allocated by the caller and never grown here: an array reassigned
+    inside the loop would be reference counted (atomically) at every segment."""
     h, w = image.shape
-    # Room for the most runs a row can hold (every other pixel), allocated but not
-    # touched: no growth, so no array is reassigned (and reference counted) in the loop.
-    runs = np.empty((h * ((w + 1) // 2), 5), np.int32)
     n = 0
     row_start = np.empty(h + 1, np.int64)
     t8 = np.uint8(threshold)
@@ -126,6 +124,8 @@ def _scan_runs(
     flat = image.reshape(-1)
     mask_flat = mask.reshape(-1)
     for y in range(h):
+        if n + (w + 1) // 2 > runs.shape[0]:  # a row holds at most (w + 1) // 2 runs
+            return -1, row_start
         row_start[y] = n
         p = row_start[y - 1] if y > 0 else 0
         prev_end = n
@@ -174,7 +174,7 @@ def _scan_runs(
             p = _close_run(runs, n, y, start, w - 1, vmax, p, prev_end)
             n += 1
     row_start[h] = n
-    return runs, n, row_start
+    return n, row_start
 
 
 @njit(cache=True, nogil=True)
@@ -280,20 +280,18 @@ def _blob_centroid(
     ring = np.empty(2 * (bh + bw), np.float64)
     n_ring = 0
     for yy in range(y0, y1 + 1):
-        edge_row = yy == y0 or yy == y1
+        edge_row = yy in (y0, y1)
         for xx in range(x0, x1 + 1):
-            if edge_row or xx == x0 or xx == x1:
-                if state[yy - ey0, xx - ex0] == 0:
-                    ring[n_ring] = image[yy, xx]
-                    n_ring += 1
+            if (edge_row or xx in (x0, x1)) and state[yy - ey0, xx - ex0] == 0:
+                ring[n_ring] = image[yy, xx]
+                n_ring += 1
     background = 0.0
     if n_ring > 0:
-        vals = np.sort(ring[:n_ring])
+        vals = ring[:n_ring]
+        vals.sort()
         half = n_ring // 2
-        if n_ring % 2 == 1:
-            background = vals[half]
-        else:
-            background = (vals[half - 1] + vals[half]) / 2.0
+        odd = n_ring % 2 == 1
+        background = vals[half] if odd else (vals[half - 1] + vals[half]) / 2.0
     sw = 0.0
     sx = 0.0
     sy = 0.0
@@ -333,7 +331,14 @@ def detect_numba(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(H, W)`` uint8 image, ``(H, W)`` uint8 mask (1 = ignored, used when ``use_mask``) →
     ``(N, 2)`` float64 centroids px, ``(N,)`` area px, ``(N,)`` peak, unsorted."""
-    runs, n_runs, row_start = _scan_runs(image, mask, use_mask, threshold)
+    h, w = image.shape
+    capacity = 4096
+    while True:
+        runs = np.empty((capacity, 5), np.int32)
+        n_runs, row_start = _scan_runs(image, mask, use_mask, threshold, runs)
+        if n_runs >= 0:
+            break
+        capacity = min(capacity * 8, h * ((w + 1) // 2) + 1)
     comp_of_run = np.empty(n_runs, np.int32)
     root_comp = np.full(n_runs, -1, np.int32)
     n_comp = 0
