@@ -1,0 +1,416 @@
+"""Synthetic IR camera: renders a scene's markers as an infrared camera sees them.
+
+:func:`render_markers` is the ground truth of the detector accuracy tests: each
+marker is a disk whose intensity depends only on the distance from the true
+centre (pixel centres at integer coordinates), so the blob is symmetric about
+that centre and its intensity-weighted centroid carries no half-pixel bias.
+
+The disk edge is the disk blurred by a small Gaussian (lens blur plus pixel
+integration, ``edge_sigma_px``): ``0.5 * erfc((d - r) / (sigma * sqrt(2)))``.
+Unlike a linear ramp, this profile is smooth, so sampling it on the pixel grid
+aliases almost nothing (centroid bias < 0.001 px at noise 0, against ~0.02 px
+for a 1 px linear ramp).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+import zlib
+
+import cv2
+import numpy as np
+from scipy.special import erfc
+
+from openmocap_studio.cameras.base import AbstractCamera, CameraError
+from openmocap_studio.cameras.scenes import Scene
+from openmocap_studio.errors import InputError
+from openmocap_studio.model.camera_model import CameraModel
+from openmocap_studio.model.frame import Frame
+
+#: Standard deviation (px) of the blurred disk edge: a lens blur of ~0.47 px
+#: combined with the pixel's own box integration (variance 1/12 px²).
+EDGE_SIGMA_PX = 0.55
+#: The detector defaults of the original OpenMoCap, used to size artefacts.
+DETECTOR_MAX_AREA_FRACTION = 0.004
+
+
+def render_markers(
+    centers: np.ndarray,
+    radii: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    noise_sigma: float = 2.0,
+    background: float = 12.0,
+    rng: np.random.Generator | None = None,
+    out: np.ndarray | None = None,
+    edge_sigma_px: float = EDGE_SIGMA_PX,
+) -> np.ndarray:
+    """Render bright marker disks on a dark, noisy IR background.
+
+    Args:
+        centers: ``(N, 2)`` float px, the true image positions (pixel centres at
+            integers). Rows with a NaN or outside the image are skipped.
+        radii: ``(N,)`` float px disk radii (non-positive ones are skipped).
+        width, height: image size px.
+        noise_sigma: standard deviation of the additive Gaussian sensor noise
+            (grey levels); 0 for a noise-free image.
+        background: mean grey level of the dark background.
+        rng: noise source (one number is drawn from it to seed OpenCV's
+            per-thread generator); None draws fresh entropy (use a seeded
+            generator for reproducible images).
+        out: optional ``(height, width)`` uint8 array to render into.
+        edge_sigma_px: softness of the disk edge (px).
+
+    Returns:
+        ``(height, width)`` uint8: background + noise, each disk rising to a
+        saturated core (255) through a soft edge, overlapping disks add up,
+        clipped to 0–255.
+    """
+    width, height = int(width), int(height)
+    if width <= 0 or height <= 0:
+        raise InputError(f"image size must be positive, got {width}x{height}", "render_markers")
+    centers = np.asarray(centers, np.float64).reshape(-1, 2)
+    radii = np.broadcast_to(np.asarray(radii, np.float64).reshape(-1), (len(centers),))
+    if out is not None and (out.shape != (height, width) or out.dtype != np.uint8):
+        raise InputError(
+            f"out must be a ({height}, {width}) uint8 array, got {out.shape} {out.dtype}",
+            "render_markers",
+        )
+    if not noise_sigma >= 0:
+        raise InputError(f"noise_sigma must be >= 0, got {noise_sigma}", "render_markers")
+    image = np.empty((height, width), np.float32)
+    if noise_sigma > 0:
+        rng = np.random.default_rng() if rng is None else rng
+        # OpenCV's generator is ~9x faster than numpy's for a whole frame and
+        # releases the GIL; its state is per thread, so seeding it here from
+        # ``rng`` just before use keeps the image a function of ``rng`` alone.
+        cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+        cv2.randn(image, float(background), float(noise_sigma))
+    else:
+        image.fill(background)
+    amplitude = 255.0 - background
+    with np.errstate(invalid="ignore"):
+        ok = (
+            np.all(np.isfinite(centers), axis=1)
+            & np.isfinite(radii)
+            & (radii > 0)
+            & (centers[:, 0] >= -0.5)
+            & (centers[:, 0] <= width - 0.5)
+            & (centers[:, 1] >= -0.5)
+            & (centers[:, 1] <= height - 0.5)
+        )
+    scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
+    for (cx, cy), r in zip(centers[ok], radii[ok], strict=True):
+        reach = r + 4.0 * edge_sigma_px + 1.0  # the edge is < 1e-8 beyond 4 sigma
+        x0, x1 = max(0, math.floor(cx - reach)), min(width, math.ceil(cx + reach) + 1)
+        y0, y1 = max(0, math.floor(cy - reach)), min(height, math.ceil(cy + reach) + 1)
+        dx = np.arange(x0, x1, dtype=np.float64) - cx
+        dy = np.arange(y0, y1, dtype=np.float64)[:, None] - cy
+        distance = np.sqrt(dx * dx + dy * dy)
+        profile = 0.5 * erfc((distance - r) * scale)
+        image[y0:y1, x0:x1] += (amplitude * profile).astype(np.float32)
+    return _to_uint8(image, out)
+
+
+def _to_uint8(image: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    """Round float grey levels to uint8 with saturation (in place on ``image``)."""
+    image += np.float32(0.5)  # truncation below then rounds to nearest
+    np.clip(image, 0.0, 255.0, out=image)
+    if out is None:
+        return image.astype(np.uint8)
+    np.copyto(out, image, casting="unsafe")
+    return out
+
+
+def render_static_artifacts(
+    width: int,
+    height: int,
+    *,
+    reflections: int = 0,
+    hot_pixels: int = 0,
+    rng: np.random.Generator,
+    edge_sigma_px: float = EDGE_SIGMA_PX,
+) -> np.ndarray:
+    """The fixed bright things of one camera that are not markers.
+
+    - ``reflections``: large saturated ellipses (a lamp, a shiny surface), each
+      with 2–4x the detector's maximum blob area (0.4 % of the image), fully
+      inside the image so that no crop of one looks like a marker.
+    - ``hot_pixels``: single saturated pixels (area 1, below the detector's
+      minimum area), none adjacent to another.
+
+    Returns ``(height, width)`` uint8, 0 where there is nothing; combine with a
+    frame by ``np.maximum``.
+    """
+    layer = np.zeros((height, width), np.float32)
+    max_area = DETECTOR_MAX_AREA_FRACTION * width * height
+    scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
+    for _ in range(int(reflections)):
+        area = rng.uniform(2.0, 4.0) * max_area
+        aspect = rng.uniform(1.0, 2.5)
+        a = math.sqrt(area * aspect / math.pi) + 1.0  # semi-axes px (+1: the soft edge)
+        b = a / aspect
+        a = min(a, 0.45 * min(width, height))
+        b = min(b, a)
+        angle = rng.uniform(0.0, math.pi)
+        reach = a + 4.0 * edge_sigma_px + 1.0
+        cx = rng.uniform(reach, max(reach, width - 1 - reach))
+        cy = rng.uniform(reach, max(reach, height - 1 - reach))
+        x0, x1 = max(0, math.floor(cx - reach)), min(width, math.ceil(cx + reach) + 1)
+        y0, y1 = max(0, math.floor(cy - reach)), min(height, math.ceil(cy + reach) + 1)
+        dx = np.arange(x0, x1, dtype=np.float64) - cx
+        dy = np.arange(y0, y1, dtype=np.float64)[:, None] - cy
+        u = dx * math.cos(angle) + dy * math.sin(angle)
+        v = -dx * math.sin(angle) + dy * math.cos(angle)
+        # Distance to the ellipse's edge, approximately, scaled along the minor axis.
+        rho = np.sqrt((u / a) ** 2 + (v / b) ** 2)
+        profile = 0.5 * erfc((rho - 1.0) * b * scale)
+        np.maximum(layer[y0:y1, x0:x1], 255.0 * profile, out=layer[y0:y1, x0:x1])
+    if hot_pixels > 0:
+        taken = np.zeros((height + 2, width + 2), bool)  # padded: neighbours of a hot pixel
+        placed = 0
+        for _ in range(int(hot_pixels) * 20):
+            if placed == hot_pixels:
+                break
+            x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+            if taken[y : y + 3, x : x + 3].any() or layer[y, x] > 0:
+                continue
+            taken[y + 1, x + 1] = True
+            layer[y, x] = 255.0
+            placed += 1
+    return _to_uint8(layer, None)
+
+
+def _monotonic_radius(dist: np.ndarray) -> float:
+    """Largest undistorted normalized radius up to which the radial lens model
+    ``r (1 + k1 r² + k2 r⁴ + k3 r⁶)`` still increases; beyond it, points fold back
+    into the image and must not be drawn."""
+    k1, k2, _, _, k3 = (float(v) for v in dist)
+    return _monotonic_radius_cached(k1, k2, k3)
+
+
+@functools.lru_cache(maxsize=256)
+def _monotonic_radius_cached(k1: float, k2: float, k3: float) -> float:
+    # d/dr of r (1 + k1 u + k2 u² + k3 u³), u = r²: 1 + 3 k1 u + 5 k2 u² + 7 k3 u³.
+    roots = np.roots([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0]) if (k1, k2, k3) != (0, 0, 0) else []
+    u = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0]
+    return math.sqrt(min(u)) if u else math.inf
+
+
+def project_markers(
+    model: CameraModel, points: np.ndarray, radius_mm: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a camera sees spherical markers.
+
+    Args:
+        model: the camera.
+        points: ``(M, 3)`` float mm marker centres in the world, NaN rows = absent.
+        radius_mm: marker radius.
+
+    Returns:
+        ``centers`` ``(M, 2)`` float64 px (distorted projections, NaN where not
+        visible), ``radii`` ``(M,)`` float64 px (``f * r / Z``, f the mean focal
+        length, NaN where not visible) and ``visible`` ``(M,)`` bool: in front of
+        the camera (depth > the marker radius), within the lens model's valid
+        field and centre inside the image.
+    """
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    pc = model.to_camera(points)
+    depth = pc[:, 2]
+    centers = model.project(points)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r_norm = np.hypot(pc[:, 0], pc[:, 1]) / depth
+        visible = (
+            np.all(np.isfinite(points), axis=1)
+            & (depth > max(float(radius_mm), 1e-6))
+            & (r_norm < _monotonic_radius(model.dist))
+            & model.in_image(centers)
+        )
+        focal = 0.5 * (model.K[0, 0] + model.K[1, 1])
+        radii = focal * float(radius_mm) / depth
+    centers[~visible] = np.nan
+    radii = np.where(visible, radii, np.nan)
+    return centers, radii, visible
+
+
+def _camera_key(camera_id: str) -> int:
+    """A stable number per camera id, so cameras with one seed get different noise."""
+    return zlib.crc32(camera_id.encode("utf-8"))
+
+
+class SyntheticCamera(AbstractCamera):
+    """A camera filming a :class:`Scene` through a :class:`CameraModel`.
+
+    Frame ``i`` (``time_s = i / fps``) shows the scene at that time: every marker
+    in front of the camera and inside the image is a disk of radius ``f r / Z`` px
+    at its distorted projection (:func:`project_markers`, :func:`render_markers`).
+    Images are deterministic: frame ``i`` depends only on ``(seed, camera id, i)``,
+    so the same seed gives the same bytes after any seek, and cameras with
+    different ids get different noise.
+
+    Args:
+        model: intrinsics, distortion, pose and image size; its id is the camera id.
+        scene: what is filmed.
+        fps: frame rate; None = the scene's rate. At another rate, the scene is
+            sampled in time (:meth:`Scene.positions_at`).
+        noise_sigma: Gaussian sensor noise (grey levels).
+        seed: non-negative int.
+        marker_radius_mm: None = the scene's.
+        reflections, hot_pixels: static artefacts of this camera
+            (:func:`render_static_artifacts`), fixed by ``seed`` and the id.
+        loop: a finite scene restarts after its last frame (an endless camera);
+            False: ``read`` returns None after the last frame.
+        realtime: ``read`` waits until the frame's time (live use).
+    """
+
+    def __init__(
+        self,
+        model: CameraModel,
+        scene: Scene,
+        *,
+        fps: float | None = None,
+        noise_sigma: float = 2.0,
+        seed: int = 0,
+        marker_radius_mm: float | None = None,
+        reflections: int = 0,
+        hot_pixels: int = 0,
+        loop: bool = True,
+        realtime: bool = False,
+        background: float = 12.0,
+    ) -> None:
+        source = f"synthetic camera {model.id!r}"
+        fps = scene.rate_hz if fps is None else float(fps)
+        if not (math.isfinite(fps) and fps > 0):
+            raise InputError(f"fps must be a positive number, got {fps}", source)
+        if not noise_sigma >= 0:
+            raise InputError(f"noise_sigma must be >= 0, got {noise_sigma}", source)
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise InputError(f"seed must be a non-negative integer, got {seed!r}", source)
+        radius = scene.marker_radius_mm if marker_radius_mm is None else float(marker_radius_mm)
+        if not (math.isfinite(radius) and radius > 0):
+            raise InputError(f"marker radius must be positive, got {radius} mm", source)
+        if reflections < 0 or hot_pixels < 0:
+            raise InputError("reflections and hot_pixels must be >= 0", source)
+        self.model = model
+        self.scene = scene
+        self.camera_id = model.id
+        self.noise_sigma = float(noise_sigma)
+        self.seed = int(seed)
+        self.marker_radius_mm = radius
+        self.loop = bool(loop)
+        self.realtime = bool(realtime)
+        self.background = float(background)
+        self._fps = fps
+        self._key = _camera_key(model.id)
+        self._same_rate = math.isclose(fps, scene.rate_hz, rel_tol=1e-12)
+        self._static: np.ndarray | None = None
+        if reflections or hot_pixels:
+            rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._key, 1]))
+            self._static = render_static_artifacts(
+                model.width, model.height, reflections=reflections, hot_pixels=hot_pixels, rng=rng
+            )
+        self._index = 0
+        self._open = False
+        self._clock: tuple[float, int] | None = None  # (monotonic time, index) of pacing start
+
+    # ----------------------------------------------------------- properties
+    @property
+    def resolution(self) -> tuple[int, int]:
+        return self.model.width, self.model.height
+
+    @property
+    def fps(self) -> float:
+        return self._fps
+
+    @property
+    def frame_count(self) -> int | None:
+        n = self.scene.n_frames
+        if n is None or self.loop:
+            return None
+        if self._same_rate:
+            return n
+        # Camera frames whose time falls within the scene's recorded span.
+        return math.floor((n - 1) * self._fps / self.scene.rate_hz + 1e-9) + 1
+
+    @property
+    def static_layer(self) -> np.ndarray | None:
+        """``(H, W)`` uint8 reflections and hot pixels of this camera, or None."""
+        return self._static
+
+    # -------------------------------------------------------------- control
+    def open(self) -> None:
+        self._open = True
+        self._clock = None
+
+    def close(self) -> None:
+        self._open = False
+
+    def seek(self, index: int) -> None:
+        index = int(index)
+        count = self.frame_count
+        if index < 0 or (count is not None and index >= count):
+            raise InputError(
+                f"cannot seek to frame {index} (frames: {count if count else 'endless'})",
+                f"synthetic camera {self.camera_id!r}",
+            )
+        self._index = index
+        self._clock = None
+
+    # ------------------------------------------------------------ rendering
+    def positions(self, index: int) -> np.ndarray:
+        """``(M, 3)`` float64 mm world positions of the scene's markers at camera
+        frame ``index`` (NaN = absent), looping a finite scene if ``loop``."""
+        n = self.scene.n_frames
+        if self._same_rate:
+            if n is not None:
+                index = index % n if self.loop else index
+            return self.scene.positions(index)
+        t = index / self._fps
+        if n is not None and self.loop:
+            t = math.fmod(t, n / self.scene.rate_hz)
+        return self.scene.positions_at(t)
+
+    def project(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ground truth of frame ``index``: ``(centers (M, 2) px, radii (M,) px,
+        visible (M,) bool)`` of the scene's markers (:func:`project_markers`)."""
+        return project_markers(self.model, self.positions(index), self.marker_radius_mm)
+
+    def render(self, index: int, out: np.ndarray | None = None) -> np.ndarray:
+        """The ``(H, W)`` uint8 image of frame ``index`` (no pacing, no state change)."""
+        centers, radii, visible = self.project(index)
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._key, 0, index]))
+        image = render_markers(
+            centers[visible],
+            radii[visible],
+            self.model.width,
+            self.model.height,
+            noise_sigma=self.noise_sigma,
+            background=self.background,
+            rng=rng,
+            out=out,
+        )
+        if self._static is not None:
+            np.maximum(image, self._static, out=image)
+        return image
+
+    def read(self) -> Frame | None:
+        """The next frame, or None after the last frame of a finite, non-looping scene."""
+        if not self._open:
+            raise CameraError(f"synthetic camera {self.camera_id!r} is not open")
+        count = self.frame_count
+        index = self._index
+        if count is not None and index >= count:
+            return None
+        if self.realtime:
+            now = time.monotonic()
+            if self._clock is None:
+                self._clock = (now, index)
+            due = self._clock[0] + (index - self._clock[1]) / self._fps
+            if due > now:
+                time.sleep(due - now)
+        image = self.render(index)
+        self._index = index + 1
+        return Frame(image, index, index / self._fps, self.camera_id)
