@@ -1,0 +1,48 @@
+"""Synthetic cameras and observations with known truth for the calibration tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from openmocap_studio.model.camera_model import CameraModel
+
+
+def ring_cameras(
+    angles_deg: list[float],
+    *,
+    focal_px: float = 800.0,
+    radius_mm: float = 2500.0,
+    height_mm: float = 1500.0,
+    target: tuple[float, float, float] = (0.0, 0.0, 800.0),
+    dist: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0),
+    width: int = 640,
+    height: int = 480,
+) -> list[CameraModel]:
+    """Cameras on a circle around the Z axis at the given azimuths, looking at ``target``."""
+    cams = []
+    for i, a in enumerate(np.radians(angles_deg)):
+        eye = np.array([radius_mm * np.sin(a), -radius_mm * np.cos(a), height_mm + 100.0 * (i % 2)])
+        cams.append(
+            CameraModel.look_at(
+                f"cam{i}",
+                eye,
+                np.array(target),
+                focal_px=focal_px,
+                width=width,
+                height=height,
+                dist=np.array(dist),
+            )
+        )
+    return cams
+
+
+def project_noisy(
+    cams: list[CameraModel], points: np.ndarray, sigma_px: float, rng: np.random.Generator
+) -> np.ndarray:
+    """``(N, 3)`` world points → ``(C, N, 2)`` px with Gaussian noise, NaN outside an image."""
+    out = []
+    for cam in cams:
+        px = cam.project(points) + rng.normal(0.0, sigma_px, (len(points), 2))
+        px[~cam.in_image(px)] = np.nan
+        out.append(px)
+    return np.stack(out)
