@@ -306,3 +306,27 @@ def test_common_case_is_fast() -> None:
             rec.reconstruct(px, cal, names)
         best = min(best, (time.perf_counter() - t0) / 50)
     assert best < 2e-3
+
+
+def test_mixed_focal_lengths() -> None:
+    """Views are weighted by focal length (a longer lens measures finer angles): still
+    exact without noise, still rejects a swap, and no worse than equal weights."""
+    base = ring_rig(4)
+    cams = list(base.cameras)
+    K = cams[1].K.copy()
+    K[0, 0] = K[1, 1] = 1500.0
+    cams[1] = dataclasses.replace(cams[1], K=K)
+    cal = Calibration(tuple(cams))
+    xyz = markers(300, seed=12, half=300.0)
+    px = project(cal, xyz)
+    assert all(cam.in_image(px[c]).all() for c, cam in enumerate(cal.cameras))
+    rec = LinearEigenReconstructor()
+    swapped = px.copy()
+    swapped[3, [0, 1]] = swapped[3, [1, 0]]
+    out = rec.reconstruct(swapped, cal, _names(300))
+    assert np.max(np.abs(out.xyz - xyz)) < 1e-6
+    assert out.rejected[:2, 3].all() and out.rejected.sum() == 2
+    rng = np.random.default_rng(12)
+    noisy = px + rng.normal(0.0, 0.3, px.shape)
+    err = rms_3d(rec.reconstruct(noisy, cal, _names(300)).xyz, xyz)
+    assert err < 1.12 * _predicted_rms_mm(cal, xyz, 0.3)

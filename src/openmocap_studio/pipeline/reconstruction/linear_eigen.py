@@ -74,16 +74,18 @@ class LinearEigenReconstructor(AbstractReconstructor):
         super().__init__(params, **overrides)
         # id(calibration) -> (calibration, arrays): the calibration is immutable;
         # holding it keeps its id from being reused while cached.
-        self._cache: dict[int, tuple[Calibration, CameraArrays, np.ndarray]] = {}
+        self._cache: dict[int, tuple[Calibration, CameraArrays, np.ndarray | None]] = {}
 
-    def _rig(self, calibration: Calibration) -> tuple[CameraArrays, np.ndarray]:
-        """Stacked camera arrays and per-view weights ``(C, 1)`` of a calibration."""
+    def _rig(self, calibration: Calibration) -> tuple[CameraArrays, np.ndarray | None]:
+        """Stacked camera arrays and per-view weights ``(C, 1)`` of a calibration (None
+        when all the cameras have the same focal length: equal weights)."""
         entry = self._cache.get(id(calibration))
         if entry is None or entry[0] is not calibration:
             arrays = CameraArrays(calibration.cameras)
             # Normalized-coordinate errors are px / f: a longer lens is more precise.
             f = arrays.focal_px
-            weights = (f / f.mean())[:, None] if len(f) else np.ones((0, 1))
+            equal = len(f) == 0 or np.allclose(f, f[0], rtol=1e-9)
+            weights = None if equal else (f / f.mean())[:, None]
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.pop(next(iter(self._cache)))
             entry = (calibration, arrays, weights)
@@ -162,7 +164,7 @@ class LinearEigenReconstructor(AbstractReconstructor):
     def _consensus(
         self,
         arrays: CameraArrays,
-        weights: np.ndarray,
+        weights: np.ndarray | None,
         pts: np.ndarray,
         norm: np.ndarray,
         seen: np.ndarray,
@@ -174,7 +176,9 @@ class LinearEigenReconstructor(AbstractReconstructor):
         need = self.params.min_cameras
         n_cams, k = seen.shape
         # Every pair's two-view point, scored by how many views agree with it.
-        cand = arrays.triangulate_pairs(norm, weights=weights)  # (P, K, 3)
+        # (Approximate points for pairs that disagree: they are only scored, and the
+        # marker is re-triangulated exactly from the inliers.)
+        cand = arrays.triangulate_pairs(norm, weights=weights, exact=False)  # (P, K, 3)
         n_pairs = len(cand)
         proj = arrays.project(cand.reshape(-1, 3)).reshape(n_cams, n_pairs, k, 2)
         res = pixel_distances(pts[:, None], proj)  # (C, P, K)
@@ -187,7 +191,7 @@ class LinearEigenReconstructor(AbstractReconstructor):
         mask[:, best < need] = False
 
         for i in range(_MAX_REFINE):
-            xyz = arrays.triangulate(norm, weights * mask)
+            xyz = arrays.triangulate(norm, mask if weights is None else weights * mask)
             r = pixel_distances(pts, arrays.project(xyz))
             agree = seen & (r <= tol)
             if i == _MAX_REFINE - 1 or np.array_equal(agree, mask):

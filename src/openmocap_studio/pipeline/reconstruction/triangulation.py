@@ -91,7 +91,9 @@ def _dlt_system(
     return rows, ok
 
 
-def _solve(A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float) -> np.ndarray:
+def _solve(
+    A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float, exact: bool = True
+) -> np.ndarray:
     """Linear-eigen solution of ``A`` ``(..., R, 4)`` → points ``(..., 3)`` in world units;
     NaN where fewer than 2 views or the solution is at infinity.
 
@@ -102,7 +104,8 @@ def _solve(A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float)
     the same vector to machine precision in 3 steps when the views agree (each
     step shrinks the error by λ4/λ3, the squared ratio of 3D misfit to view
     geometry, ~1e-6 for px noise), in a fraction of the time; markers whose views
-    disagree (slow convergence) fall back to the SVD of their own system.
+    disagree (slow convergence) fall back to the SVD of their own system
+    (``exact=False`` skips that, for hypotheses that are only scored).
     """
     batch = A.shape[:-2]
     A = A.reshape(-1, *A.shape[-2:])
@@ -128,7 +131,7 @@ def _solve(A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float)
     # Still moving after the last step: the gap is small (rays that nearly miss each
     # other, i.e. outliers, or near-parallel rays): take the exact SVD for those.
     slow = good & (moved > _EIGEN_TOL)
-    if np.any(slow):
+    if exact and np.any(slow):
         vh = np.linalg.svd(A[slow], full_matrices=False)[2][:, -1, :]
         v[slow] = vh * np.where(vh[:, 3:4] < 0.0, -1.0, 1.0)
     w = v[:, 3]
@@ -166,6 +169,7 @@ def _triangulate_pairs(
     scale: float,
     pairs: np.ndarray,
     weights: np.ndarray | None,
+    exact: bool = True,
 ) -> np.ndarray:
     n_points = points_norm.shape[1]
     if len(pairs) == 0 or n_points == 0:
@@ -173,7 +177,7 @@ def _triangulate_pairs(
     rows, ok = _dlt_system(points_norm, P, weights)  # (M, C, 2, 4), (M, C)
     A = rows[:, pairs].reshape(n_points, len(pairs), 4, 4).transpose(1, 0, 2, 3)
     n_views = (ok[:, pairs[:, 0]].astype(np.intp) + ok[:, pairs[:, 1]]).T  # (P, M)
-    return _solve(A, n_views, center, scale)
+    return _solve(A, n_views, center, scale, exact)
 
 
 def triangulate_dlt(
@@ -285,14 +289,20 @@ class CameraArrays:
         points_norm: np.ndarray,
         pairs: np.ndarray | None = None,
         weights: np.ndarray | None = None,
+        *,
+        exact: bool = True,
     ) -> np.ndarray:
-        """:func:`triangulate_pairs` with these cameras: ``(C, M, 2)`` → ``(P, M, 3)``."""
+        """:func:`triangulate_pairs` with these cameras: ``(C, M, 2)`` → ``(P, M, 3)``.
+
+        ``exact=False`` leaves the points of pairs whose rays badly miss each other
+        at the fast solver's approximation (three inverse-iteration steps, not the
+        SVD polish): cheaper, and enough to score them as consensus hypotheses."""
         points_norm = self._check(points_norm, "points_norm")
         pairs = self.pairs if pairs is None else _check_pairs(pairs, len(self))
         if len(pairs) == 0:
             return np.full((0, points_norm.shape[1], 3), np.nan)
         return _triangulate_pairs(
-            points_norm, self._norm_poses, self._center, self._scale, pairs, weights
+            points_norm, self._norm_poses, self._center, self._scale, pairs, weights, exact
         )
 
     def project(self, xyz: np.ndarray) -> np.ndarray:
