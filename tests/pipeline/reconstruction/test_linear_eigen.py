@@ -330,3 +330,47 @@ def test_mixed_focal_lengths() -> None:
     noisy = px + rng.normal(0.0, 0.3, px.shape)
     err = rms_3d(rec.reconstruct(noisy, cal, _names(300)).xyz, xyz)
     assert err < 1.12 * _predicted_rms_mm(cal, xyz, 0.3)
+
+
+def test_real_walk_with_occlusions_and_swaps(data_dir) -> None:
+    """A real gait capture (41 markers, 151 frames, OpenSim walk) seen by 8 synthetic
+    cameras: 0.3 px noise, 15 % of the 2D points occluded, and in a third of the
+    frames two markers swapped in one camera. No wrong point ever comes out; swaps
+    that matter (points more than 2 tolerances apart) are rejected."""
+    from openmocap_studio.io.trc import read_trc
+
+    walk = read_trc(data_dir / "opensim_gait2354_subject01_walk1.trc")
+    y_up = walk.xyz
+    truth = np.stack([y_up[..., 0] - 575.0, -y_up[..., 2], y_up[..., 1]], axis=-1)  # Z up
+    cal = ring_rig(8, radius=3500.0)
+    rng = np.random.default_rng(21)
+    rec = LinearEigenReconstructor()
+    names = walk.names
+    n_frames, n_markers = truth.shape[:2]
+    errors, missed, false_rejects, swaps_caught, swaps_that_matter = [], 0, 0, 0, 0
+    for f in range(n_frames):
+        px = project(cal, truth[f]) + rng.normal(0.0, 0.3, (8, n_markers, 2))
+        px[rng.random((8, n_markers)) < 0.15] = np.nan
+        clean = np.isfinite(px[:, :, 0])
+        swapped = np.zeros((8, n_markers), bool)
+        if f % 3 == 0:
+            c = rng.integers(8)
+            a, b = rng.choice(n_markers, 2, replace=False)
+            if clean[c, a] and clean[c, b]:
+                if np.linalg.norm(px[c, a] - px[c, b]) > 2 * 3.0:
+                    swapped[c, [a, b]] = True
+                    swaps_that_matter += 1
+                px[c, [a, b]] = px[c, [b, a]]
+        out = rec.reconstruct(px, cal, names, index=f)
+        good_views = (clean & ~swapped).sum(axis=0)
+        ok = out.valid
+        missed += int(np.sum(~ok & (good_views >= 3)))
+        errors.append(np.linalg.norm(out.xyz[ok] - truth[f][ok], axis=1))
+        swaps_caught += int(np.sum(out.rejected.T & swapped))
+        false_rejects += int(np.sum(out.rejected.T & ~swapped))
+    err = np.concatenate(errors)
+    assert len(err) > 0.97 * n_frames * n_markers
+    assert np.sqrt(np.mean(err**2)) < 2.0 and np.max(err) < 10.0  # mm: no wrong point
+    assert missed == 0
+    assert swaps_that_matter > 30 and swaps_caught == 2 * swaps_that_matter
+    assert false_rejects < 0.001 * n_frames * n_markers * 8
