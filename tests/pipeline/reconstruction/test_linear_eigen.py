@@ -374,3 +374,34 @@ def test_real_walk_with_occlusions_and_swaps(data_dir) -> None:
     assert missed == 0
     assert swaps_that_matter > 30 and swaps_caught == 2 * swaps_that_matter
     assert false_rejects < 0.001 * n_frames * n_markers * 8
+
+
+def test_largest_consensus_wins_and_a_tie_gives_nan() -> None:
+    """5 cameras: 3 see marker 0 where it is, 2 see (consistently) another point: the
+    3 win. 4 cameras split 2 against 2 between two points: no majority, NaN."""
+    xyz = markers(3, seed=13)
+    elsewhere = xyz[0] + [200.0, -150.0, 100.0]
+    cal5 = ring_rig(5)
+    px = project(cal5, xyz)
+    px[[3, 4], 0] = project(cal5, elsewhere[None])[[3, 4], 0]
+    out = LinearEigenReconstructor().reconstruct(px, cal5, _names(3))
+    assert np.max(np.abs(out.xyz - xyz)) < 1e-6
+    assert out.rejected[0].tolist() == [False, False, False, True, True]
+    cal4 = ring_rig(4)
+    px = project(cal4, xyz)
+    px[[2, 3], 0] = project(cal4, elsewhere[None])[[2, 3], 0]
+    out = LinearEigenReconstructor().reconstruct(px, cal4, _names(3))
+    assert not out.valid[0] and out.rejected[0].all()
+    assert out.valid[1:].all() and np.max(np.abs(out.xyz[1:] - xyz[1:])) < 1e-6
+
+
+def test_degenerate_rigs() -> None:
+    rec = LinearEigenReconstructor()
+    out = rec.reconstruct(np.zeros((0, 3, 2)), Calibration(()), _names(3))
+    assert out.xyz.shape == (3, 3) and np.isnan(out.xyz).all() and out.used.shape == (3, 0)
+    one = ring_rig(1)
+    out = rec.reconstruct(project(one, markers(3)), one, _names(3))
+    assert np.isnan(out.xyz).all() and not out.rejected.any()
+    three = ring_rig(3)
+    out = rec.reconstruct(np.full((3, 3, 2), np.nan), three, _names(3))
+    assert np.isnan(out.xyz).all() and np.isnan(out.residual_px).all()

@@ -9,7 +9,8 @@ a two-view solution from every camera pair, the pair whose point the most camera
 agree with (ties: lowest total residual) gives the inliers, and the marker is
 re-triangulated from its inliers until the inlier set is stable. The views left
 out are ``rejected`` so the pipeline can repair that camera's 2D label from the
-reprojection. Without a majority (two views that disagree) the marker is NaN:
+reprojection. Without a majority (two views that disagree, or two groups of
+views as large as each other that see different points) the marker is NaN:
 never a wrong point.
 """
 
@@ -186,9 +187,15 @@ class LinearEigenReconstructor(AbstractReconstructor):
         count = inl.sum(axis=0)  # (P, K)
         cost = np.where(inl, res, 0.0).sum(axis=0)
         best = count.max(axis=0)
-        pick = np.argmin(np.where(count == best, cost, np.inf), axis=0)  # (K,)
+        top = count == best
+        pick = np.argmin(np.where(top, cost, np.inf), axis=0)  # (K,)
         mask = inl[:, pick, np.arange(k)]  # (C, K)
-        mask[:, best < need] = False
+        # No majority: another hypothesis as large shares fewer than 2 views with the
+        # chosen one, i.e. it is a different point (two views against two). Picking
+        # by residual would be a coin flip between two points: give none.
+        shared = np.einsum("cpk,ck->pk", inl.astype(np.intp), mask.astype(np.intp))
+        ambiguous = (top & (shared < 2)).any(axis=0)
+        mask[:, (best < need) | ambiguous] = False
 
         for i in range(_MAX_REFINE):
             xyz = arrays.triangulate(norm, mask if weights is None else weights * mask)
