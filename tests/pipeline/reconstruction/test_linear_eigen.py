@@ -213,6 +213,10 @@ def test_min_cameras() -> None:
     assert np.max(np.abs(out.xyz[1:] - xyz[1:])) < 1e-6
     out4 = LinearEigenReconstructor(min_cameras=4).reconstruct(px, cal, _names(5))
     np.testing.assert_array_equal(out4.valid, [False, False, False, True, True])
+    # Two views that disagree, under min_cameras=3: too few views, not a disagreement.
+    px[2, 0] += 40.0
+    out = LinearEigenReconstructor(min_cameras=3).reconstruct(px, cal, _names(5))
+    assert not out.valid[0] and not out.rejected[0].any()
 
 
 def test_distortion_matters() -> None:

@@ -106,8 +106,9 @@ class LinearEigenReconstructor(AbstractReconstructor):
         (``xyz`` ``(M, 3)`` calibration units, ``residual_px`` ``(M,)`` RMS over the
         views used, ``used`` / ``rejected`` ``(M, C)``).
 
-        A marker NaN because its views disagreed with no majority has every view
-        that saw it ``rejected``; one seen by too few views has none rejected.
+        A marker the consensus leaves NaN (its views disagree with no majority, or
+        fewer than ``min_cameras`` of them agree) has every view that saw it
+        ``rejected``; one seen by fewer than ``min_cameras`` views has none.
         """
         names = tuple(names)
         cams = calibration.cameras
@@ -134,7 +135,7 @@ class LinearEigenReconstructor(AbstractReconstructor):
         n_seen = seen.sum(axis=0)
         # A seen view off by more than the tolerance (or a point behind it, NaN).
         disagree = seen & ~(res <= tol)
-        bad = (n_seen >= 2) & (np.isnan(xyz[:, 0]) | disagree.any(axis=0))
+        bad = (n_seen >= need) & (np.isnan(xyz[:, 0]) | disagree.any(axis=0))
         used = seen & ~np.isnan(xyz[:, 0])
         rejected = np.zeros_like(seen)
         if bad.any():
