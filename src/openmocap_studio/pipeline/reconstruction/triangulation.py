@@ -10,8 +10,14 @@ in a world frame centred on the cameras and scaled by their spread, so every
 column of the system is O(1). Each row is divided by the norm of its rotation
 part, which makes ``row · [X; 1]`` the distance (in world units) from X to the
 plane through the camera centre and the image line ``x = const`` (or
-``y = const``): the SVD minimises a sum of squared metric distances instead of an
-algebraic error that grows with the image coordinate.
+``y = const``): the linear-eigen solution (the unit vector ``v`` minimising
+``|A v|``) minimises a sum of squared metric distances instead of an algebraic
+error that grows with the image coordinate. Optional per-view weights scale the
+rows (e.g. focal length, so the distances count in px).
+
+:func:`reprojection_px` projects through the same lens model as
+:meth:`CameraModel.project`, for all cameras in one vectorised pass (the tests pin
+the two to 1e-9 px).
 """
 
 from __future__ import annotations
