@@ -382,13 +382,13 @@ class WandScene(ProceduralScene):
         self,
         spacing_mm: Sequence[float] = WAND_SPACING_MM,
         *,
-        volume_mm: Sequence[float] = (1400.0, 1400.0, 1200.0),
-        centre_mm: Sequence[float] = (0.0, 0.0, 1000.0),
+        volume_mm: Sequence[float] = (1400.0, 1400.0, 1500.0),
+        centre_mm: Sequence[float] = (0.0, 0.0, 800.0),
         seed: int = 0,
         rate_hz: float = 100.0,
         speed: float = 1.0,
         max_elevation_deg: float = 70.0,
-        marker_radius_mm: float = 20.0,
+        marker_radius_mm: float = 22.0,
     ) -> None:
         spacing = np.asarray(spacing_mm, np.float64).reshape(-1)
         if len(spacing) < 2 or not np.all(np.isfinite(spacing)) or np.any(np.diff(spacing) <= 0):
@@ -549,20 +549,20 @@ class WalkingScene(ProceduralScene):
         hip_z = drop + self.ankle_h
         sway = 0.012 * self.height_mm * math.cos(phase)  # over the stance leg
         hip_c = np.array([0.0, sway, hip_z])
-        pts["Hips"] = hip_c + _v(-4.5 * s, 0.0, 1.0 * s)  # sacrum, behind the pelvis
+        pts["Hips"] = hip_c + _v(-4.5 * s, 0.0, 2.0 * s)  # sacrum, behind the pelvis
         chest = hip_c + _v(0.0, 0.0, 5.2 * s)
         neck = chest + _v(0.0, 0.0, 18.6 * s)
-        pts["Chest"] = chest + _v(4.5 * s, 0.0, 6.0 * s)  # sternum, in front
-        pts["Neck"] = neck + _v(-2.5 * s, 0.0, -1.0 * s)  # C7, behind
+        pts["Chest"] = chest + _v(4.5 * s, 0.0, 9.0 * s)  # sternum, in front
+        pts["Neck"] = neck + _v(-2.0 * s, 0.0, 2.5 * s)  # back of the neck
         pts["Head"] = neck + _v(0.0, 0.0, 5.4 * s + 3.9 * s)  # top of the head
         for side, name, ph in ((1.0, "Left", phase), (-1.0, "Right", phase + math.pi)):
             knee, ankle = legs[side]
             hip_j = hip_c + _v(0.0, side * 3.9 * s, 0.0)
-            pts[f"{name}UpLeg"] = hip_j + _v(0.0, side * 2.6 * s, -2.0 * s)  # trochanter
+            pts[f"{name}UpLeg"] = hip_j + _v(0.0, side * 2.6 * s, -3.0 * s)  # trochanter
             pts[f"{name}LowLeg"] = hip_j + _v(knee[0], side * 1.8 * s, knee[1])  # lateral knee
             pts[f"{name}Foot"] = hip_j + _v(ankle[0], side * 1.5 * s, ankle[1])  # lateral ankle
             collar = chest + _v(1.9 * s, side * 1.1 * s, 16.2 * s)
-            pts[f"{name}Collar"] = collar + _v(1.5 * s, side * 1.8 * s, 0.3 * s)  # clavicle
+            pts[f"{name}Collar"] = collar + _v(2.2 * s, side * 2.1 * s, -3.0 * s)  # clavicle
             shoulder = collar + _v(0.0, side * 5.8 * s, 0.0)
             pts[f"{name}UpArm"] = shoulder + _v(0.0, 0.0, 1.2 * s)  # acromion
             arm = -math.radians(18.0) * math.sin(ph)  # opposite to the same-side leg
@@ -570,7 +570,7 @@ class WalkingScene(ProceduralScene):
             elbow = shoulder + self.upper_arm * np.array(
                 [math.sin(arm), side * math.sin(abduct), -math.cos(arm) * math.cos(abduct)]
             )
-            fore = arm + math.radians(20.0 + 12.0 * (1.0 + math.sin(-ph)))
+            fore = arm + math.radians(30.0 + 15.0 * (1.0 + math.sin(-ph)))
             wrist = elbow + self.forearm * np.array(
                 [math.sin(fore), side * math.sin(abduct), -math.cos(fore) * math.cos(abduct)]
             )
