@@ -46,3 +46,33 @@ def project_noisy(
         px[~cam.in_image(px)] = np.nan
         out.append(px)
     return np.stack(out)
+
+
+def random_wand_poses(
+    n: int,
+    rng: np.random.Generator,
+    spacing: np.ndarray,
+    centre: np.ndarray,
+    half_size: np.ndarray,
+) -> np.ndarray:
+    """``(n, K, 3)`` mm markers of a wand at random positions in a box and random
+    directions (a wave sampled at random instants)."""
+    mid = centre + rng.uniform(-1.0, 1.0, (n, 3)) * half_size
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    offsets = spacing - 0.5 * (spacing[0] + spacing[-1])
+    return mid[:, None, :] + offsets[None, :, None] * d[:, None, :]
+
+
+def wand_observations(
+    models: list[CameraModel], markers: np.ndarray, sigma_px: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Markers ``(F, K, 3)`` → ``(C, F, K, 2)`` px with noise; NaN where any marker
+    of the wand leaves the image (the detector would reject that view)."""
+    F, K, _ = markers.shape
+    out = np.full((len(models), F, K, 2), np.nan)
+    for c, m in enumerate(models):
+        px = m.project(markers.reshape(-1, 3)).reshape(F, K, 2)
+        ok = np.all(m.in_image(px.reshape(-1, 2), 8.0).reshape(F, K), axis=1)
+        out[c, ok] = px[ok] + rng.normal(0.0, sigma_px, (int(ok.sum()), K, 2))
+    return out

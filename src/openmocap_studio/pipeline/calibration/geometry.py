@@ -57,8 +57,9 @@ def triangulate_batched(points_norm: np.ndarray, poses: np.ndarray) -> np.ndarra
     rx = xy[..., 0:1] * p3[..., None, :] - p1[..., None, :]
     ry = xy[..., 1:2] * p3[..., None, :] - p2[..., None, :]
     rows = np.stack([rx, ry], axis=-2) * seen[..., None, None]
-    # Unit rows: each view weighs the same whatever its depth (better conditioning).
-    norm = np.linalg.norm(rows, axis=-1, keepdims=True)
+    # Rows scaled to a unit spatial part: the algebraic error of a view is then its
+    # ray distance, whatever the camera's distance from the world origin.
+    norm = np.linalg.norm(rows[..., :3], axis=-1, keepdims=True)
     rows = rows / np.where(norm > 0, norm, 1.0)
     rows = np.moveaxis(rows, -4, -3)  # (..., M, C, 2, 4)
     A = rows.reshape(*rows.shape[:-3], -1, 4)
