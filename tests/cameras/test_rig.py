@@ -157,3 +157,16 @@ def test_lframe_is_detected_by_a_rig_built_for_the_wand() -> None:
     assert lo >= MIN_DISK_RADIUS_PX and hi <= MAX_DISK_RADIUS_PX
     checked, _ = check_detectable(rig, lframe, range(1))
     assert checked == 4 * 3
+
+
+def test_rig_framed_for_a_marker_radius_films_with_it() -> None:
+    wand = WandScene()
+    small = SyntheticRig.around(wand, 4)
+    big = SyntheticRig.around(wand, 4, marker_radius_mm=40.0)
+    assert big.marker_radius_mm == 40.0 and small.marker_radius_mm == wand.marker_radius_mm
+    assert all(c.marker_radius_mm == 40.0 for c in big.cameras())
+    # another scene in the same rig keeps its own markers
+    assert big.cameras(LFrameScene())[0].marker_radius_mm == LFrameScene().marker_radius_mm
+    lo_small, _ = small.disk_radius_range(frames=range(0, 1000, 50))
+    lo_big, hi_big = big.disk_radius_range(frames=range(0, 1000, 50))
+    assert lo_big > 1.5 * lo_small and hi_big <= MAX_DISK_RADIUS_PX

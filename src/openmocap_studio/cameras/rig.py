@@ -223,15 +223,23 @@ class SyntheticRig:
         **options: object,
     ) -> list[SyntheticCamera]:
         """One :class:`SyntheticCamera` per camera (ids "cam0" ...), filming ``scene``
-        (default: the rig's). ``options`` go to SyntheticCamera (fps,
+        (default: the rig's, with the marker radius the rig was framed for; another
+        scene keeps its own). ``options`` go to SyntheticCamera (fps,
         marker_radius_mm, reflections, hot_pixels, loop, realtime)."""
         scene = self.scene if scene is None else scene
         if scene is None:
             raise InputError("this rig was built around bounds: give the scene to film", "rig")
+        radius = self._radius_for(scene)
+        if radius is not None:
+            options.setdefault("marker_radius_mm", radius)
         return [
             SyntheticCamera(model, scene, noise_sigma=noise_sigma, seed=seed, **options)  # type: ignore[arg-type]
             for model in self._calibration.cameras
         ]
+
+    def _radius_for(self, scene: Scene) -> float | None:
+        """The marker radius the rig was framed for, when it films that scene."""
+        return self.marker_radius_mm if scene is self.scene else None
 
     def disk_radius_range(
         self, scene: Scene | None = None, frames: Sequence[int] | None = None
@@ -244,11 +252,12 @@ class SyntheticRig:
             raise InputError("this rig was built around bounds: give the scene", "rig")
         if frames is None:
             frames = range(scene.n_frames or int(10 * scene.rate_hz))
+        radius = self._radius_for(scene) or scene.marker_radius_mm
         lo, hi = math.inf, 0.0
         for i in frames:
             points = scene.positions(i)
             for model in self._calibration.cameras:
-                _, radii, visible = project_markers(model, points, scene.marker_radius_mm)
+                _, radii, visible = project_markers(model, points, radius)
                 if visible.any():
                     lo = min(lo, float(radii[visible].min()))
                     hi = max(hi, float(radii[visible].max()))
