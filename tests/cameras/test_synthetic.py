@@ -114,6 +114,8 @@ def test_render_validates_arguments() -> None:
         render_markers([[1, 1]], [1], 10, 10, out=np.zeros((5, 5), np.uint8))
     with pytest.raises(InputError):
         render_markers([[1, 1]], [1], 0, 10)
+    with pytest.raises(InputError, match="radii"):
+        render_markers([[1, 1], [2, 2]], [1, 2, 3], 10, 10)
     with pytest.raises(InputError):
         render_markers([[1, 1]], [1], 10, 10, noise_sigma=-1.0)
 

@@ -53,7 +53,9 @@ def render_markers(
     Args:
         centers: ``(N, 2)`` float px, the true image positions (pixel centres at
             integers). Rows with a NaN or outside the image are skipped.
-        radii: ``(N,)`` float px disk radii (non-positive ones are skipped).
+        radii: ``(N,)`` float px disk radii (non-positive ones are skipped); the
+            blurred-edge profile is exact for radii well above ``edge_sigma_px``
+            (markers here are >= 3 px).
         width, height: image size px.
         noise_sigma: standard deviation of the additive Gaussian sensor noise
             (grey levels); 0 for a noise-free image.
@@ -73,7 +75,9 @@ def render_markers(
     if width <= 0 or height <= 0:
         raise InputError(f"image size must be positive, got {width}x{height}", "render_markers")
     centers = np.asarray(centers, np.float64).reshape(-1, 2)
-    radii = np.broadcast_to(np.asarray(radii, np.float64).reshape(-1), (len(centers),))
+    radii = np.asarray(radii, np.float64).reshape(-1)
+    if len(radii) != len(centers):
+        raise InputError(f"{len(centers)} centres but {len(radii)} radii", "render_markers")
     if out is not None and (out.shape != (height, width) or out.dtype != np.uint8):
         raise InputError(
             f"out must be a ({height}, {width}) uint8 array, got {out.shape} {out.dtype}",
