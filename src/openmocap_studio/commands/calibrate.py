@@ -1,0 +1,257 @@
+"""``openmocap-studio calibrate wand|de|chessboard`` (spec §6).
+
+Progress goes to stderr, the quality summary to stdout; bad input and
+calibrations that cannot be trusted exit with code 2 and a message saying what
+to do.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from openmocap_studio.commands.progress import ProgressBar
+from openmocap_studio.errors import InputError
+from openmocap_studio.io.calibration_file import read_calibration, write_calibration
+from openmocap_studio.io.labels_file import read_labels
+from openmocap_studio.io.take import TakeInfo, read_frame, read_take
+from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.pipeline.calibration import CALIBRATORS, CalibrationResult
+from openmocap_studio.pipeline.calibration.chessboard import parse_inner
+from openmocap_studio.pipeline.calibration.de import Correspondences
+from openmocap_studio.pipeline.calibration.ground_plane import (
+    LFRAME_MM,
+    align_to_lframe,
+    parse_lframe,
+    static_points,
+)
+from openmocap_studio.pipeline.calibration.wand import WandSamples
+from openmocap_studio.pipeline.calibration.wand_detection import (
+    collect_wand_points,
+    parse_spacing,
+)
+from openmocap_studio.pipeline.detection import threshold_cc  # noqa: F401  (registers it)
+from openmocap_studio.pipeline.detection.base import DETECTORS
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "calibrate", help="calibrate cameras (wand, differential evolution, chessboard)"
+    )
+    kinds = p.add_subparsers(dest="kind", metavar="KIND", parser_class=type(p))
+
+    w = kinds.add_parser("wand", help="metric calibration of N cameras from a wand take")
+    w.add_argument("take", metavar="TAKE")
+    w.add_argument("--wand", default="0,150,500", help="marker positions along the wand, mm")
+    w.add_argument("--floor", metavar="LFRAME_TAKE", help="a static take of the L-frame")
+    w.add_argument("--lframe", default="0,0,0:400,0,0:0,200,0", help="L-frame layout, mm")
+    w.add_argument("--floor-offset-mm", type=float, default=0.0)
+    w.add_argument("--intrinsics", metavar="CAL.json", help="starting intrinsics per camera id")
+    w.add_argument("-o", "--output", required=True, metavar="CAL.json")
+    _detector_args(w)
+    w.set_defaults(func=run_wand)
+
+    d = kinds.add_parser("de", help="self-calibration by differential evolution (unitless)")
+    d.add_argument("take", metavar="TAKE")
+    d.add_argument("--labels", required=True, metavar="LABELS.json")
+    d.add_argument("-o", "--output", required=True, metavar="CAL.json")
+    d.add_argument("--individuals", type=int, default=30)
+    d.add_argument("--generations", type=int, default=1000)
+    d.add_argument("--f", dest="F", type=float, default=0.84, help="differential variation")
+    d.add_argument("--cr", type=float, default=0.9, help="recombination")
+    d.add_argument("--focal-min", type=float, default=500.0, metavar="PX")
+    d.add_argument("--focal-max", type=float, default=1500.0, metavar="PX")
+    d.add_argument("--max-rotation", type=float, default=90.0, metavar="DEG")
+    d.add_argument("--reference", metavar="NAME_A,NAME_B,MM", help="a known distance → mm")
+    d.add_argument("--frames", type=int, default=None, help="frames to follow the labels over")
+    _detector_args(d)
+    d.set_defaults(func=run_de)
+
+    c = kinds.add_parser("chessboard", help="intrinsics of one camera from board images")
+    c.add_argument("images", nargs="+", metavar="IMAGE")
+    c.add_argument("--inner", default="7x7", help="inner corners, columns x rows")
+    c.add_argument("--square-mm", type=float, default=22.0)
+    c.add_argument("--id", default="cam0", help="camera id written in the file")
+    c.add_argument("-o", "--output", required=True, metavar="INTRINSICS.json")
+    c.set_defaults(func=run_chessboard)
+    p.set_defaults(func=lambda args: _usage(p))
+    return p
+
+
+def _usage(p: argparse.ArgumentParser) -> int:
+    p.print_help()
+    return 2
+
+
+def _detector_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--detector", default="threshold-cc", metavar="NAME")
+    p.add_argument("--threshold", type=int, metavar="0-255")
+
+
+def _bar_progress(bar: ProgressBar):
+    def progress(fraction: float, cost: float) -> bool:
+        bar(int(round(1000 * fraction)), 1000)
+        return True
+
+    return progress
+
+
+def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> list[list[np.ndarray | None]]:
+    """Every camera's POI centroids per frame (None for dropped frames)."""
+    kwargs = {}
+    if args.threshold is not None:
+        if not 0 <= args.threshold <= 255:
+            raise InputError(f"{args.threshold} is outside 0-255", "--threshold")
+        kwargs["threshold"] = args.threshold
+    out = []
+    bar = ProgressBar(f"detect {label}")
+    total = take.frame_count * len(take.cameras)
+    for c, cam in enumerate(take.cameras):
+        det = DETECTORS.create(args.detector, **kwargs)
+        frames = []
+        for i in range(take.frame_count):
+            img = read_frame(take, cam.id, i)
+            frames.append(None if img is None else det.detect(img).xy)
+            bar(c * take.frame_count + i + 1, total)
+        out.append(frames)
+    bar.finish()
+    return out
+
+
+def _save(result: CalibrationResult, calibration: Calibration, path: str) -> int:
+    write_calibration(calibration, path)
+    print(result.quality.summary())
+    return 0
+
+
+def run_wand(args: argparse.Namespace) -> int:
+    spacing = parse_spacing(args.wand)
+    take = read_take(args.take)
+    pois = _detect(take, args, "wand")
+    points = collect_wand_points(pois, spacing)
+    samples = WandSamples(
+        points, [c.id for c in take.cameras], [(c.width, c.height) for c in take.cameras], spacing
+    )
+    params = {}
+    if args.intrinsics:
+        params["intrinsics"] = read_calibration(args.intrinsics)
+    bar = ProgressBar("calibrate wand")
+    result = CALIBRATORS.create("wand", **params).calibrate(samples, _bar_progress(bar))
+    bar.finish(f"RMS {result.quality.rms_px:.3f} px")
+    calibration = result.calibration
+    if args.floor:
+        layout = parse_lframe(args.lframe) if args.lframe else LFRAME_MM
+        floor = read_take(args.floor)
+        if [c.id for c in floor.cameras] != list(calibration.ids):
+            raise InputError("the L-frame take must have the wand take's cameras", args.floor)
+        views = [static_points(frames, len(layout)) for frames in _detect(floor, args, "L-frame")]
+        calibration, misfit = align_to_lframe(calibration, views, layout, args.floor_offset_mm)
+        print(f"floor: L-frame misfit {misfit:.2f} mm")
+    else:
+        print("floor: none (world = camera 0; show the L-frame with --floor for Z up)")
+    return _save(result, calibration, args.output)
+
+
+def _follow_labels(
+    take: TakeInfo, pois: list[list[np.ndarray | None]], labels_path: str, frames: int | None
+) -> tuple[np.ndarray, list[str]]:
+    """Correspondences from the labels: each labelled POI is followed from the labels'
+    frame by nearest neighbour (within 5 % of the image diagonal, the original
+    tracker's radius); a static scene gives one correspondence per label and frame.
+
+    Returns ``(C, N, 2)`` px and the label name of each of the N columns."""
+    labels = read_labels(labels_path)
+    ids = [c.id for c in take.cameras]
+    unknown = [cid for cid in labels.cameras if cid not in ids]
+    if unknown:
+        raise InputError(f"labels name cameras not in the take: {', '.join(unknown)}", labels_path)
+    names = labels.names
+    if not names:
+        raise InputError("no labels: click at least one marker in two cameras", labels_path)
+    start = labels.frame
+    stop = take.frame_count if frames is None else min(take.frame_count, start + frames)
+    cols = []
+    for c, cam in enumerate(take.cameras):
+        radius = 0.05 * float(np.hypot(cam.width, cam.height))
+        pos = {k.name: np.array([k.x, k.y]) for k in labels.cameras.get(cam.id, ())}
+        track = np.full((stop - start, len(names), 2), np.nan)
+        for f in range(start, stop):
+            xy = pois[c][f]
+            if xy is None or not len(xy):
+                continue
+            used: dict[int, str] = {}
+            for n, name in enumerate(names):
+                if name not in pos:
+                    continue
+                dist = np.linalg.norm(xy - pos[name], axis=1)
+                i = int(np.argmin(dist))
+                if dist[i] <= radius and i not in used:
+                    used[i] = name
+                    track[f - start, n] = xy[i]
+                    pos[name] = xy[i]
+        cols.append(track.reshape(-1, 2))
+    return np.stack(cols), [n for _ in range(start, stop) for n in names]
+
+
+def run_de(args: argparse.Namespace) -> int:
+    take = read_take(args.take)
+    pois = _detect(take, args, "markers")
+    points, names = _follow_labels(take, pois, args.labels, args.frames)
+    reference = None
+    if args.reference:
+        try:
+            a, b, mm = args.reference.split(",")
+            mm_value = float(mm)
+        except ValueError:
+            raise InputError("must be NAME_A,NAME_B,MM", "--reference") from None
+        first = {n: i for i, n in reversed(list(enumerate(names)))}
+        if a not in first or b not in first:
+            raise InputError(f"{a!r} or {b!r} is not a label", "--reference")
+        reference = (first[a], first[b], mm_value)
+    obs = Correspondences(
+        points,
+        [c.id for c in take.cameras],
+        [(c.width, c.height) for c in take.cameras],
+        tuple(names),
+    )
+    calibrator = CALIBRATORS.create(
+        "differential-evolution",
+        individuals=args.individuals,
+        generations=args.generations,
+        differential_variation=args.F,
+        recombination=args.cr,
+        focal_min_px=args.focal_min,
+        focal_max_px=args.focal_max,
+        max_rotation_deg=args.max_rotation,
+        reference=reference,
+    )
+    bar = ProgressBar("calibrate de")
+    result = calibrator.calibrate(obs, _bar_progress(bar))
+    bar.finish(f"RMS {result.quality.rms_px:.3f} px")
+    return _save(result, result.calibration, args.output)
+
+
+def run_chessboard(args: argparse.Namespace) -> int:
+    inner = parse_inner(args.inner)
+    images = []
+    for path in args.images:
+        if not Path(path).is_file():
+            raise InputError("no such image", path)
+        # Board photos are often JPEG, which take readers (lossless only) refuse.
+        image = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise InputError("not an image OpenCV can read", path)
+        images.append(image)
+    calibrator = CALIBRATORS.create(
+        "chessboard", inner=inner, square_mm=args.square_mm, camera_id=args.id
+    )
+    bar = ProgressBar("calibrate chessboard")
+    result = calibrator.calibrate(images, _bar_progress(bar))
+    bar.finish(f"RMS {result.quality.rms_px:.3f} px")
+    missed = [p for p, ok in zip(args.images, result.quality.extra["found"], strict=True) if not ok]
+    if missed:
+        print(f"board not found in: {', '.join(missed)}")
+    return _save(result, result.calibration, args.output)
