@@ -93,7 +93,7 @@ def _detector_args(p: argparse.ArgumentParser) -> None:
 
 def _bar_progress(bar: ProgressBar):
     def progress(fraction: float, cost: float) -> bool:
-        bar(int(round(1000 * fraction)), 1000)
+        bar(round(1000 * fraction), 1000)
         return True
 
     return progress

@@ -111,7 +111,7 @@ def align_to_lframe(
         The aligned calibration (Z up, origin at the corner on the floor) and the
         RMS layout misfit mm.
     """
-    layout = np.asarray(layout_mm, np.float64) + [0.0, 0.0, float(floor_offset_mm)]
+    layout = np.asarray(layout_mm, np.float64) + np.array([0.0, 0.0, float(floor_offset_mm)])
     if any(v is not None and len(v) != len(layout) for v in views):
         raise CalibrationError(f"every L-frame view needs exactly {len(layout)} markers")
     px = _match_views(calibration, views)
