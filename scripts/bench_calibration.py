@@ -62,9 +62,8 @@ def main() -> None:
                     [det.detect(read_frame(take, cam.id, i)).xy for i in range(take.frame_count)]
                 )
             pts = collect_wand_points(pois, SPACING)
-            print(
-                f"detection: {time.perf_counter() - t0:.1f} s for {args.cameras} x {args.frames} frames"
-            )
+            dt = time.perf_counter() - t0
+            print(f"detection: {dt:.1f} s for {args.cameras} x {args.frames} frames")
     else:
         pts = observations(rig, scene, args.frames, args.sigma)
     samples = WandSamples(
