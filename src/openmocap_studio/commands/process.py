@@ -33,10 +33,17 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--detector", default="threshold-cc", metavar="NAME")
     p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
     p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
-    p.add_argument("--tolerance-px", type=float, metavar="PX",
-                   help="reprojection residual over which a camera is dropped for a marker")
-    p.add_argument("--no-feedback", action="store_true",
-                   help="do not feed 3D predictions back to the 2D trackers")
+    p.add_argument(
+        "--tolerance-px",
+        type=float,
+        metavar="PX",
+        help="reprojection residual over which a camera is dropped for a marker",
+    )
+    p.add_argument(
+        "--no-feedback",
+        action="store_true",
+        help="do not feed 3D predictions back to the 2D trackers",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
     return p
@@ -95,8 +102,6 @@ def run(args: argparse.Namespace) -> int:
         pct = 100.0 * summary.reconstructed / max(summary.marker_frames, 1)
         bar.finish(f"{summary.frame_sets_per_s:.0f} frame sets/s, {pct:.1f} % marker-frames")
     for cam_id, names in summary.unmatched_clicks.items():
-        print(
-            f"warning: {cam_id}: no POI near the click for {', '.join(names)}", file=sys.stderr
-        )
+        print(f"warning: {cam_id}: no POI near the click for {', '.join(names)}", file=sys.stderr)
     print(out)
     return 0

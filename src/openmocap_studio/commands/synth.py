@@ -55,8 +55,14 @@ def run(args: argparse.Namespace) -> int:
     )
     bar = None if args.quiet else ProgressBar("synth")
     result = render_take(
-        scene, rig, out, frames=args.frames, noise_sigma=args.noise, seed=args.seed,
-        progress=bar, overwrite=args.overwrite,
+        scene,
+        rig,
+        out,
+        frames=args.frames,
+        noise_sigma=args.noise,
+        seed=args.seed,
+        progress=bar,
+        overwrite=args.overwrite,
     )
     if bar is not None:
         bar.finish(f"{args.cameras} cameras")

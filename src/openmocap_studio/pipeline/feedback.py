@@ -42,11 +42,19 @@ class MarkerPredictor:
     position is too old to guide a tracker).
     """
 
-    def __init__(self, n_markers: int, max_gap: int = 3) -> None:
+    def __init__(self, n_markers: int, max_gap: int = 10) -> None:
         self.max_gap = max_gap
         self._last = np.full((n_markers, 3), np.nan)
         self._velocity = np.zeros((n_markers, 3))
         self._age = np.full(n_markers, np.iinfo(np.int32).max // 2, np.int64)
+
+    def adopt(self, other: MarkerPredictor, source: np.ndarray) -> None:
+        """Take the history of ``other``'s marker ``source[m]`` for each marker m
+        (``source[m] < 0``: none), when the marker list changes."""
+        have = source >= 0
+        self._last[have] = other._last[source[have]]
+        self._velocity[have] = other._velocity[source[have]]
+        self._age[have] = other._age[source[have]]
 
     def observe(self, xyz: np.ndarray) -> None:
         """Feed one frame's ``(M, 3)`` result (NaN = not reconstructed)."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +29,17 @@ from openmocap_studio.pipeline.feedback import (
     MarkerPredictor,
     Points2D,
     hints_by_camera,
+    project_markers,
     repairs_by_camera,
 )
+from openmocap_studio.pipeline.label_propagation import propagate_single_view_labels
+from openmocap_studio.pipeline.merged_blobs import (
+    coincident_markers,
+    merged_views,
+    split_merged_blobs,
+)
 from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS, AbstractReconstructor
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
 from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.pipeline.tracking import TRACKERS, AbstractTracker
 
@@ -40,9 +48,9 @@ Progress = Callable[[int, int], None]
 
 def _load_implementations() -> None:
     """Import the concrete stages so their registry entries exist."""
-    import openmocap_studio.pipeline.detection.threshold_cc  # noqa: F401
-    import openmocap_studio.pipeline.reconstruction.linear_eigen  # noqa: F401
-    import openmocap_studio.pipeline.tracking.alpha_beta  # noqa: F401
+    import openmocap_studio.pipeline.detection.threshold_cc
+    import openmocap_studio.pipeline.reconstruction.linear_eigen
+    import openmocap_studio.pipeline.tracking.alpha_beta
     import openmocap_studio.pipeline.tracking.kalman  # noqa: F401
 
 
@@ -135,7 +143,21 @@ class CameraStage:
 
 
 class CaptureStage:
-    """Reconstruction of frame sets and the 3D → 2D feedback (the capture thread)."""
+    """Reconstruction of frame sets and the 3D → 2D feedback (the capture thread).
+
+    Per frame set (with ``feedback``; see docs/architecture.md):
+
+    1. gather every camera's measured labels; flag views whose blob holds two
+       markers (pipeline/merged_blobs.py) and keep them out when the marker has
+       two clean views; a marker with fewer gets the split position of the blob
+       that holds its prediction in each view instead;
+    2. reconstruct (the swappable reconstructor: robust, drops disagreeing views);
+    3. two labels on one 3D point: the one that is not where its prediction says
+       loses its 3D point and its 2D labels are moved back (or dropped);
+    4. markers named in one view only, never reconstructed, are spread to the
+       other views through epipolar geometry (pipeline/label_propagation.py);
+    5. repairs for the views whose point was rejected, hints for the next frame.
+    """
 
     def __init__(
         self,
@@ -149,6 +171,7 @@ class CaptureStage:
         self.reconstructor = reconstructor
         self.feedback = feedback
         self.timings = StageTimings()
+        self._arrays = CameraArrays(calibration.cameras)
         self.set_names(names)
 
     def set_names(self, names: Sequence[str]) -> None:
@@ -156,8 +179,28 @@ class CaptureStage:
         old = getattr(self, "names", ())
         self.names: tuple[str, ...] = tuple(dict.fromkeys(names))
         self._slot = {n: i for i, n in enumerate(self.names)}
-        if self.names != old:
-            self._predictor = MarkerPredictor(len(self.names))
+        if self.names == old:
+            return
+        n_cams, n_markers = len(self.calibration), len(self.names)
+        keep = [old.index(n) if n in old else -1 for n in self.names]
+        predictor = MarkerPredictor(n_markers)
+        area_ref = np.full((n_cams, n_markers), np.nan)
+        ever = np.zeros(n_markers, bool)
+        coasted = np.zeros((n_cams, n_markers), bool)
+        if old:
+            src = np.array(keep)
+            have = src >= 0
+            predictor.adopt(self._predictor, src)
+            area_ref[:, have] = self._area_ref[:, src[have]]
+            ever[have] = self._ever_valid[src[have]]
+            coasted[:, have] = self._coasted[:, src[have]]
+        self._predictor = predictor
+        self._area_ref = area_ref
+        self._ever_valid = ever
+        # Per view: the label coasted since it was (last) taken up in that camera;
+        # such a single view is not trusted to spread a name (step 4).
+        self._coasted = coasted
+        self._held = np.zeros((n_cams, n_markers), bool)
 
     def hints(self) -> dict[str, Points2D]:
         """Where each marker should be next frame, per camera (empty without feedback)."""
@@ -167,29 +210,200 @@ class CaptureStage:
 
     def reconstruct(
         self, results: Mapping[str, CameraResult | None], index: int, time_s: float
-    ) -> tuple[Reconstruction, dict[str, Points2D]]:
+    ) -> tuple[Reconstruction, dict[str, Repairs]]:
         """Triangulate the measured labels of every camera → (Reconstruction, repairs).
 
-        ``repairs`` maps a camera id to ``{name: (x, y)}`` for labels that camera
-        should move (pass them to its tracker's ``correct``)."""
+        ``repairs`` maps a camera id to ``{name: (x, y) or None}``: move the label
+        to (or take it up at) that point, or drop it (None). Apply them with
+        :func:`apply_repairs` on that camera's tracker before its next frame."""
         cams = self.calibration.cameras
-        points = np.full((len(cams), len(self.names), 2), np.nan)
+        n_cams, n_markers = len(cams), len(self.names)
+        points = np.full((n_cams, n_markers, 2), np.nan)
+        area = np.full((n_cams, n_markers), np.nan)
+        held = np.zeros((n_cams, n_markers), bool)
+        poi_xy: list[np.ndarray] = []
+        poi_area: list[np.ndarray] = []
+        free: list[np.ndarray] = []
         for c, cam in enumerate(cams):
             result = results.get(cam.id)
             if result is None:
+                poi_xy.append(np.zeros((0, 2)))
+                poi_area.append(np.zeros(0))
+                free.append(np.zeros((0, 2)))
                 continue
             tracked = result.tracked
             for name, xy, poi in zip(tracked.names, tracked.xy, tracked.poi_index, strict=True):
                 m = self._slot.get(name)
-                if m is not None and poi >= 0:
+                if m is None:
+                    continue
+                held[c, m] = True
+                if poi >= 0:
                     points[c, m] = xy
+                    area[c, m] = tracked.pois.area[poi]
+            poi_xy.append(tracked.pois.xy)
+            poi_area.append(tracked.pois.area)
+            free.append(tracked.pois.xy[tracked.unlabelled])
+        measured = np.all(np.isfinite(points), axis=2)
+        self._coasted = np.where(held & ~self._held, False, self._coasted) | (held & ~measured)
+        self._held = held
+        repairs: dict[str, Repairs] = {}
         with self.timings.measure("reconstruct"):
+            observed = points
+            if self.feedback:
+                predicted = project_markers(self.calibration, self._predictor.predict())
+                observed = self._select_views(points, area, predicted, poi_xy, poi_area)
             rec = self.reconstructor.reconstruct(
-                points, self.calibration, self.names, index=index, time_s=time_s
+                observed, self.calibration, self.names, index=index, time_s=time_s
             )
+            if self.feedback:
+                rec = self._resolve_duplicates(rec, predicted, repairs)
+                rec = self._propagate(rec, observed, free, repairs)
         self._predictor.observe(rec.xyz)
-        repairs = repairs_by_camera(self.calibration, rec) if self.feedback else {}
+        self._ever_valid |= rec.valid
+        self._learn_areas(area, points, observed, rec)
+        if self.feedback:
+            for cam_id, fixes in repairs_by_camera(self.calibration, rec).items():
+                for name, xy in fixes.items():
+                    repairs.setdefault(cam_id, {}).setdefault(name, xy)
         return rec, repairs
+
+    # ---------------------------------------------------------------- the steps
+    def _select_views(
+        self,
+        points: np.ndarray,
+        area: np.ndarray,
+        predicted: np.ndarray,
+        poi_xy: list[np.ndarray],
+        poi_area: list[np.ndarray],
+    ) -> np.ndarray:
+        """Step 1: clean views where a marker has two; otherwise its blobs, split."""
+        merged = merged_views(points, area, self._area_ref, predicted)
+        clean = np.all(np.isfinite(points), axis=2) & ~merged
+        observed = np.where(clean[:, :, None], points, np.nan)
+        weak = clean.sum(axis=0) < 2
+        if np.any(weak):
+            wanted = ~clean & weak[None, :]
+            split = split_merged_blobs(poi_xy, poi_area, predicted, self._area_ref, wanted)
+            fill = wanted & np.all(np.isfinite(split), axis=2)
+            observed[fill] = split[fill]
+        return observed
+
+    def _resolve_duplicates(
+        self, rec: Reconstruction, predicted: np.ndarray, repairs: dict[str, Repairs]
+    ) -> Reconstruction:
+        """Step 3: two labels on one 3D point — keep the one its prediction supports."""
+        projected = self._arrays.project(rec.xyz)
+        pairs = coincident_markers(projected, rec.valid, self._tolerance_px())
+        if not pairs:
+            return rec
+        xyz = rec.xyz.copy()
+        ids = self.calibration.ids
+        for a, b in pairs:
+            if not (np.isfinite(xyz[a, 0]) and np.isfinite(xyz[b, 0])):
+                continue  # already resolved through another pair
+            loser = self._duplicate_loser(a, b, projected, predicted, rec)
+            xyz[loser] = np.nan
+            for c in np.flatnonzero(rec.used[loser]):
+                target = predicted[c, loser]
+                repairs.setdefault(ids[c], {})[rec.names[loser]] = (
+                    (float(target[0]), float(target[1])) if np.all(np.isfinite(target)) else None
+                )
+        valid = np.all(np.isfinite(xyz), axis=1)
+        return replace(
+            rec,
+            xyz=xyz,
+            residual_px=np.where(valid, rec.residual_px, np.nan),
+            used=rec.used & valid[:, None],
+        )
+
+    @staticmethod
+    def _duplicate_loser(
+        a: int, b: int, projected: np.ndarray, predicted: np.ndarray, rec: Reconstruction
+    ) -> int:
+        """Of two markers on one point, the one whose prediction is farther (px, mean
+        over cameras), or without a prediction, or seen by fewer views."""
+
+        def miss(m: int) -> float:
+            d = np.linalg.norm(projected[:, m] - predicted[:, m], axis=1)
+            d = d[np.isfinite(d)]
+            return float(d.mean()) if len(d) else np.inf
+
+        da, db = miss(a), miss(b)
+        if da != db:
+            return a if da > db else b
+        return a if rec.used[a].sum() < rec.used[b].sum() else b
+
+    def _propagate(
+        self,
+        rec: Reconstruction,
+        points: np.ndarray,
+        free: list[np.ndarray],
+        repairs: dict[str, Repairs],
+    ) -> Reconstruction:
+        """Step 4: place markers named in one (trusted) view only."""
+        single = ~rec.valid & (np.all(np.isfinite(points), axis=2).sum(axis=0) == 1)
+        single &= ~self._ever_valid
+        single &= ~np.any(np.all(np.isfinite(points), axis=2) & self._coasted, axis=0)
+        candidates = np.flatnonzero(single)
+        if not len(candidates) or not any(len(f) for f in free):
+            return rec
+        placed = propagate_single_view_labels(
+            self.calibration, self._arrays, points, free, candidates, self._tolerance_px()
+        )
+        if not placed:
+            return rec
+        xyz, residual, used = rec.xyz.copy(), rec.residual_px.copy(), rec.used.copy()
+        ids = self.calibration.ids
+        tol = self._tolerance_px()
+        for p in placed:
+            projected = self._arrays.project(p.xyz[None])[:, 0]  # (C, 2)
+            others = self._arrays.project(xyz)  # the points placed so far
+            d = np.linalg.norm(others - projected[:, None, :], axis=2)  # (C, M)
+            seen = np.isfinite(d)
+            same = np.where(seen, d < tol, True).all(axis=0) & (seen.sum(axis=0) >= 2)
+            if np.any(same):
+                continue  # that point already has a name: this view's label is wrong
+            xyz[p.marker] = p.xyz
+            views = np.array(list(p.views.values()))
+            residual[p.marker] = float(
+                np.sqrt(np.mean(np.sum((projected[list(p.views)] - views) ** 2, axis=1)))
+            )
+            for c, xy in p.views.items():
+                used[p.marker, c] = True
+                repairs.setdefault(ids[c], {})[rec.names[p.marker]] = xy
+        return replace(rec, xyz=xyz, residual_px=residual, used=used)
+
+    def _learn_areas(
+        self, area: np.ndarray, points: np.ndarray, observed: np.ndarray, rec: Reconstruction
+    ) -> None:
+        """Keep each marker's usual blob area per camera, from views used as they
+        were measured (clean, not rejected): a much larger blob holds two markers."""
+        clean = np.isfinite(area) & np.all(observed == points, axis=2)
+        clean &= rec.used.T & rec.valid[None, :]
+        ref = self._area_ref
+        first = clean & ~np.isfinite(ref)
+        ref[first] = area[first]
+        again = clean & ~first
+        # A slow average follows the depth change of a moving subject, not a merge.
+        ref[again] += AREA_LEARNING_RATE * (area[again] - ref[again])
+
+    def _tolerance_px(self) -> float:
+        return float(getattr(self.reconstructor.params, "tolerance_px", DEFAULT_TOLERANCE_PX))
+
+
+AREA_LEARNING_RATE = 0.2
+DEFAULT_TOLERANCE_PX = 2.0
+Repairs = dict[str, "tuple[float, float] | None"]
+
+
+def apply_repairs(tracker: AbstractTracker, fixes: Repairs) -> None:
+    """Apply one camera's repairs from :meth:`CaptureStage.reconstruct`:
+    ``correct`` a label to its point, or drop it (None)."""
+    for name, xy in fixes.items():
+        if xy is None:
+            tracker.remove_label(name)
+        else:
+            tracker.correct(name, xy[0], xy[1])
 
 
 @dataclass(frozen=True)
@@ -265,9 +479,7 @@ class MocapPipeline:
                 results[cam_id] = self.cameras[cam_id].current(index)
         rec, repairs = self.capture.reconstruct(results, index, time_s)
         for cam_id, fixes in repairs.items():
-            tracker = self.cameras[cam_id].tracker
-            for name, (x, y) in fixes.items():
-                tracker.correct(name, x, y)
+            apply_repairs(self.cameras[cam_id].tracker, fixes)
         return FrameSetResult(index, time_s, results, rec)
 
     def timings(self) -> StageTimings:
@@ -298,9 +510,13 @@ class RunSummary:
         return self.frames / self.wall_s if self.wall_s > 0 else 0.0
 
 
-def validate_inputs(take: TakeInfo, calibration: Calibration, labels: InitialLabels | None,
-                    calibration_source: str | Path = "calibration",
-                    labels_source: str | Path = "labels") -> None:
+def validate_inputs(
+    take: TakeInfo,
+    calibration: Calibration,
+    labels: InitialLabels | None,
+    calibration_source: str | Path = "calibration",
+    labels_source: str | Path = "labels",
+) -> None:
     """The take, calibration and labels belong together, or InputError naming the file."""
     for cam in take.cameras:
         if cam.id not in calibration:
@@ -334,7 +550,11 @@ def validate_inputs(take: TakeInfo, calibration: Calibration, labels: InitialLab
 
 
 def iter_frame_sets(
-    take: TakeInfo, camera_ids: Sequence[str], timings: StageTimings, *, workers: int = 2,
+    take: TakeInfo,
+    camera_ids: Sequence[str],
+    timings: StageTimings,
+    *,
+    workers: int = 2,
     lookahead: int = 8,
 ) -> Iterator[tuple[int, float, dict[str, np.ndarray | None]]]:
     """Decode a take's frames ahead in a thread pool (PNG decoding releases the GIL):

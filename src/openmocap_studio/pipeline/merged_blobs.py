@@ -1,0 +1,128 @@
+"""Blobs that hold two markers: telling them apart and still using them.
+
+When two markers overlap in a view they become one POI whose centroid lies
+between them, a few px off each marker's centre. Such a view must not be
+trusted like a clean one (it would pull the 3D point by several mm), but it is
+not worthless: with the 3D prediction of every marker in the blob, the blob's
+centroid can be split back into the markers' centres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Gap between a blob's edge and another marker's predicted centre below which the
+# blob may hold both markers (px).
+MERGE_MARGIN_PX = 1.5
+# A blob this many times its marker's usual area holds more than one marker.
+MERGE_AREA_RATIO = 1.45
+
+
+def blob_radius(area: np.ndarray) -> np.ndarray:
+    """Radius px of disks of ``area`` px (NaN → 0.5 px)."""
+    return np.sqrt(np.nan_to_num(np.asarray(area, np.float64), nan=1.0) / np.pi)
+
+
+def merged_views(
+    points: np.ndarray, area: np.ndarray, area_ref: np.ndarray, predicted: np.ndarray
+) -> np.ndarray:
+    """``(C, M)`` bool: camera c's point for marker m lies on a blob that probably
+    holds another marker too, so its centroid is off the marker's centre.
+
+    Args:
+        points: ``(C, M, 2)`` px of the labelled POIs, NaN where none.
+        area: ``(C, M)`` px, the area of each labelled POI.
+        area_ref: ``(C, M)`` px, each marker's usual area in that camera (NaN unknown).
+        predicted: ``(C, M, 2)`` px where the 3D prediction puts every marker.
+
+    A blob is merged when it is much larger than the marker's usual blob (this
+    also catches markers nobody named), or when another marker m' is predicted
+    inside it (within its radius plus a margin) and m' is not measured on a POI
+    nearer to its prediction.
+    """
+    n_cams = points.shape[0]
+    with np.errstate(invalid="ignore"):
+        out = area > MERGE_AREA_RATIO * area_ref
+    radius = blob_radius(area)
+    for c in range(n_cams):
+        have = np.all(np.isfinite(points[c]), axis=1)
+        pred_ok = np.all(np.isfinite(predicted[c]), axis=1)
+        if not np.any(have) or not np.any(pred_ok):
+            continue
+        # d[m, k]: distance from m's blob centre to k's predicted position.
+        d = np.linalg.norm(points[c][:, None, :] - predicted[c][None, :, :], axis=2)
+        own = np.linalg.norm(points[c] - predicted[c], axis=1)  # k's blob to k's prediction
+        np.fill_diagonal(d, np.inf)
+        with np.errstate(invalid="ignore"):
+            inside = d < (radius[c] + MERGE_MARGIN_PX)[:, None]
+            elsewhere = have[None, :] & (own[None, :] <= d)
+        inside &= pred_ok[None, :] & ~elsewhere
+        out[c] |= have & np.any(inside, axis=1)
+    return out
+
+
+def split_merged_blobs(
+    poi_xy: list[np.ndarray],
+    poi_area: list[np.ndarray],
+    predicted: np.ndarray,
+    area_ref: np.ndarray,
+    wanted: np.ndarray,
+) -> np.ndarray:
+    """Where each wanted marker is, from the blob that holds it (merged or not).
+
+    Args:
+        poi_xy, poi_area: per camera, every POI's centroid ``(N_c, 2)`` px and area px.
+        predicted: ``(C, M, 2)`` px, the 3D prediction of every marker (NaN unknown).
+        area_ref: ``(C, M)`` px, each marker's usual blob area (weights of the split).
+        wanted: ``(C, M)`` bool, the views to estimate.
+    Returns ``(C, M, 2)`` px, NaN where no blob holds the marker's prediction.
+
+    The markers predicted inside one blob are assumed to have moved together since
+    the prediction (one common shift ``δ``): the blob's area-weighted centroid is
+    ``Σ A_i (p_i + δ) / Σ A_i``, so ``δ = centroid - Σ A_i p_i / Σ A_i`` and each
+    marker is at ``p_i + δ``. A marker alone in its blob gets the centroid.
+    """
+    n_cams, n_markers = wanted.shape
+    out = np.full((n_cams, n_markers, 2), np.nan)
+    for c in range(n_cams):
+        if not np.any(wanted[c]) or len(poi_xy[c]) == 0:
+            continue
+        pred = predicted[c]
+        ok = np.all(np.isfinite(pred), axis=1)
+        if not np.any(ok):
+            continue
+        # Which blob holds each predicted marker (nearest blob whose disk contains it).
+        d = np.linalg.norm(pred[ok][:, None, :] - poi_xy[c][None, :, :], axis=2)
+        inside = d < (blob_radius(poi_area[c]) + MERGE_MARGIN_PX)[None, :]
+        d[~inside] = np.inf
+        nearest = np.argmin(d, axis=1)
+        held = np.isfinite(d[np.arange(len(nearest)), nearest])
+        blob_of = np.full(n_markers, -1)
+        blob_of[np.flatnonzero(ok)[held]] = nearest[held]
+        weights = np.nan_to_num(area_ref[c], nan=1.0)
+        for m in np.flatnonzero(wanted[c] & (blob_of >= 0)):
+            members = np.flatnonzero(blob_of == blob_of[m])
+            w = weights[members]
+            mean_pred = (w[:, None] * pred[members]).sum(0) / w.sum()
+            out[c, m] = pred[m] + (poi_xy[c][blob_of[m]] - mean_pred)
+    return out
+
+
+def coincident_markers(
+    projected: np.ndarray, valid: np.ndarray, tolerance_px: float
+) -> list[tuple[int, int]]:
+    """Pairs of reconstructed markers that are the same point: ``projected``
+    ``(C, M, 2)`` px of each marker's 3D point, ``valid`` ``(M,)``; two markers
+    coincide when they reproject within ``tolerance_px`` of each other in every
+    camera that sees both (and at least two do). Two labels on one point mean one
+    of them is on the wrong marker."""
+    idx = np.flatnonzero(valid)
+    if len(idx) < 2:
+        return []
+    p = projected[:, idx]  # (C, V, 2)
+    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)  # (C, V, V)
+    seen = np.isfinite(d)
+    with np.errstate(invalid="ignore"):
+        close = np.where(seen, d < tolerance_px, True).all(axis=0) & (seen.sum(axis=0) >= 2)
+    i, j = np.nonzero(np.triu(close, 1))
+    return [(int(idx[a]), int(idx[b])) for a, b in zip(i, j, strict=True)]
