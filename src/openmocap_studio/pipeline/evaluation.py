@@ -16,7 +16,8 @@ class AccuracyReport:
     """Errors of reconstructed markers against the truth (distances in the truth's units).
 
     ``coverage`` is the fraction of the marker-frames seen by ≥ 2 cameras that were
-    reconstructed; ``swapped`` counts reconstructed marker-frames more than
+    reconstructed, over the markers the result names (a marker nobody labelled
+    cannot be reconstructed with a name); ``swapped`` counts reconstructed marker-frames more than
     ``gross_mm`` from their own truth but within ``gross_mm`` of another marker's
     (a label swap); ``gross`` counts all marker-frames off by more than ``gross_mm``.
     """
@@ -76,7 +77,8 @@ def compare(
     with np.errstate(invalid="ignore"):
         near_other = np.nanmin(np.where(np.isfinite(d_other), d_other, np.inf), axis=2) < gross_mm
     gross = got & (err > gross_mm)
-    visible = visible_counts(calibration, truth)[:n] >= 2
+    named = np.array([name in result.names for name in truth.names])
+    visible = (visible_counts(calibration, truth)[:n] >= 2) & named[None, :]
     return AccuracyReport(
         rms_mm=float(np.sqrt(np.mean(errors**2))) if errors.size else float("nan"),
         max_mm=float(errors.max()) if errors.size else float("nan"),

@@ -7,9 +7,10 @@ single 2D point is paired with every *unlabelled* POI of each other camera: a
 pair whose triangulation reprojects within tolerance in both views is a
 candidate, and a candidate counts the other cameras where an unlabelled POI sits
 at its reprojection. The candidate seen by the most views wins when it is unique
-and (with three or more cameras) confirmed by a third view; with two cameras only
-a unique epipolar match is taken. Anything ambiguous is left alone: a label
-that is not spread costs a few frames, a wrong one costs a swap.
+and confirmed by a third view (two views agree with any point of an epipolar
+line, so a two-camera rig never spreads names: click them in both). Anything
+ambiguous is left alone: a label that is not spread costs a few frames, a wrong
+one costs a swap.
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ def propagate_single_view_labels(
         if best is None:
             continue
         xyz, views = best
-        if n_cams >= 3 and len(views) < 3:
-            continue
+        if len(views) < 3:
+            continue  # two views agree along a whole epipolar line: not evidence
         for c, k in views.items():
             if c != source:
                 taken[c].add(k)

@@ -15,7 +15,7 @@ import numpy as np
 # blob may hold both markers (px).
 MERGE_MARGIN_PX = 1.5
 # A blob this many times its marker's usual area holds more than one marker.
-MERGE_AREA_RATIO = 1.45
+MERGE_AREA_RATIO = 1.3
 
 
 def blob_radius(area: np.ndarray) -> np.ndarray:
@@ -80,7 +80,9 @@ def split_merged_blobs(
     The markers predicted inside one blob are assumed to have moved together since
     the prediction (one common shift ``δ``): the blob's area-weighted centroid is
     ``Σ A_i (p_i + δ) / Σ A_i``, so ``δ = centroid - Σ A_i p_i / Σ A_i`` and each
-    marker is at ``p_i + δ``. A marker alone in its blob gets the centroid.
+    marker is at ``p_i + δ``. A marker alone in its blob gets the centroid. A blob
+    much larger than its known members together also holds an unnamed marker: no
+    estimate from it.
     """
     n_cams, n_markers = wanted.shape
     out = np.full((n_cams, n_markers, 2), np.nan)
@@ -103,6 +105,9 @@ def split_merged_blobs(
         for m in np.flatnonzero(wanted[c] & (blob_of >= 0)):
             members = np.flatnonzero(blob_of == blob_of[m])
             w = weights[members]
+            known = np.all(np.isfinite(area_ref[c, members]))
+            if known and poi_area[c][blob_of[m]] > MERGE_AREA_RATIO * w.sum():
+                continue  # the blob holds a marker nobody named: it cannot be split
             mean_pred = (w[:, None] * pred[members]).sum(0) / w.sum()
             out[c, m] = pred[m] + (poi_xy[c][blob_of[m]] - mean_pred)
     return out

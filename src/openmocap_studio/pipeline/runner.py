@@ -184,18 +184,18 @@ class CaptureStage:
         n_cams, n_markers = len(self.calibration), len(self.names)
         keep = [old.index(n) if n in old else -1 for n in self.names]
         predictor = MarkerPredictor(n_markers)
-        area_ref = np.full((n_cams, n_markers), np.nan)
         ever = np.zeros(n_markers, bool)
         coasted = np.zeros((n_cams, n_markers), bool)
         if old:
             src = np.array(keep)
             have = src >= 0
             predictor.adopt(self._predictor, src)
-            area_ref[:, have] = self._area_ref[:, src[have]]
             ever[have] = self._ever_valid[src[have]]
             coasted[:, have] = self._coasted[:, src[have]]
         self._predictor = predictor
-        self._area_ref = area_ref
+        # sqrt(blob area) * depth / focal: the markers' common size (px at unit
+        # depth and focal), learned from clean views; NaN until seen.
+        self._marker_size = getattr(self, "_marker_size", np.nan)
         self._ever_valid = ever
         # Per view: the label coasted since it was (last) taken up in that camera;
         # such a single view is not trusted to spread a name (step 4).
@@ -250,8 +250,10 @@ class CaptureStage:
         with self.timings.measure("reconstruct"):
             observed = points
             if self.feedback:
-                predicted = project_markers(self.calibration, self._predictor.predict())
-                observed = self._select_views(points, area, predicted, poi_xy, poi_area)
+                prediction = self._predictor.predict()
+                predicted = project_markers(self.calibration, prediction)
+                area_ref = self._expected_area(prediction)
+                observed = self._select_views(points, area, area_ref, predicted, poi_xy, poi_area)
             rec = self.reconstructor.reconstruct(
                 observed, self.calibration, self.names, index=index, time_s=time_s
             )
@@ -272,18 +274,24 @@ class CaptureStage:
         self,
         points: np.ndarray,
         area: np.ndarray,
+        area_ref: np.ndarray,
         predicted: np.ndarray,
         poi_xy: list[np.ndarray],
         poi_area: list[np.ndarray],
     ) -> np.ndarray:
-        """Step 1: clean views where a marker has two; otherwise its blobs, split."""
-        merged = merged_views(points, area, self._area_ref, predicted)
-        clean = np.all(np.isfinite(points), axis=2) & ~merged
+        """Step 1: clean views (not merged, near the prediction) where a marker has two;
+        otherwise its blobs, split."""
+        merged = merged_views(points, area, area_ref, predicted)
+        # A label far from where the 3D prediction puts its marker has left the marker
+        # (two views can agree on a wrong point along their epipolar line).
+        with np.errstate(invalid="ignore"):
+            jumped = np.linalg.norm(points - predicted, axis=2) > JUMP_GATE_PX
+        clean = np.all(np.isfinite(points), axis=2) & ~merged & ~jumped
         observed = np.where(clean[:, :, None], points, np.nan)
         weak = clean.sum(axis=0) < 2
         if np.any(weak):
             wanted = ~clean & weak[None, :]
-            split = split_merged_blobs(poi_xy, poi_area, predicted, self._area_ref, wanted)
+            split = split_merged_blobs(poi_xy, poi_area, predicted, area_ref, wanted)
             fill = wanted & np.all(np.isfinite(split), axis=2)
             observed[fill] = split[fill]
         return observed
@@ -373,25 +381,44 @@ class CaptureStage:
                 repairs.setdefault(ids[c], {})[rec.names[p.marker]] = xy
         return replace(rec, xyz=xyz, residual_px=residual, used=used)
 
+    def _depths(self, xyz: np.ndarray) -> np.ndarray:
+        """``(C, M)`` depth of each point in each camera (NaN for NaN points)."""
+        R, t = self._arrays.poses[:, :, :3], self._arrays.poses[:, :, 3]
+        return np.einsum("cj,mj->cm", R[:, 2, :], xyz) + t[:, 2:3]
+
+    def _expected_area(self, xyz: np.ndarray) -> np.ndarray:
+        """``(C, M)`` px: the blob area of a lone marker at ``xyz`` in each camera,
+        from the markers' common size (all markers of a set are the same size)."""
+        if not np.isfinite(self._marker_size):
+            return np.full((len(self.calibration), len(xyz)), np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            side = self._marker_size * self._arrays.focal_px[:, None] / self._depths(xyz)
+        return np.where(side > 0, side * side, np.nan)
+
     def _learn_areas(
         self, area: np.ndarray, points: np.ndarray, observed: np.ndarray, rec: Reconstruction
     ) -> None:
-        """Keep each marker's usual blob area per camera, from views used as they
-        were measured (clean, not rejected): a much larger blob holds two markers."""
+        """Learn the markers' common size from this frame's clean views (used as
+        measured, not rejected): a blob much larger than that holds two markers."""
         clean = np.isfinite(area) & np.all(observed == points, axis=2)
         clean &= rec.used.T & rec.valid[None, :]
-        ref = self._area_ref
-        first = clean & ~np.isfinite(ref)
-        ref[first] = area[first]
-        again = clean & ~first
-        # A slow average follows the depth change of a moving subject, not a merge.
-        ref[again] += AREA_LEARNING_RATE * (area[again] - ref[again])
+        if not np.any(clean):
+            return
+        with np.errstate(invalid="ignore"):
+            sizes = np.sqrt(area) * self._depths(rec.xyz) / self._arrays.focal_px[:, None]
+        size = float(np.median(sizes[clean]))  # a median: merged blobs do not move it
+        if not np.isfinite(self._marker_size):
+            self._marker_size = size
+        else:
+            self._marker_size += AREA_LEARNING_RATE * (size - self._marker_size)
 
     def _tolerance_px(self) -> float:
         return float(getattr(self.reconstructor.params, "tolerance_px", DEFAULT_TOLERANCE_PX))
 
 
 AREA_LEARNING_RATE = 0.2
+# A 2D label this far (px) from its marker's predicted position has jumped off it.
+JUMP_GATE_PX = 6.0
 DEFAULT_TOLERANCE_PX = 2.0
 Repairs = dict[str, "tuple[float, float] | None"]
 

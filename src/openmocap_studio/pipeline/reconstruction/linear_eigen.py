@@ -47,7 +47,7 @@ class LinearEigenParams:
         min_cameras: fewest agreeing views for a marker to be reconstructed (>= 2).
     """
 
-    tolerance_px: float = 3.0
+    tolerance_px: float = 2.0
     min_cameras: int = 2
 
     def __post_init__(self) -> None:
