@@ -1,0 +1,44 @@
+"""Small helpers every widget of the studio shares: the default core, icons, state names."""
+
+from __future__ import annotations
+
+import contextlib
+import warnings
+from importlib import resources
+from typing import Any
+
+from PySide6.QtGui import QIcon
+
+#: The three stages the studio can switch and tune, in pipeline order, with their menu titles.
+STAGES: tuple[tuple[str, str], ...] = (
+    ("detector", "Detector"),
+    ("tracker", "Tracker"),
+    ("reconstructor", "Reconstruction"),
+)
+
+
+def default_core() -> Any:
+    """``MocapCore.instance()`` (imported here so the GUI modules load without the runtime)."""
+    from openmocap_studio.runtime.core import MocapCore
+
+    return MocapCore.instance()
+
+
+def state_name(state: object) -> str:
+    """``"idle" | "live" | "recording"`` from a CoreState or its value."""
+    return str(getattr(state, "value", state))
+
+
+def icon(name: str) -> QIcon:
+    """The studio's SVG icon ``resources/icons/<name>.svg`` (an empty icon if missing)."""
+    path = resources.files("openmocap_studio.resources") / "icons" / f"{name}.svg"
+    return QIcon(str(path)) if path.is_file() else QIcon()
+
+
+def safe_disconnect(signal: Any, slot: Any) -> None:
+    """Disconnect ``slot`` from ``signal``; ignore an already-gone connection or object."""
+    # PySide6 warns (RuntimeWarning) instead of raising for a slot not connected.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with contextlib.suppress(RuntimeError, TypeError):
+            signal.disconnect(slot)

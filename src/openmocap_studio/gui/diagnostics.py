@@ -1,0 +1,142 @@
+"""Diagnostics window: per-stage processing time of the last seconds as a stacked
+area plot (the OpenMoCap paper's Figure 13: detect, track, reconstruct, write),
+the frame-to-3D latency, and each camera's measured fps, latency and drops."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QHeaderView,
+    QLabel,
+    QSplitter,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from openmocap_studio.gui.common import default_core
+
+#: Stage order of the stack (bottom first) and colours; other keys follow in order seen.
+STAGE_ORDER = ("detect", "track", "reconstruct", "write")
+STAGE_COLOURS = {
+    "detect": (66, 133, 244),
+    "track": (52, 168, 83),
+    "reconstruct": (251, 188, 5),
+    "write": (234, 67, 53),
+}
+EXTRA_COLOURS = [(156, 39, 176), (0, 172, 193), (255, 112, 67), (124, 179, 66)]
+HISTORY_S = 5.0
+CAMERA_COLUMNS = ("Camera", "Resolution", "fps", "Latency ms", "Dropped", "POIs", "Status")
+
+
+def stacked_series(history: list[Any]) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """From FrameSetSnapshots: ``(t (F,) s relative to the last, stages, cum (S, F) ms)``
+    where ``cum[k]`` is the sum of the first k+1 stages' times."""
+    if not history:
+        return np.zeros(0), [], np.zeros((0, 0))
+    keys = [k for k in STAGE_ORDER if any(k in h.stage_ms for h in history)]
+    for h in history:
+        keys += [k for k in h.stage_ms if k not in keys]
+    t = np.array([h.time_s for h in history], np.float64)
+    t -= t[-1]
+    values = np.array([[h.stage_ms.get(k, 0.0) for h in history] for k in keys], np.float64)
+    return t, keys, np.cumsum(np.nan_to_num(values), axis=0)
+
+
+class DiagnosticsView(QWidget):
+    """Live stage-time plot and per-camera table (refreshed by the main window's timer)."""
+
+    def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
+        super().__init__(parent)
+        self._core = core if core is not None else default_core()
+        self.plot = pg.PlotWidget(background=(250, 250, 250))
+        self.plot.setLabel("bottom", "time", units="s")
+        self.plot.setLabel("left", "processing time per frame set (ms)")
+        self.plot.showGrid(x=True, y=True, alpha=0.25)
+        self.plot.setMouseEnabled(x=False, y=True)
+        self.plot.setXRange(-HISTORY_S, 0.0, padding=0)
+        self._legend = self.plot.addLegend(offset=(10, 10))
+        self._curves: dict[str, pg.PlotDataItem] = {}
+        self._fills: dict[str, pg.FillBetweenItem] = {}
+        self._base = self.plot.plot([0.0], [0.0], pen=None)
+        self.summary = QLabel("no frames yet")
+        self.summary.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.table = QTableWidget(0, len(CAMERA_COLUMNS))
+        self.table.setHorizontalHeaderLabels(list(CAMERA_COLUMNS))
+        self.table.verticalHeader().setVisible(False)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
+        top = QWidget()
+        lay = QVBoxLayout(top)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.plot, 1)
+        lay.addWidget(self.summary)
+        split = QSplitter(Qt.Orientation.Vertical)
+        split.addWidget(top)
+        split.addWidget(self.table)
+        split.setStretchFactor(0, 3)
+        split.setStretchFactor(1, 1)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(2, 2, 2, 2)
+        layout.addWidget(split)
+
+    def _curve(self, key: str, below: pg.PlotDataItem) -> pg.PlotDataItem:
+        if key not in self._curves:
+            n = len(self._curves)
+            rgb = STAGE_COLOURS.get(key, EXTRA_COLOURS[n % len(EXTRA_COLOURS)])
+            curve = self.plot.plot([0.0], [0.0], pen=pg.mkPen(rgb, width=1), name=key)
+            fill = pg.FillBetweenItem(below, curve, brush=pg.mkBrush(*rgb, 150))
+            self.plot.addItem(fill)
+            self._curves[key] = curve
+            self._fills[key] = fill
+        return self._curves[key]
+
+    def refresh(self) -> None:
+        """Redraw from ``core.stage_history()`` and the cameras' latest snapshots."""
+        history = self._core.stage_history(HISTORY_S)
+        t, keys, cum = stacked_series(history)
+        if len(t):
+            self._base.setData(t, np.zeros_like(t))
+            below = self._base
+            for k, key in enumerate(keys):
+                curve = self._curve(key, below)
+                curve.setData(t, cum[k])
+                below = curve
+            latency = np.array([h.latency_ms for h in history], np.float64)
+            total = cum[-1]
+            self.summary.setText(
+                f"{len(history)} frame sets in {-t[0]:.1f} s · processing "
+                f"{np.median(total):.2f} ms median · camera-frame→3D latency median "
+                f"{np.median(latency):.2f} ms, p95 {np.percentile(latency, 95):.2f} ms"
+            )
+        self._refresh_table()
+
+    def _refresh_table(self) -> None:
+        ids = list(self._core.camera_ids)
+        if self.table.rowCount() != len(ids):
+            self.table.setRowCount(len(ids))
+        for row, cid in enumerate(ids):
+            snap = self._core.latest_camera(cid)
+            w, h = self._core.camera_resolution(cid)
+            cells = [cid, f"{w}x{h}"]
+            if snap is None:
+                cells += ["–", "–", "–", "–", "waiting"]
+            else:
+                cells += [
+                    f"{snap.fps:.1f}",
+                    f"{snap.latency_ms:.2f}",
+                    str(snap.dropped),
+                    str(len(snap.pois)),
+                    snap.status,
+                ]
+            for col, text in enumerate(cells):
+                item = self.table.item(row, col)
+                if item is None:
+                    self.table.setItem(row, col, QTableWidgetItem(text))
+                elif item.text() != text:
+                    item.setText(text)

@@ -1,0 +1,680 @@
+"""The studio's main window: an MDI area with a pane per camera, the 3D view and
+diagnostics; menus, toolbar, status bar and the parameters dock.
+
+One QTimer polls the core at display rate (``poll_hz``, 50 by default): each tick
+the camera panes and the 3D view read the latest snapshots; the diagnostics and
+the status bar refresh every few ticks. Worker threads never touch a widget.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import QByteArray, QSettings, Qt, QTimer
+from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QShowEvent
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QDialog,
+    QFileDialog,
+    QLabel,
+    QMainWindow,
+    QMdiArea,
+    QMdiSubWindow,
+    QMessageBox,
+    QSlider,
+    QSpinBox,
+    QToolBar,
+    QWidget,
+)
+
+from openmocap_studio import __version__ as _version
+from openmocap_studio.errors import InputError
+from openmocap_studio.gui.camera_view import CameraView
+from openmocap_studio.gui.common import STAGES, default_core, icon, safe_disconnect, state_name
+from openmocap_studio.gui.diagnostics import DiagnosticsView
+from openmocap_studio.gui.dialogs import SyntheticRigDialog
+from openmocap_studio.gui.parameters_panel import ParametersPanel
+
+SETTINGS_ORG = "OpenMoCap Studio"
+SETTINGS_APP = "studio"
+DEFAULT_POLL_HZ = 50.0
+#: Ticks between refreshes of the slower parts (diagnostics ~10 Hz, status ~5 Hz at 50 Hz).
+DIAGNOSTICS_EVERY = 5
+STATUS_EVERY = 10
+
+
+def next_free_path(path: Path) -> Path:
+    """``path``, or ``name_2.ext``, ``name_3.ext``... the first that does not exist
+    (a later recording never overwrites or appends to an earlier one)."""
+    if not path.exists():
+        return path
+    k = 2
+    while True:
+        candidate = path.with_name(f"{path.stem}_{k}{path.suffix}")
+        if not candidate.exists():
+            return candidate
+        k += 1
+
+
+def _format_duration(seconds: float) -> str:
+    minutes, secs = divmod(max(0.0, seconds), 60.0)
+    return f"{int(minutes):02d}:{secs:06.3f}"
+
+
+class MainWindow(QMainWindow):
+    """The studio on ``core`` (default ``MocapCore.instance()``).
+
+    Args:
+        settings: where window geometry is kept (default the user's QSettings).
+        poll_hz: how often the panes read the core's latest results.
+    """
+
+    def __init__(
+        self,
+        parent: QWidget | None = None,
+        core: Any = None,
+        *,
+        settings: QSettings | None = None,
+        poll_hz: float = DEFAULT_POLL_HZ,
+    ) -> None:
+        super().__init__(parent)
+        self._core = core if core is not None else default_core()
+        self._settings = settings if settings is not None else QSettings(SETTINGS_ORG, SETTINGS_APP)
+        self.setWindowTitle("OpenMoCap Studio")
+        self.setWindowIcon(icon("studio"))
+        self.setObjectName("mainWindow")
+        self.mdi = QMdiArea()
+        self.mdi.setViewMode(QMdiArea.ViewMode.SubWindowView)
+        self.setCentralWidget(self.mdi)
+        self.camera_views: dict[str, CameraView] = {}
+        self.camera_windows: dict[str, QMdiSubWindow] = {}
+        self.gl_view: Any = None
+        self.gl_window: QMdiSubWindow | None = None
+        self.diagnostics = DiagnosticsView(core=self._core)
+        self.diagnostics_window = self._add_window(self.diagnostics, "Diagnostics", "diagnostics")
+        self.parameters = ParametersPanel(self, core=self._core)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, self.parameters)
+        #: file the next recording goes to (None: ask); see :meth:`start_recording`
+        self.recording_file: Path | None = None
+        self._ticks = 0
+        self._arranged = False
+        self._updating_position = False
+        self._build_actions()
+        self._build_menus()
+        self._build_toolbar()
+        self._build_status_bar()
+        self._create_gl_view()
+        self._timer = QTimer(self)
+        self._timer.setObjectName("pollTimer")
+        self._timer.setTimerType(Qt.TimerType.PreciseTimer)
+        self._timer.timeout.connect(self.poll)
+        self.set_poll_rate(poll_hz)
+        self._connect_core()
+        self._on_source_changed()
+        self._on_state_changed(state_name(self._core.state))
+        self._restore_geometry()
+        self._timer.start()
+
+    # ------------------------------------------------------------ core wiring
+    @property
+    def core(self) -> Any:
+        return self._core
+
+    def _core_signals(self) -> list[tuple[Any, Callable[..., None]]]:
+        c = self._core
+        return [
+            (c.sourceChanged, self._on_source_changed),
+            (c.stateChanged, self._on_state_changed),
+            (c.stageChanged, self._on_stage_changed),
+            (c.namesChanged, self._on_names_changed),
+            (c.playbackChanged, self._on_playback_changed),
+            (c.recordingFinished, self._on_recording_finished),
+            (c.error, self.show_error),
+        ]
+
+    def _connect_core(self) -> None:
+        for signal, slot in self._core_signals():
+            signal.connect(slot)
+
+    def _disconnect_core(self) -> None:
+        for signal, slot in self._core_signals():
+            safe_disconnect(signal, slot)
+
+    # ---------------------------------------------------------------- windows
+    def _add_window(self, widget: QWidget, title: str, icon_name: str) -> QMdiSubWindow:
+        sub = self.mdi.addSubWindow(widget)
+        sub.setWindowTitle(title)
+        sub.setWindowIcon(icon(icon_name))
+        sub.setObjectName(f"window:{title}")
+        # Closing a pane hides it (Windows menu brings it back); the widget lives on.
+        sub.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose, False)
+        sub.show()
+        return sub
+
+    def _create_gl_view(self) -> None:
+        try:
+            from openmocap_studio.gui.gl_view import VisualizationView
+        except ImportError as exc:  # PyOpenGL missing: the studio still runs
+            self.statusBar().showMessage(f"3D view unavailable: {exc}")
+            return
+        self.gl_view = VisualizationView(core=self._core)
+        self.gl_window = self._add_window(self.gl_view, "3D visualization", "view3d")
+        self._rebuild_windows_menu()
+
+    def _rebuild_camera_windows(self) -> None:
+        ids = list(self._core.camera_ids)
+        if ids == list(self.camera_views):
+            return
+        for sub in list(self.camera_windows.values()):
+            self.mdi.removeSubWindow(sub)
+            sub.deleteLater()
+        self.camera_views.clear()
+        self.camera_windows.clear()
+        for cid in ids:
+            view = CameraView(cid, core=self._core)
+            view.message.connect(self._status_message)
+            w, h = self._core.camera_resolution(cid)
+            self.camera_views[cid] = view
+            self.camera_windows[cid] = self._add_window(view, f"Camera {cid} ({w}x{h})", "camera")
+        self._arranged = False
+        if self.isVisible():
+            self.arrange_default()
+        self._rebuild_windows_menu()
+
+    def arrange_default(self) -> None:
+        """Cameras in a grid on the left, the 3D view top right, diagnostics below it."""
+        area = self.mdi.viewport().rect()
+        if area.width() < 100 or area.height() < 100:
+            return
+        n = len(self.camera_windows)
+        left_w = int(area.width() * 0.55) if n else 0
+        if n:
+            cols = math.ceil(math.sqrt(n))
+            rows = math.ceil(n / cols)
+            cw, ch = left_w // cols, area.height() // rows
+            for k, sub in enumerate(self.camera_windows.values()):
+                sub.showNormal()
+                sub.setGeometry((k % cols) * cw, (k // cols) * ch, cw, ch)
+        right_w = area.width() - left_w
+        top_h = int(area.height() * 0.6)
+        if self.gl_window is not None:
+            self.gl_window.showNormal()
+            self.gl_window.setGeometry(left_w, 0, right_w, top_h)
+        self.diagnostics_window.showNormal()
+        self.diagnostics_window.setGeometry(left_w, top_h, right_w, area.height() - top_h)
+        self._arranged = True
+
+    def showEvent(self, event: QShowEvent) -> None:
+        super().showEvent(event)
+        if not self._arranged:
+            QTimer.singleShot(0, self.arrange_default)
+
+    def _show_window(self, sub: QMdiSubWindow) -> None:
+        sub.show()
+        sub.widget().show()
+        self.mdi.setActiveSubWindow(sub)
+
+    # ---------------------------------------------------------------- actions
+    def _action(
+        self,
+        text: str,
+        slot: Callable[..., Any],
+        shortcut: QKeySequence | str | None = None,
+        icon_name: str | None = None,
+        tip: str | None = None,
+    ) -> QAction:
+        action = QAction(text, self)
+        if icon_name:
+            action.setIcon(icon(icon_name))
+        if shortcut is not None:
+            action.setShortcut(QKeySequence(shortcut))
+            action.setShortcutContext(Qt.ShortcutContext.WindowShortcut)
+        if tip:
+            action.setStatusTip(tip)
+            action.setToolTip(tip)
+        action.triggered.connect(lambda _=False: slot())
+        self.addAction(action)  # shortcuts work even with the menu bar hidden
+        return action
+
+    def _build_actions(self) -> None:
+        a = self._action
+        self.open_take_action = a(
+            "&Open take…",
+            self._open_take_dialog,
+            QKeySequence.StandardKey.Open,
+            tip="Replay a take folder through the pipeline",
+        )
+        self.synthetic_action = a(
+            "&Synthetic rig…",
+            self._synthetic_dialog,
+            "Ctrl+Shift+N",
+            tip="Cameras filming a synthetic scene",
+        )
+        self.load_skeleton_action = a(
+            "Load s&keleton…",
+            self._load_skeleton_dialog,
+            tip="BVH file: its joints become the marker names",
+        )
+        self.load_names_action = a(
+            "Load &names…", self._load_names_dialog, tip="Text file, one marker name a line"
+        )
+        self.load_labels_action = a("&Load labels…", self._load_labels_dialog)
+        self.save_labels_action = a("Sa&ve labels…", self._save_labels_dialog)
+        self.quit_action = a("&Quit", self.close, QKeySequence.StandardKey.Quit)
+        self.record_action = a(
+            "Start &recording", self.start_recording, "Ctrl+R", "record", "Start recording (Ctrl+R)"
+        )
+        self.stop_record_action = a(
+            "S&top recording",
+            self.stop_recording,
+            "Ctrl+Shift+R",
+            "stop",
+            "Stop recording (Ctrl+Shift+R)",
+        )
+        self.record_file_action = a(
+            "Recording &file…", self._choose_recording_file, tip="Where the next recording goes"
+        )
+        self.csv_action = QAction("Also write &CSV", self, checkable=True)
+        self.play_action = a("&Play", self.toggle_play, "Space", "play", "Play / pause (Space)")
+        self.step_action = a(
+            "S&tep", lambda: self.step(1), "Right", "step", "One frame forward (Right)"
+        )
+        self.loop_action = QAction("&Loop take", self, checkable=True)
+        self.loop_action.toggled.connect(self._core.set_loop)
+        self.tile_action = a("&Tile", self.mdi.tileSubWindows, icon_name="tile")
+        self.cascade_action = a("&Cascade", self.mdi.cascadeSubWindows, icon_name="cascade")
+        self.layout_action = a("&Studio layout", self.arrange_default)
+        self.about_action = a("&About OpenMoCap Studio", self.about)
+
+    def _build_menus(self) -> None:
+        bar = self.menuBar()
+        file = bar.addMenu("&File")
+        file.addActions([self.open_take_action, self.synthetic_action])
+        file.addSeparator()
+        file.addActions([self.load_skeleton_action, self.load_names_action])
+        file.addSeparator()
+        file.addActions([self.load_labels_action, self.save_labels_action])
+        file.addSeparator()
+        file.addAction(self.quit_action)
+        capture = bar.addMenu("&Capture")
+        capture.addActions([self.record_action, self.stop_record_action])
+        capture.addSeparator()
+        capture.addActions([self.record_file_action, self.csv_action])
+        capture.addSeparator()
+        capture.addActions([self.play_action, self.step_action, self.loop_action])
+        self.algorithms_menu = bar.addMenu("&Algorithms")
+        self.stage_actions: dict[str, dict[str, QAction]] = {}
+        for stage, title in STAGES:
+            sub = self.algorithms_menu.addMenu(title)
+            group = QActionGroup(sub)
+            group.setExclusive(True)
+            self.stage_actions[stage] = {}
+            current = self._core.current_stage(stage)
+            for name in self._core.available(stage):
+                action = sub.addAction(name)
+                action.setCheckable(True)
+                action.setChecked(name == current)
+                group.addAction(action)
+                action.triggered.connect(lambda _=False, s=stage, n=name: self.set_stage(s, n))
+                self.stage_actions[stage][name] = action
+        self.windows_menu = bar.addMenu("&Windows")
+        help_menu = bar.addMenu("&Help")
+        help_menu.addAction(self.about_action)
+        self._rebuild_windows_menu()
+
+    def _rebuild_windows_menu(self) -> None:
+        menu = getattr(self, "windows_menu", None)
+        if menu is None:
+            return
+        menu.clear()
+        menu.addActions([self.tile_action, self.cascade_action, self.layout_action])
+        menu.addSeparator()
+        windows = [*self.camera_windows.values()]
+        if self.gl_window is not None:
+            windows.append(self.gl_window)
+        windows.append(self.diagnostics_window)
+        self.window_actions: dict[str, QAction] = {}
+        for sub in windows:
+            action = menu.addAction(sub.windowIcon(), sub.windowTitle())
+            action.triggered.connect(lambda _=False, s=sub: self._show_window(s))
+            self.window_actions[sub.windowTitle()] = action
+        menu.addSeparator()
+        menu.addAction(self.parameters.toggleViewAction())
+
+    def _build_toolbar(self) -> None:
+        bar = QToolBar("Capture")
+        bar.setObjectName("captureToolbar")
+        self.addToolBar(bar)
+        bar.addActions([self.record_action, self.stop_record_action])
+        self.capture_time_label = QLabel(" 00:00.000 ")
+        self.capture_time_label.setToolTip("Measured capture time of the recording")
+        self.capture_time_label.setStyleSheet("font-family: monospace; padding: 0 6px;")
+        bar.addWidget(self.capture_time_label)
+        bar.addSeparator()
+        bar.addActions([self.play_action, self.step_action])
+        self.loop_box = QCheckBox("Loop")
+        self.loop_box.toggled.connect(self.loop_action.setChecked)
+        self.loop_action.toggled.connect(self.loop_box.setChecked)
+        bar.addWidget(self.loop_box)
+        self.frame_slider = QSlider(Qt.Orientation.Horizontal)
+        self.frame_slider.setMinimumWidth(240)
+        self.frame_slider.setToolTip("Frame of the take (drag to seek)")
+        self.frame_slider.valueChanged.connect(self._slider_moved)
+        bar.addWidget(self.frame_slider)
+        self.frame_spin = QSpinBox()
+        self.frame_spin.setKeyboardTracking(False)
+        self.frame_spin.setToolTip("Frame index")
+        self.frame_spin.valueChanged.connect(self._slider_moved)
+        bar.addWidget(self.frame_spin)
+        self.frame_total = QLabel()
+        bar.addWidget(self.frame_total)
+
+    def _build_status_bar(self) -> None:
+        status = self.statusBar()
+        self.cameras_label = QLabel()
+        self.dropped_label = QLabel()
+        self.recording_label = QLabel()
+        for label in (self.cameras_label, self.dropped_label, self.recording_label):
+            status.addPermanentWidget(label)
+
+    # ------------------------------------------------------------------ poll
+    def set_poll_rate(self, hz: float) -> None:
+        """Display rate of the panes (Hz)."""
+        self._timer.setInterval(max(1, round(1000.0 / hz)))
+
+    def poll(self) -> None:
+        """One display tick: panes read the core's latest results."""
+        self._ticks += 1
+        for view in self.camera_views.values():
+            if view.isVisible():
+                view.refresh()
+        if self.gl_view is not None and self.gl_view.isVisible() and self.gl_view.refresh():
+            self.gl_view.update()
+        if self._ticks % DIAGNOSTICS_EVERY == 0 and self.diagnostics.isVisible():
+            self.diagnostics.refresh()
+        if self._ticks % STATUS_EVERY == 0:
+            self.update_status()
+        self._update_position()
+
+    @property
+    def display_fps(self) -> float:
+        """Measured repaint rate of the camera panes (new frames painted per second, mean)."""
+        rates = [v.display_fps for v in self.camera_views.values() if v.isVisible()]
+        return sum(rates) / len(rates) if rates else 0.0
+
+    def update_status(self) -> None:
+        parts, dropped = [], 0
+        for cid in self._core.camera_ids:
+            w, h = self._core.camera_resolution(cid)
+            snap = self._core.latest_camera(cid)
+            fps = f"{snap.fps:.1f} fps" if snap is not None else "– fps"
+            flag = "" if snap is None or snap.status == "ok" else f" {snap.status}"
+            parts.append(f"{cid} {w}x{h} {fps}{flag}")
+            dropped += snap.dropped if snap is not None else 0
+        self.cameras_label.setText("  |  ".join(parts))
+        self.dropped_label.setText(f"dropped {dropped}")
+        state = state_name(self._core.state)
+        if state == "recording":
+            self.recording_label.setText(
+                f"● REC {self._core.recorded_frames} frames → {self._core.recording_path}"
+            )
+            self.recording_label.setStyleSheet("color: #c62828; font-weight: bold;")
+            self.capture_time_label.setText(f" {_format_duration(self._core.capture_time_s)} ")
+        else:
+            self.recording_label.setText(state)
+            self.recording_label.setStyleSheet("")
+
+    # -------------------------------------------------------------- playback
+    def toggle_play(self) -> None:
+        if self._core.is_playing:
+            self._core.pause()
+        else:
+            self._core.play()
+        self._on_playback_changed()
+
+    def step(self, frames: int = 1) -> None:
+        if self._core.is_playing:
+            self._core.pause()
+        self._guard(lambda: self._core.step(frames))
+
+    def seek(self, index: int) -> None:
+        self._guard(lambda: self._core.seek(int(index)))
+
+    def _slider_moved(self, value: int) -> None:
+        if self._updating_position:
+            return
+        if self._core.frame_count is not None and value != self._core.position:
+            self.seek(value)
+
+    def _update_position(self) -> None:
+        count = self._core.frame_count
+        position = self._core.position
+        self._updating_position = True
+        try:
+            if count is None:
+                if self.frame_slider.isEnabled():
+                    self.frame_slider.setEnabled(False)
+                    self.frame_spin.setEnabled(False)
+                    self.frame_total.setText(" live ")
+                self.frame_spin.setMaximum(max(position, self.frame_spin.maximum()))
+                self.frame_spin.setValue(position)
+            else:
+                if self.frame_slider.maximum() != count - 1 or not self.frame_slider.isEnabled():
+                    self.frame_slider.setEnabled(True)
+                    self.frame_spin.setEnabled(True)
+                    self.frame_slider.setRange(0, max(0, count - 1))
+                    self.frame_spin.setRange(0, max(0, count - 1))
+                    self.frame_total.setText(f" / {count - 1} ")
+                if not self.frame_slider.isSliderDown():
+                    self.frame_slider.setValue(position)
+                if not self.frame_spin.hasFocus():
+                    self.frame_spin.setValue(position)
+        finally:
+            self._updating_position = False
+
+    def _on_playback_changed(self) -> None:
+        playing = self._core.is_playing
+        self.play_action.setText("&Pause" if playing else "&Play")
+        self.play_action.setIcon(icon("pause" if playing else "play"))
+        self._update_position()
+
+    # ------------------------------------------------------------- recording
+    def start_recording(self, path: str | Path | None = None) -> bool:
+        """Record to ``path``, or :attr:`recording_file`, or a file asked for. A file
+        that exists is never overwritten: the next free ``name_N`` is used."""
+        if state_name(self._core.state) == "recording":
+            return False
+        if path is None and self.recording_file is None:
+            chosen = self._ask_recording_file()
+            if chosen is None:
+                return False
+            path = chosen
+        target = next_free_path(Path(path) if path is not None else self.recording_file)
+        formats = ["csv"] if target.suffix.lower() == ".csv" else ["trc"]
+        if self.csv_action.isChecked() and "csv" not in formats:
+            formats.append("csv")
+        if not self._guard(lambda: self._core.start_recording(target, formats)):
+            return False
+        self.capture_time_label.setText(" 00:00.000 ")
+        self._status_message(f"recording to {target}")
+        self.update_status()
+        return True
+
+    def stop_recording(self) -> str | None:
+        path = self._core.stop_recording()
+        self.update_status()
+        return path
+
+    def _ask_recording_file(self) -> Path | None:
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Record to", "take.trc", "TRC (*.trc);;CSV (*.csv)"
+        )
+        return Path(path) if path else None
+
+    def _choose_recording_file(self) -> None:
+        path = self._ask_recording_file()
+        if path is not None:
+            self.recording_file = path
+            self._status_message(f"recordings go to {path}")
+
+    def _on_recording_finished(self, path: str, frames: int) -> None:
+        self.capture_time_label.setText(f" {_format_duration(self._core.capture_time_s)} ")
+        self._status_message(f"recorded {frames} frames to {path}")
+        self.update_status()
+
+    def _on_state_changed(self, state: str) -> None:
+        recording = state_name(state) == "recording"
+        self.record_action.setEnabled(not recording)
+        self.stop_record_action.setEnabled(recording)
+        self.update_status()
+
+    # ------------------------------------------------------------ algorithms
+    def set_stage(self, stage: str, name: str) -> None:
+        self._guard(lambda: self._core.set_stage(stage, name))
+
+    def _on_stage_changed(self, stage: str, name: str) -> None:
+        action = self.stage_actions.get(stage, {}).get(name)
+        if action is not None:
+            action.setChecked(True)
+        self._status_message(f"{stage}: {name}")
+
+    # ---------------------------------------------------------------- sources
+    def _on_source_changed(self) -> None:
+        self._rebuild_camera_windows()
+        kind = self._core.source_kind
+        self.setWindowTitle(f"OpenMoCap Studio — {getattr(kind, 'value', 'no source')}")
+        self._update_position()
+        self.update_status()
+
+    def _on_names_changed(self) -> None:
+        self._status_message(f"{len(self._core.names)} marker names")
+
+    def open_take(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._restart(lambda: self._core.open_take(path), play=False))
+
+    def use_synthetic_rig(self, cameras: int, scene: str, fps: float) -> bool:
+        return self._guard(
+            lambda: self._restart(lambda: self._core.use_synthetic_rig(cameras, scene, fps))
+        )
+
+    def _restart(self, change: Callable[[], None], *, play: bool = True) -> None:
+        self._core.stop()
+        change()
+        self._core.start()
+        if play:
+            self._core.play()
+        else:
+            self._core.seek(0)
+
+    def load_skeleton(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._core.load_skeleton(path))
+
+    def load_names(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._core.load_names(path))
+
+    def load_labels(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._core.load_labels(path))
+
+    def save_labels(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._core.save_labels(path))
+
+    def _open_take_dialog(self) -> None:
+        path = QFileDialog.getExistingDirectory(self, "Open take folder")
+        if path:
+            self.open_take(path)
+
+    def _synthetic_dialog(self) -> None:
+        dialog = SyntheticRigDialog(self, cameras=max(2, len(self._core.camera_ids) or 4))
+        if dialog.exec() == QDialog.DialogCode.Accepted:
+            self.use_synthetic_rig(*dialog.values())
+
+    def _file_dialog(
+        self, title: str, filters: str, then: Callable[[str], Any], save: bool = False
+    ):
+        ask = QFileDialog.getSaveFileName if save else QFileDialog.getOpenFileName
+        path, _ = ask(self, title, "", filters)
+        if path:
+            then(path)
+
+    def _load_skeleton_dialog(self) -> None:
+        self._file_dialog("Load skeleton", "BVH (*.bvh);;All files (*)", self.load_skeleton)
+
+    def _load_names_dialog(self) -> None:
+        self._file_dialog("Load names", "Text (*.txt);;All files (*)", self.load_names)
+
+    def _load_labels_dialog(self) -> None:
+        self._file_dialog("Load labels", "Labels (*.json);;All files (*)", self.load_labels)
+
+    def _save_labels_dialog(self) -> None:
+        self._file_dialog("Save labels", "Labels (*.json)", self.save_labels, save=True)
+
+    # --------------------------------------------------------------- helpers
+    #: False in tests and scripts: errors go to the status bar only, no dialog.
+    error_dialogs = True
+
+    def _guard(self, call: Callable[[], Any]) -> bool:
+        """Run ``call``; an InputError goes to the user (status bar + dialog), not a crash."""
+        try:
+            call()
+        except InputError as exc:
+            self.show_error(str(exc))
+            return False
+        return True
+
+    def show_error(self, message: str) -> None:
+        self.last_error = message
+        self.statusBar().showMessage(f"⚠ {message}", 10000)
+        if self.error_dialogs and self.isVisible():
+            box = QMessageBox(
+                QMessageBox.Icon.Warning,
+                "OpenMoCap Studio",
+                message,
+                QMessageBox.StandardButton.Ok,
+                self,
+            )
+            box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+            box.open()
+
+    def _status_message(self, text: str) -> None:
+        self.statusBar().showMessage(text, 5000)
+
+    def about(self) -> None:
+        QMessageBox.about(
+            self,
+            "About OpenMoCap Studio",
+            f"<b>OpenMoCap Studio</b> {_version}<p>Open-source optical motion capture: any "
+            "number of IR cameras, POI detection, tracking, 3D reconstruction and TRC/CSV "
+            "recording.</p><p>A Python port of OpenMoCap (Flam et al., 2009), GPL-3.0.</p>",
+        )
+
+    # -------------------------------------------------------------- lifetime
+    def _restore_geometry(self) -> None:
+        geometry = self._settings.value("main/geometry")
+        if isinstance(geometry, QByteArray) and not geometry.isEmpty():
+            self.restoreGeometry(geometry)
+        else:
+            self.resize(1500, 950)
+        state = self._settings.value("main/state")
+        if isinstance(state, QByteArray) and not state.isEmpty():
+            self.restoreState(state)
+
+    def save_geometry(self) -> None:
+        self._settings.setValue("main/geometry", self.saveGeometry())
+        self._settings.setValue("main/state", self.saveState())
+        self._settings.sync()
+
+    def shutdown(self) -> None:
+        """Stop polling, let go of the core's signals, stop the core (joins its threads)."""
+        self._timer.stop()
+        for view in self.camera_views.values():
+            view.close_chooser()
+        self._disconnect_core()
+        self._core.stop()
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        self.save_geometry()
+        self.shutdown()
+        super().closeEvent(event)
