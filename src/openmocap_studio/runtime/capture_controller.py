@@ -1,0 +1,543 @@
+"""The capture thread: frame sets → 3D → feedback → recording → latest result.
+
+A plain :class:`threading.Thread` (see video_controller.py for why not QThread).
+It owns the :class:`CaptureStage` (reconstructor + 3D→2D feedback) and the
+recording writers; everything else reaches it as a command on its inbox, the
+same queue the VideoControllers put their :class:`CameraReport` s on.
+
+- Free-running: reports are grouped by :class:`FrameSetAssembler` (by index,
+  or by timestamp), a frame set goes out when complete or after the latency
+  budget; the latest hints are published in a slot the cameras read.
+- Lockstep: this thread is the clock. For frame i it takes the hints of the
+  CaptureStage, sends ``process(i, hints, clicks)`` to every live camera, waits
+  for their reports (a camera that does not answer within the budget is left
+  out), reconstructs, and queues the repairs to the cameras before frame i+1:
+  the order of ``MocapPipeline.process``, so the result equals the offline
+  ``process`` command byte for byte. Playback (play, pause, step, seek, loop,
+  pacing at the take's rate) lives here.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import queue
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+from openmocap_studio.pipeline.runner import CaptureStage
+from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
+from openmocap_studio.runtime.snapshots import FrameSetSnapshot
+from openmocap_studio.runtime.video_controller import POLL_S, VideoController
+
+#: Frame sets kept for the diagnostics plot.
+HISTORY_LENGTH = 6000
+
+
+@dataclasses.dataclass
+class Recording:
+    """Writers of one recording and what was written."""
+
+    path: str
+    writers: list[Any]
+    max_frames: int | None = None
+    frames: int = 0
+    first_wall: float | None = None
+    last_wall: float | None = None
+
+    @property
+    def capture_time_s(self) -> float:
+        if self.first_wall is None or self.last_wall is None:
+            return 0.0
+        return self.last_wall - self.first_wall
+
+
+@dataclasses.dataclass
+class _Status:
+    camera_id: str
+    status: str
+    message: str
+
+
+@dataclasses.dataclass
+class _Call:
+    fn: Callable[[CaptureController], Any]
+    future: Future
+
+
+_STOP = object()
+
+
+@dataclasses.dataclass
+class LockstepSource:
+    """What the capture thread needs to drive a seekable source.
+
+    Attributes:
+        frame_count: frames of the take (None: endless, a synthetic rig).
+        fps: nominal rate (pacing and frame times).
+        time_of: frame index → frame-set time, s.
+        realtime: pace playback at ``fps`` (else as fast as it goes).
+        initial_clicks: ``(frame, {camera: [(name, x, y)]})`` applied at that frame;
+            seeking to or before it restarts tracking and applies them again.
+        rewind: called on the capture thread before a restart: returns a fresh
+            CaptureStage and queues fresh CameraStages to the cameras.
+    """
+
+    frame_count: int | None
+    fps: float
+    time_of: Callable[[int], float]
+    realtime: bool = False
+    initial_clicks: tuple[int, Mapping[str, Sequence[tuple[str, float, float]]]] | None = None
+    rewind: Callable[[], CaptureStage] | None = None
+
+
+class CaptureController:
+    """The capture thread (see the module docstring).
+
+    Args:
+        stage: the CaptureStage.
+        cameras: the VideoControllers by camera id (this thread sends them jobs
+            and repairs; it does not start or stop them).
+        budget_s: latency budget of a frame set, s.
+        lockstep: a :class:`LockstepSource`, or None for free-running cameras.
+        sync: "index" or "timestamp" (free-running).
+        period_s: frame period (timestamp sync).
+        on_frame_set, on_recording_finished, on_status: callbacks, called on this
+            thread (the core turns them into signals).
+        playing, position: initial playback state (lockstep).
+    """
+
+    def __init__(
+        self,
+        stage: CaptureStage,
+        cameras: Mapping[str, VideoController],
+        *,
+        budget_s: float,
+        lockstep: LockstepSource | None = None,
+        sync: str = "index",
+        period_s: float | None = None,
+        on_frame_set: Callable[[FrameSetSnapshot], None] | None = None,
+        on_recording_finished: Callable[[str, int], None] | None = None,
+        on_status: Callable[[str, str, str], None] | None = None,
+        on_error: Callable[[str], None] | None = None,
+        on_playback: Callable[[], None] | None = None,
+        playing: bool = True,
+        position: int = 0,
+    ) -> None:
+        self.stage = stage
+        self.cameras = dict(cameras)
+        self.budget_s = float(budget_s)
+        self.source = lockstep
+        self.assembler = FrameSetAssembler(
+            list(self.cameras), budget_s=budget_s, sync=sync, period_s=period_s
+        )
+        self.inbox: queue.Queue[Any] = queue.Queue()
+        self._on_frame_set = on_frame_set
+        self._on_recording_finished = on_recording_finished
+        self._on_status = on_status
+        self._on_error = on_error
+        self._on_playback = on_playback
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._latest: FrameSetSnapshot | None = None
+        self._history: collections.deque[FrameSetSnapshot] = collections.deque(
+            maxlen=HISTORY_LENGTH
+        )
+        self._hints: dict[str, dict[str, tuple[float, float]]] = {}
+        self._recording: Recording | None = None
+        self._gone: set[str] = set()
+        self.frame_sets = 0
+        # Lockstep playback (this thread's state; the core asks through commands).
+        self.playing = playing
+        self.loop = False
+        self.position = -1  # the last frame set processed
+        self._steps = 0
+        self._seek_to: int | None = position if lockstep is not None else None
+        self._clicks = lockstep.initial_clicks if lockstep is not None else None
+        self._pace_origin: tuple[float, int] | None = None
+        self._thread = threading.Thread(target=self._run, name="CaptureController", daemon=True)
+
+    # ------------------------------------------------------------ any thread
+    def start(self) -> None:
+        self._thread.start()
+
+    def is_alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def request_stop(self) -> None:
+        self._stop.set()
+        self.inbox.put(_STOP)
+
+    def join(self, timeout: float = 5.0) -> bool:
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def report(self, report: CameraReport) -> None:
+        """A VideoController's result (called on the camera's thread)."""
+        self.inbox.put(report)
+
+    def camera_status(self, camera_id: str, status: str, message: str) -> None:
+        """A camera was lost or ended (called on the camera's thread)."""
+        self.inbox.put(_Status(camera_id, status, message))
+
+    def call(self, fn: Callable[[CaptureController], Any]) -> Future:
+        """Run ``fn(self)`` on the capture thread; the Future gets the result."""
+        future: Future = Future()
+        if not self._thread.is_alive() and self._thread.ident is not None:
+            future.set_exception(RuntimeError("the capture thread has ended"))
+            return future
+        self.inbox.put(_Call(fn, future))
+        return future
+
+    def latest(self) -> FrameSetSnapshot | None:
+        with self._lock:
+            return self._latest
+
+    def history(self, seconds: float) -> list[FrameSetSnapshot]:
+        with self._lock:
+            items = list(self._history)
+        if not items:
+            return []
+        end = items[-1].time_s
+        return [s for s in items if 0.0 <= end - s.time_s <= seconds]
+
+    def hints_for(self, camera_id: str) -> dict[str, tuple[float, float]] | None:
+        """The latest hints of one camera (free-running; read by camera threads)."""
+        with self._lock:
+            return self._hints.get(camera_id)
+
+    def skipped(self, camera_id: str) -> int:
+        return self.assembler.skipped.get(camera_id, 0)
+
+    @property
+    def recording(self) -> Recording | None:
+        return self._recording
+
+    # --------------------------------------------------- capture-thread API
+    # (called through ``call``; the core wraps them)
+    def start_recording(self, recording: Recording, include_latest: bool) -> None:
+        self.finish_recording()
+        self._recording = recording
+        latest = self._latest
+        if include_latest and latest is not None:
+            self._write(latest.reconstruction)
+
+    def finish_recording(self) -> tuple[str, int] | None:
+        rec = self._recording
+        if rec is None:
+            return None
+        self._recording = None
+        for writer in rec.writers:
+            try:
+                writer.close()
+            except Exception as exc:  # noqa: BLE001 (report, keep closing the others)
+                self._error(f"{rec.path}: cannot finish the recording: {exc}")
+        if self._on_recording_finished is not None:
+            self._on_recording_finished(rec.path, rec.frames)
+        return rec.path, rec.frames
+
+    def set_playing(self, playing: bool) -> None:
+        if self.source is None:
+            for vc in self.cameras.values():
+                vc.set_playing(playing)
+        self.playing = playing
+        self._steps = 0
+        self._pace_origin = None
+
+    def step(self, frames: int) -> None:
+        self.playing = False
+        if self.source is None:
+            for vc in self.cameras.values():
+                vc.set_playing(False)
+                vc.step(frames)
+        else:
+            self._steps += max(0, int(frames))
+
+    def seek(self, index: int) -> None:
+        if self.source is None:
+            for vc in self.cameras.values():
+                vc.submit(lambda v, i=index: v.camera.seek(i))
+            self.assembler.reset()
+            return
+        self._seek_to = int(index)
+        self._steps = 0
+        self._pace_origin = None
+
+    def set_names(self, names: Sequence[str]) -> None:
+        self.stage.set_names(names)
+
+    # ------------------------------------------------------- capture thread
+    def _error(self, message: str) -> None:
+        if self._on_error is not None:
+            self._on_error(message)
+
+    def _run(self) -> None:
+        try:
+            if self.source is not None:
+                self._run_lockstep()
+            else:
+                self._run_free()
+        except Exception as exc:  # noqa: BLE001 (reported, the thread ends cleanly)
+            self._error(f"capture stopped: {exc!r}")
+        finally:
+            self.finish_recording()
+            while True:  # nobody must wait for a call that will not run
+                try:
+                    item = self.inbox.get_nowait()
+                except queue.Empty:
+                    break
+                if isinstance(item, _Call) and not item.future.done():
+                    item.future.set_exception(RuntimeError("the capture thread has ended"))
+
+    def _handle(self, item: Any, *, collecting: bool = False) -> CameraReport | None:
+        """Apply one inbox item; returns a report to the caller when ``collecting``."""
+        if item is _STOP:
+            self._stop.set()
+        elif isinstance(item, _Call):
+            try:
+                result = item.fn(self)
+            except BaseException as exc:  # noqa: BLE001 (handed to the caller)
+                item.future.set_exception(exc)
+            else:
+                item.future.set_result(result)
+        elif isinstance(item, _Status):
+            self._gone.add(item.camera_id)
+            self.assembler.mark_gone(item.camera_id)
+            if self._on_status is not None:
+                self._on_status(item.camera_id, item.status, item.message)
+        elif isinstance(item, CameraReport):
+            if collecting:
+                return item
+            self.assembler.add(item)
+        return None
+
+    # ----------------------------------------------------------- free-running
+    def _run_free(self) -> None:
+        while not self._stop.is_set():
+            deadline = self.assembler.next_deadline()
+            timeout = POLL_S
+            if deadline is not None:
+                timeout = min(POLL_S, max(0.0, deadline - time.perf_counter()))
+            try:
+                item = self.inbox.get(timeout=timeout)
+            except queue.Empty:
+                item = None
+            if item is not None:
+                self._handle(item)
+            for fs in self.assembler.pop_ready(time.perf_counter()):
+                self._finish(fs, fs.time_s)
+
+    # --------------------------------------------------------------- lockstep
+    def _next_index(self) -> int | None:
+        src = self.source
+        assert src is not None
+        if self._seek_to is not None:
+            index, self._seek_to = self._seek_to, None
+            if self._recording is not None and index <= self.position:
+                self.finish_recording()  # a file's frames only go forward
+            if (
+                src.initial_clicks is not None
+                and src.rewind is not None
+                and index <= src.initial_clicks[0]
+            ):
+                self.stage = src.rewind()
+                self._clicks = src.initial_clicks
+            return index
+        if not (self.playing or self._steps > 0):
+            return None
+        index = self.position + 1
+        if src.frame_count is not None and index >= src.frame_count:
+            if self._recording is not None:
+                self.finish_recording()  # the take is over
+            if self.loop and src.frame_count > 0:
+                self._seek_to = 0
+                self._pace_origin = None
+                return self._next_index()
+            self.playing = False
+            self._steps = 0
+            if self._on_playback is not None:
+                self._on_playback()
+            return None
+        if self._steps > 0:
+            self._steps -= 1
+        return index
+
+    def _pace(self, index: int) -> bool:
+        """Wait until frame ``index`` is due (realtime playback); False when a command
+        changed the playback meanwhile (the caller re-decides)."""
+        src = self.source
+        assert src is not None
+        if not (src.realtime and self.playing):
+            return True
+        now = time.perf_counter()
+        if self._pace_origin is None:
+            self._pace_origin = (now, index)
+        due = self._pace_origin[0] + (index - self._pace_origin[1]) / src.fps
+        while not self._stop.is_set():
+            wait = due - time.perf_counter()
+            if wait <= 0:
+                return True
+            try:
+                item = self.inbox.get(timeout=min(wait, POLL_S))
+            except queue.Empty:
+                continue
+            before = (self.playing, self._seek_to, self._steps)
+            self._handle(item)
+            if (self.playing, self._seek_to, self._steps) != before:
+                return False
+        return False
+
+    def _run_lockstep(self) -> None:
+        while not self._stop.is_set():
+            # Apply every command queued so far before deciding what to do.
+            while True:
+                try:
+                    item = self.inbox.get_nowait()
+                except queue.Empty:
+                    break
+                self._handle(item)
+            if self._stop.is_set():
+                return
+            index = self._next_index()
+            if index is None:
+                try:
+                    item = self.inbox.get(timeout=POLL_S)
+                except queue.Empty:
+                    continue
+                self._handle(item)
+                continue
+            if not self._pace(index):
+                continue  # playback changed while waiting: decide again
+            self._lockstep_frame(index)
+
+    def _lockstep_frame(self, index: int) -> None:
+        src = self.source
+        assert src is not None
+        hints = self.stage.hints()
+        clicks: Mapping[str, Sequence[tuple[str, float, float]]] = {}
+        if self._clicks is not None and index >= self._clicks[0]:
+            clicks = self._clicks[1]
+            self._clicks = None
+        live = [c for c, vc in self.cameras.items() if c not in self._gone and vc.is_alive()]
+        for cam in live:
+            self.cameras[cam].process(index, hints.get(cam), clicks.get(cam))
+        fs = FrameSet(index)
+        waiting = set(live)
+        deadline = time.perf_counter() + self.budget_s
+        while waiting and not self._stop.is_set():
+            timeout = deadline - time.perf_counter()
+            if timeout <= 0:
+                break
+            try:
+                item = self.inbox.get(timeout=min(timeout, POLL_S))
+            except queue.Empty:
+                continue
+            report = self._handle(item, collecting=True)
+            waiting -= self._gone
+            if report is None:
+                continue
+            if report.index != index or report.camera_id not in waiting:
+                self.assembler.skipped[report.camera_id] = (
+                    self.assembler.skipped.get(report.camera_id, 0) + 1
+                )
+                continue
+            waiting.discard(report.camera_id)
+            fs.reports[report.camera_id] = report
+            fs.first_arrival = min(fs.first_arrival, report.arrival)
+        for cam in waiting:  # late: this frame goes on without it
+            self.assembler.skipped[cam] = self.assembler.skipped.get(cam, 0) + 1
+        if self._stop.is_set():
+            return
+        self.position = index
+        self._finish(fs, src.time_of(index), lockstep=True)
+
+    # ------------------------------------------------------------ both modes
+    def _finish(self, fs: FrameSet, time_s: float, *, lockstep: bool = False) -> None:
+        results = {c: r.result for c, r in fs.reports.items() if r.result is not None}
+        t0 = time.perf_counter()
+        rec, repairs = self.stage.reconstruct(results, fs.index, time_s)
+        t1 = time.perf_counter()
+        for cam, fixes in repairs.items():
+            vc = self.cameras.get(cam)
+            if vc is None or not fixes:
+                continue
+            vc.submit(_repair(dict(fixes), fs.index, None if lockstep else 1))
+        if not lockstep:
+            hints = self.stage.hints()
+            with self._lock:
+                self._hints = hints
+        self._write(rec)
+        t2 = time.perf_counter()
+        if not lockstep:
+            self.position = fs.index
+        reports = fs.reports.values()
+        snap = FrameSetSnapshot(
+            index=fs.index,
+            time_s=time_s,
+            reconstruction=rec,
+            latency_ms=1e3 * (t2 - fs.first_arrival) if reports else 0.0,
+            stage_ms={
+                "detect": 1e3 * max((r.detect_s for r in reports), default=0.0),
+                "track": 1e3 * max((r.track_s for r in reports), default=0.0),
+                "reconstruct": 1e3 * (t1 - t0),
+                "write": 1e3 * (t2 - t1),
+            },
+            cameras=tuple(c for c in self.cameras if c in results),
+        )
+        with self._lock:
+            self._latest = snap
+            self._history.append(snap)
+        self.frame_sets += 1
+        if self._on_frame_set is not None:
+            self._on_frame_set(snap)
+
+    def _write(self, rec: Any) -> None:
+        recording = self._recording
+        if recording is None:
+            return
+        try:
+            for writer in recording.writers:
+                writer.write_frame(rec)
+        except (OSError, ValueError) as exc:
+            self._error(f"{recording.path}: recording stopped: {exc}")
+            self.finish_recording()
+            return
+        now = time.perf_counter()
+        if recording.first_wall is None:
+            recording.first_wall = now
+        recording.last_wall = now
+        rows = getattr(recording.writers[0], "rows_written", None) if recording.writers else None
+        recording.frames = int(rows) if rows is not None else recording.frames + 1
+        if recording.max_frames is not None and recording.frames >= recording.max_frames:
+            self.finish_recording()
+
+
+def _repair(
+    fixes: dict[str, tuple[float, float]], index: int, max_age: int | None
+) -> Callable[[VideoController], None]:
+    """A command moving labels to where the 3D says they are (frame ``index``);
+    free-running cameras skip it when they are more than ``max_age`` frames on."""
+
+    def apply(vc: VideoController) -> None:
+        if max_age is not None and vc.last_index - index > max_age:
+            return
+        tracker = vc.stage.tracker
+        for name, (x, y) in fixes.items():
+            tracker.correct(name, x, y)
+
+    return apply
+
+
+def recording_paths(
+    path: str | Path, formats: Sequence[str], known: Sequence[str] = ()
+) -> list[Path]:
+    """One file per format: ``take.trc`` with ("trc", "csv") → take.trc, take.csv
+    (a suffix that is one of ``formats`` or ``known`` is replaced)."""
+    path = Path(path)
+    suffix = path.suffix.lower().lstrip(".")
+    stem = path.with_suffix("") if suffix and (suffix in formats or suffix in known) else path
+    return [stem.with_name(stem.name + "." + fmt.lower().lstrip(".")) for fmt in formats]

@@ -1,0 +1,388 @@
+"""One worker thread per camera: read → detect → track → publish → report.
+
+Threads are plain :class:`threading.Thread` s, not QThreads: the runtime then
+runs with no Qt event loop at all (the headless capture, the tests, scripts),
+commands travel through :class:`queue.Queue` s, and results reach the GUI
+through lock-protected latest-value slots it polls on a QTimer (plus a few
+small signals that Qt queues to the GUI thread). Every thread is joined by
+``MocapCore.stop()``.
+
+A :class:`VideoController` owns its camera and its :class:`CameraStage`; every
+change to them (label clicks, clears, 3D repairs, stage switches, parameter
+updates, seeks) is a *command* queued to the thread and run between frames,
+because trackers are not thread-safe.
+
+Two modes:
+
+- **free-running** (live cameras: synthetic realtime, real devices): the thread
+  reads its camera as fast as frames come, using the latest 3D hints the
+  capture thread published; pause / step are credits it waits for.
+- **lockstep** (takes, non-realtime synthetic rigs): the capture thread sends
+  ``process(index, hints, clicks)`` jobs through the same FIFO as the
+  commands, so repairs queued after frame set i-1 are applied before frame i
+  is tracked: exactly the order of ``MocapPipeline.process``.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import queue
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future
+from typing import Any
+
+import numpy as np
+
+from openmocap_studio.cameras.base import AbstractCamera, CameraError
+from openmocap_studio.model.frame import Frame
+from openmocap_studio.pipeline.runner import CameraStage
+from openmocap_studio.runtime.frame_sets import CameraReport
+from openmocap_studio.runtime.snapshots import CameraSnapshot
+
+Hints = Mapping[str, tuple[float, float]]
+Clicks = Sequence[tuple[str, float, float]]
+
+#: How often an idle thread looks at its stop flag, s.
+POLL_S = 0.05
+
+
+@dataclasses.dataclass
+class _Job:
+    """Lockstep: process frame ``index`` with these hints, then apply ``clicks``."""
+
+    index: int
+    hints: Hints | None
+    clicks: Clicks | None
+
+
+@dataclasses.dataclass
+class _Command:
+    fn: Callable[[VideoController], Any]
+    future: Future
+
+
+_STOP = object()
+
+
+def read_at(camera: AbstractCamera, index: int) -> Frame | None:
+    """Frame ``index`` of a seekable camera (None when it has no such frame)."""
+    read_index = getattr(camera, "read_index", None)
+    if read_index is not None:
+        return read_index(index)
+    camera.seek(index)
+    frame = camera.read()
+    if frame is not None and frame.index != index:
+        return None
+    return frame
+
+
+class VideoController:
+    """The thread of one camera (see the module docstring).
+
+    Args:
+        camera: the source (opened and closed on this thread).
+        stage: detector + tracker of this camera.
+        report: called on this thread with every :class:`CameraReport`.
+        hints: free-running: returns the latest hints of this camera (or None).
+        on_status: called with ``(camera_id, status, message)`` when the camera is
+            lost ("lost", CameraError) or ends ("ended").
+        lockstep: see the module docstring.
+        initial_clicks: ``(frame, clicks)`` applied after the first processed frame
+            whose index is >= frame (free-running; in lockstep the jobs carry them).
+    """
+
+    def __init__(
+        self,
+        camera: AbstractCamera,
+        stage: CameraStage,
+        *,
+        report: Callable[[CameraReport], None],
+        hints: Callable[[], Hints | None] | None = None,
+        on_status: Callable[[str, str, str], None] | None = None,
+        lockstep: bool = False,
+        playing: bool = True,
+        initial_clicks: tuple[int, Clicks] | None = None,
+    ) -> None:
+        self.camera = camera
+        self.camera_id = stage.camera_id
+        self.stage = stage
+        self.lockstep = lockstep
+        self._report = report
+        self._hints = hints
+        self._on_status = on_status
+        self._queue: queue.Queue[Any] = queue.Queue()
+        self._stop = threading.Event()
+        self._playing = playing
+        self._credits = 0
+        self._pending_clicks = initial_clicks
+        self._lock = threading.Lock()
+        self._snapshot: CameraSnapshot | None = None
+        self._arrivals: collections.deque[float] = collections.deque(maxlen=1000)
+        self.status = "ok"
+        self.gaps = 0
+        self.frames = 0
+        self.last_index = -1
+        self._image: np.ndarray | None = None
+        self._time_s = 0.0
+        self._latency_ms = 0.0
+        self._thread = threading.Thread(
+            target=self._run, name=f"VideoController-{self.camera_id}", daemon=True
+        )
+
+    # ------------------------------------------------------------ any thread
+    def start(self) -> None:
+        self._thread.start()
+
+    def is_alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def request_stop(self) -> None:
+        self._stop.set()
+        self._queue.put(_STOP)
+
+    def join(self, timeout: float = 2.0) -> bool:
+        """Wait for the thread; a camera stuck in ``read`` is closed to interrupt it.
+        True when the thread ended."""
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            try:
+                self.camera.close()
+            except Exception:  # noqa: BLE001 (interrupting a stuck device, best effort)
+                pass
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def submit(self, fn: Callable[[VideoController], Any]) -> Future:
+        """Run ``fn(self)`` on this camera's thread between frames; the Future gets
+        its result (or exception)."""
+        future: Future = Future()
+        if not self._thread.is_alive() and self._thread.ident is not None:
+            future.set_exception(RuntimeError(f"{self.camera_id}: the camera thread has ended"))
+            return future
+        self._queue.put(_Command(fn, future))
+        return future
+
+    def process(self, index: int, hints: Hints | None, clicks: Clicks | None) -> None:
+        """Lockstep: queue frame ``index`` (its report comes through ``report``)."""
+        self._queue.put(_Job(index, hints, clicks))
+
+    def set_playing(self, playing: bool) -> None:
+        """Free-running: read frames (True) or wait (False)."""
+        self._queue.put(_Command(lambda vc: vc._set_playing(playing), Future()))
+
+    def step(self, frames: int) -> None:
+        """Free-running, paused: read ``frames`` more frames."""
+        self._queue.put(_Command(lambda vc: vc._add_credits(frames), Future()))
+
+    def snapshot(self) -> CameraSnapshot | None:
+        with self._lock:
+            return self._snapshot
+
+    # --------------------------------------------------------- camera thread
+    def _set_playing(self, playing: bool) -> None:
+        if playing and not self._playing and self.last_index >= 0:
+            # Restart the camera's pacing clock where it stopped (a live camera
+            # would have dropped the paused frames; a synthetic one waits).
+            try:
+                self.camera.seek(self.last_index + 1)
+            except (NotImplementedError, ValueError, IndexError):
+                pass
+        self._playing = playing
+        self._credits = 0
+
+    def _add_credits(self, frames: int) -> None:
+        self._credits += max(0, int(frames))
+
+    def _run(self) -> None:
+        try:
+            self._warm_up()
+            self.camera.open()
+        except Exception as exc:  # noqa: BLE001 (a camera that cannot open is lost)
+            self._lost(exc)
+            self._drain_after_end()
+            return
+        try:
+            if self.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_free()
+        finally:
+            try:
+                self.camera.close()
+            except Exception:  # noqa: BLE001
+                pass
+            self._drain_after_end()
+
+    def _warm_up(self) -> None:
+        """Compile / allocate the detector before the first frame counts."""
+        w, h = self.stage.width, self.stage.height
+        self.stage.detector.detect(np.zeros((h, w), np.uint8))
+
+    def _drain_after_end(self) -> None:
+        """Fail the commands still queued so nobody waits for them."""
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if isinstance(item, _Command) and not item.future.done():
+                item.future.set_exception(RuntimeError(f"{self.camera_id}: camera thread ended"))
+
+    def _run_command(self, cmd: _Command) -> None:
+        try:
+            result = cmd.fn(self)
+        except BaseException as exc:  # noqa: BLE001 (handed to the caller)
+            if not cmd.future.done():
+                cmd.future.set_exception(exc)
+            return
+        if not cmd.future.done():
+            cmd.future.set_result(result)
+
+    def _handle(self, item: Any) -> bool:
+        """Run a queued item; False on the stop sentinel."""
+        if item is _STOP:
+            return False
+        if isinstance(item, _Command):
+            self._run_command(item)
+        elif isinstance(item, _Job):
+            self._process_job(item)
+        return True
+
+    def _run_lockstep(self) -> None:
+        while not self._stop.is_set():
+            try:
+                item = self._queue.get(timeout=POLL_S)
+            except queue.Empty:
+                continue
+            if not self._handle(item):
+                return
+            if self.status != "ok":
+                return
+
+    def _process_job(self, job: _Job) -> None:
+        try:
+            frame = read_at(self.camera, job.index)
+        except CameraError as exc:
+            self._lost(exc)
+            return
+        arrival = time.perf_counter()
+        if frame is None:  # this camera dropped that frame
+            self.gaps += 1
+            self._report(CameraReport(self.camera_id, job.index, 0.0, arrival, None))
+            return
+        self._process_frame(frame, arrival, job.hints, job.clicks)
+
+    def _run_free(self) -> None:
+        while not self._stop.is_set():
+            # Commands first: they are cheap and the GUI may wait for a click.
+            while True:
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if not self._handle(item):
+                    return
+            if not (self._playing or self._credits > 0):
+                try:
+                    item = self._queue.get(timeout=POLL_S)
+                except queue.Empty:
+                    continue
+                if not self._handle(item):
+                    return
+                continue
+            try:
+                frame = self.camera.read()
+            except CameraError as exc:
+                if self._stop.is_set():
+                    return  # closed to interrupt the read at stop
+                self._lost(exc)
+                return
+            if frame is None:
+                self._set_status("ended", f"{self.camera_id}: end of the source")
+                return
+            if self._credits > 0:
+                self._credits -= 1
+            arrival = time.perf_counter()
+            if self.last_index >= 0 and frame.index > self.last_index + 1:
+                self.gaps += frame.index - self.last_index - 1
+            hints = self._hints() if self._hints is not None else None
+            clicks = None
+            pending = self._pending_clicks
+            if pending is not None and frame.index >= pending[0]:
+                clicks = pending[1]
+                self._pending_clicks = None
+            self._process_frame(frame, arrival, hints, clicks)
+
+    def _process_frame(
+        self, frame: Frame, arrival: float, hints: Hints | None, clicks: Clicks | None
+    ) -> None:
+        timings = self.stage.timings.total_s
+        d0, t0 = timings.get("detect", 0.0), timings.get("track", 0.0)
+        result = self.stage.process(frame.image, frame.index, dict(hints) if hints else None)
+        if clicks:
+            self.stage.apply_clicks(list(clicks))
+            result = self.stage.current(frame.index)
+        done = time.perf_counter()
+        detect_s = timings.get("detect", 0.0) - d0
+        track_s = timings.get("track", 0.0) - t0
+        self.frames += 1
+        self.last_index = frame.index
+        self._arrivals.append(arrival)
+        self._image, self._time_s = frame.image, frame.time_s
+        self._latency_ms = 1e3 * (done - arrival)
+        self._publish(result)
+        self._report(
+            CameraReport(
+                self.camera_id, frame.index, frame.time_s, arrival, result, detect_s, track_s
+            )
+        )
+
+    def publish_current(self) -> None:
+        """Republish the latest frame with the tracker's labels as they stand now
+        (after a click or a clear); camera thread only."""
+        if self._image is not None:
+            self._publish(self.stage.current(self.last_index))
+
+    def _fps(self) -> float:
+        arrivals = self._arrivals
+        if len(arrivals) < 2:
+            return 0.0
+        last = arrivals[-1]
+        n, first = 0, last
+        for t in reversed(arrivals):
+            if last - t > 1.0:
+                break
+            n, first = n + 1, t
+        return (n - 1) / (last - first) if n > 1 and last > first else 0.0
+
+    def _publish(self, result: Any) -> None:
+        if self._image is None:
+            return
+        snap = CameraSnapshot(
+            camera_id=self.camera_id,
+            index=self.last_index,
+            time_s=self._time_s,
+            image=self._image,
+            pois=result.pois,
+            tracked=result.tracked,
+            fps=self._fps(),
+            dropped=self.gaps,
+            latency_ms=self._latency_ms,
+            status=self.status,
+        )
+        with self._lock:
+            self._snapshot = snap
+
+    def _set_status(self, status: str, message: str) -> None:
+        self.status = status
+        with self._lock:
+            if self._snapshot is not None:
+                self._snapshot = dataclasses.replace(self._snapshot, status=status)
+        if self._on_status is not None:
+            self._on_status(self.camera_id, status, message)
+
+    def _lost(self, exc: BaseException) -> None:
+        self._set_status("lost", f"{self.camera_id}: camera lost: {exc}")
