@@ -11,9 +11,15 @@ from openmocap_studio.errors import InputError
 from openmocap_studio.io.calibration_file import read_calibration
 from openmocap_studio.io.labels_file import read_labels
 from openmocap_studio.io.output_writer import AbstractOutputWriter
-from openmocap_studio.io.take import read_take
+from openmocap_studio.io.take import TakeInfo, read_take
 from openmocap_studio.io.writers import writer_for_path
-from openmocap_studio.pipeline.runner import PipelineSettings, run_take, session_names
+from openmocap_studio.pipeline.detection.threshold_cc import ThresholdCCParams
+from openmocap_studio.pipeline.runner import (
+    PipelineSettings,
+    run_take,
+    session_names,
+    validate_inputs,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -49,24 +55,28 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def settings_from_args(args: argparse.Namespace) -> PipelineSettings:
+def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSettings:
+    """Pipeline settings from the flags; ``--min-area`` / ``--max-area`` are px, and a
+    bound not given keeps the detector's default (percent of the image) in px."""
     detector: dict[str, object] = {}
     if args.threshold is not None:
         if not 0 <= args.threshold <= 255:
             raise InputError(f"{args.threshold} is outside 0-255", "--threshold")
         detector["threshold"] = args.threshold
-    for flag, key in (("min_area", "min_area"), ("max_area", "max_area")):
-        value = getattr(args, flag)
-        if value is not None:
-            if value < 0:
-                raise InputError(f"{value} is negative", f"--{flag.replace('_', '-')}")
-            detector[key] = value
-            detector["area_unit"] = "px"
-    if detector.get("area_unit") == "px":
-        # One flag given in px: the other keeps its default, converted by the detector
-        # only if it is in px too; so give both in px.
-        detector.setdefault("min_area", 0.0)
-        detector.setdefault("max_area", float("inf"))
+    if args.min_area is not None or args.max_area is not None:
+        defaults = ThresholdCCParams()
+        image_px = max(cam.width * cam.height for cam in take.cameras)
+        bounds = {
+            "min_area": defaults.min_area * image_px / 100.0,
+            "max_area": defaults.max_area * image_px / 100.0,
+        }
+        for key in bounds:
+            value = getattr(args, key)
+            if value is not None:
+                if value < 0:
+                    raise InputError(f"{value} is negative", f"--{key.replace('_', '-')}")
+                bounds[key] = value
+        detector.update(bounds, area_unit="px")
     reconstructor: dict[str, object] = {}
     if args.tolerance_px is not None:
         reconstructor["tolerance_px"] = args.tolerance_px
@@ -84,20 +94,25 @@ def run(args: argparse.Namespace) -> int:
     take = read_take(args.take)
     calibration = read_calibration(args.calibration)
     labels = read_labels(args.labels)
-    settings = settings_from_args(args)
+    settings = settings_from_args(args, take)
     # Build every stage before the output exists: a bad name or parameter leaves no file.
     settings.make_detector(), settings.make_tracker(), settings.make_reconstructor()
     writer: AbstractOutputWriter = writer_for_path(args.output)
     out = Path(args.output)
-    from openmocap_studio.pipeline.runner import validate_inputs
-
     validate_inputs(take, calibration, labels, args.calibration, args.labels)
     bar = ProgressBar("process", force=False) if not args.quiet else None
     writer.open(out, session_names(labels), take.fps, calibration.units)
     try:
         summary = run_take(take, calibration, labels, [writer], settings, progress=bar)
-    finally:
+    except BaseException as exc:
+        # Keep what was written (no data is lost) under a name that does not look complete.
         writer.close()
+        kept = out.with_name(f"{out.stem}.incomplete{out.suffix}")
+        out.replace(kept)
+        if isinstance(exc, InputError):
+            raise InputError(f"{exc.problem} (frames so far kept in {kept})", exc.source) from None
+        raise
+    writer.close()
     if bar is not None:
         pct = 100.0 * summary.reconstructed / max(summary.marker_frames, 1)
         bar.finish(f"{summary.frame_sets_per_s:.0f} frame sets/s, {pct:.1f} % marker-frames")
