@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -68,6 +69,8 @@ LOCKSTEP_BUDGET_S = 1.0
 #: Free-running: the latency budget is this many frame periods, at least MIN s.
 BUDGET_PERIODS = 5.0
 MIN_BUDGET_S = 0.05
+#: GIL switch interval while the studio runs, s (Python's default is 5 ms).
+SWITCH_INTERVAL_S = 0.001
 #: playbackChanged is emitted at most this often while playing, Hz.
 PLAYBACK_SIGNAL_HZ = 10.0
 
@@ -402,6 +405,7 @@ class MocapCore(QObject):
         period = 1.0 / src.fps
         budget = LOCKSTEP_BUDGET_S if src.lockstep else max(BUDGET_PERIODS * period, MIN_BUDGET_S)
         vcs: dict[str, VideoController] = {}
+        barrier = None if src.lockstep else threading.Barrier(len(src.cameras))
 
         def report(r: Any) -> None:
             capture_holder[0].report(r)
@@ -423,6 +427,8 @@ class MocapCore(QObject):
                     None if src.lockstep or clicks is None or cid not in clicks[1]
                     else (clicks[0], clicks[1][cid])
                 ),
+                start_barrier=barrier,
+                catch_up=src.realtime and not src.lockstep,
             )
         capture = CaptureController(
             self._capture_stage(ps),
@@ -442,6 +448,10 @@ class MocapCore(QObject):
         self._vcs, self._capture = vcs, capture
         if self._pending_recording is not None:
             capture._recording, self._pending_recording = self._pending_recording, None
+        if sys.getswitchinterval() > SWITCH_INTERVAL_S:
+            # The default 5 ms GIL slice would hold a camera's frame behind another
+            # thread's work for several frame periods.
+            sys.setswitchinterval(SWITCH_INTERVAL_S)
         for vc in vcs.values():
             vc.start()
         capture.start()

@@ -105,6 +105,8 @@ class VideoController:
         lockstep: bool = False,
         playing: bool = True,
         initial_clicks: tuple[int, Clicks] | None = None,
+        start_barrier: threading.Barrier | None = None,
+        catch_up: bool = False,
     ) -> None:
         self.camera = camera
         self.camera_id = stage.camera_id
@@ -117,7 +119,11 @@ class VideoController:
         self._stop = threading.Event()
         self._playing = playing
         self._credits = 0
+        self._clock = None
         self._pending_clicks = initial_clicks
+        self._barrier = start_barrier
+        self._catch_up = catch_up
+        self._clock: tuple[float, int] | None = None
         self._lock = threading.Lock()
         self._snapshot: CameraSnapshot | None = None
         self._arrivals: collections.deque[float] = collections.deque(maxlen=1000)
@@ -192,6 +198,7 @@ class VideoController:
                 pass
         self._playing = playing
         self._credits = 0
+        self._clock = None
 
     def _add_credits(self, frames: int) -> None:
         self._credits += max(0, int(frames))
@@ -199,9 +206,21 @@ class VideoController:
     def _run(self) -> None:
         try:
             self._warm_up()
+        except Exception as exc:  # noqa: BLE001 (reported as lost below)
+            self._lost(exc)
+        if self._barrier is not None:
+            # Free-running rigs start together, so their frame clocks agree.
+            try:
+                self._barrier.wait(timeout=10.0)
+            except threading.BrokenBarrierError:
+                pass
+        try:
+            if self.status != "ok":
+                raise CameraError(f"{self.camera_id}: could not start")
             self.camera.open()
         except Exception as exc:  # noqa: BLE001 (a camera that cannot open is lost)
-            self._lost(exc)
+            if self.status == "ok":
+                self._lost(exc)
             self._drain_after_end()
             return
         try:
@@ -306,6 +325,8 @@ class VideoController:
             if self._credits > 0:
                 self._credits -= 1
             arrival = time.perf_counter()
+            if self._catch_up and self._playing:
+                self._skip_ahead(frame.index, arrival)
             if self.last_index >= 0 and frame.index > self.last_index + 1:
                 self.gaps += frame.index - self.last_index - 1
             hints = self._hints() if self._hints is not None else None
@@ -315,6 +336,20 @@ class VideoController:
                 clicks = pending[1]
                 self._pending_clicks = None
             self._process_frame(frame, arrival, hints, clicks)
+
+    def _skip_ahead(self, index: int, now: float) -> None:
+        """A paced camera that fell behind real time (the CPU was busy) drops the
+        frames it missed, as a real camera's driver would: the next read is the
+        frame due now. The gap is counted as dropped."""
+        if self._clock is None:
+            self._clock = (now, index)
+            return
+        due = self._clock[1] + int((now - self._clock[0]) * self.camera.fps)
+        if due > index + 1:
+            try:
+                self.camera.seek(due)
+            except (NotImplementedError, ValueError, IndexError):
+                self._catch_up = False
 
     def _process_frame(
         self, frame: Frame, arrival: float, hints: Hints | None, clicks: Clicks | None
