@@ -12,6 +12,8 @@ import pytest
 from PySide6.QtCore import QSettings, QThread, QTimer
 from tests.gui.fakes import FakeCore
 
+from openmocap_studio.gui.common import prepare_qt
+
 
 @pytest.hookimpl(trylast=True)
 def pytest_configure(config: pytest.Config) -> None:
@@ -19,6 +21,7 @@ def pytest_configure(config: pytest.Config) -> None:
     # tests/conftest.py's chose the Qt platform: choose again once it has.
     if os.environ.get("DISPLAY"):
         os.environ["QT_QPA_PLATFORM"] = "xcb"
+    prepare_qt()
 
 
 #: Time a test's threads get to finish after its teardown (s).

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import warnings
-from importlib import resources
 from typing import Any
 
+from PySide6.QtCore import QCoreApplication, Qt
 from PySide6.QtGui import QIcon
 
 #: The three stages the studio can switch and tune, in pipeline order, with their menu titles.
@@ -31,7 +31,9 @@ def state_name(state: object) -> str:
 
 def icon(name: str) -> QIcon:
     """The studio's SVG icon ``resources/icons/<name>.svg`` (an empty icon if missing)."""
-    path = resources.files("openmocap_studio.resources") / "icons" / f"{name}.svg"
+    from openmocap_studio.runtime.semantics import resource_path
+
+    path = resource_path(f"icons/{name}.svg")
     return QIcon(str(path)) if path.is_file() else QIcon()
 
 
@@ -42,3 +44,12 @@ def safe_disconnect(signal: Any, slot: Any) -> None:
         warnings.simplefilter("ignore", RuntimeWarning)
         with contextlib.suppress(RuntimeError, TypeError):
             signal.disconnect(slot)
+
+
+def prepare_qt() -> None:
+    """Application attributes to set before the QApplication exists.
+
+    GL contexts share resources: pyqtgraph caches one compiled shader program per
+    GL item class, so a second GL view (a reopened window, the next test) must see
+    the first one's programs."""
+    QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
