@@ -32,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Open-source optical motion capture: synthetic rig, takes, calibration, TRC.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    from openmocap_studio.commands.capture import add_top_level_options
+
+    add_top_level_options(parser)
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -48,8 +51,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        parser.print_help(sys.stderr)
-        return 2
+        # No subcommand: the studio (its window, or the headless capture).
+        args.command = "capture" if args.headless else "studio"
+        args.func = _run_studio
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
@@ -62,6 +66,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"openmocap-studio {args.command}: internal error: {exc!r}", file=sys.stderr)
         traceback.print_exc(limit=3, file=sys.stderr)
         return 1
+
+
+def _run_studio(args: argparse.Namespace) -> int:
+    if args.headless:
+        from openmocap_studio.commands.capture import run
+
+        return run(args)
+    from openmocap_studio.gui.app import main as gui_main
+
+    return gui_main(args)
 
 
 if __name__ == "__main__":

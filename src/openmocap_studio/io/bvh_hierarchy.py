@@ -50,14 +50,16 @@ def parse_bvh_hierarchy(text: str, source: str | PathLike[str] = "BVH") -> BvhHi
     """Parse BVH text (see :func:`read_bvh_hierarchy`)."""
     tokens: list[tuple[int, str]] = []
     for line_no, line in enumerate(text.splitlines(), 1):
-        tokens.extend((line_no, tok) for tok in line.replace("{", " { ").replace("}", " } ").split())
+        tokens.extend(
+            (line_no, tok) for tok in line.replace("{", " { ").replace("}", " } ").split()
+        )
     if not tokens or tokens[0][1].upper() != "HIERARCHY":
         raise InputError("does not start with HIERARCHY (not a BVH file)", source)
     names: list[str] = []
     bones: list[tuple[str, str]] = []
     # Stack of open blocks: a joint name, or None for an End Site block.
     stack: list[str | None] = []
-    pending: str | None | bool = False  # name (or None for End Site) awaiting its "{"
+    pending: str | bool | None = False  # name (or None for End Site) awaiting its "{"
     i = 1
     seen_root = False
     while i < len(tokens):

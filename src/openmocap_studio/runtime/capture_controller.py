@@ -234,7 +234,7 @@ class CaptureController:
         for writer in rec.writers:
             try:
                 writer.close()
-            except Exception as exc:  # noqa: BLE001 (report, keep closing the others)
+            except Exception as exc:
                 self._error(f"{rec.path}: cannot finish the recording: {exc}")
         if self._on_recording_finished is not None:
             self._on_recording_finished(rec.path, rec.frames)
@@ -281,7 +281,7 @@ class CaptureController:
                 self._run_lockstep()
             else:
                 self._run_free()
-        except Exception as exc:  # noqa: BLE001 (reported, the thread ends cleanly)
+        except Exception as exc:
             self._error(f"capture stopped: {exc!r}")
         finally:
             self.finish_recording()
@@ -300,7 +300,7 @@ class CaptureController:
         elif isinstance(item, _Call):
             try:
                 result = item.fn(self)
-            except BaseException as exc:  # noqa: BLE001 (handed to the caller)
+            except BaseException as exc:
                 item.future.set_exception(exc)
             else:
                 item.future.set_result(result)

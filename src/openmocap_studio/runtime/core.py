@@ -17,6 +17,7 @@ the workers only call back into the few lock-protected places here.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import sys
@@ -98,6 +99,8 @@ class _Source:
     realtime: bool
     time_of: Any
     path: Path | None = None
+    sync: str = "index"
+    catch_up: bool = False
 
 
 class MocapCore(QObject):
@@ -125,6 +128,7 @@ class MocapCore(QObject):
         self._bones: list[tuple[str, str]] = []
         self._initial_labels: InitialLabels | None = None
         self._extra_names: list[str] = []  # named by clicks, beyond the initial labels
+        self._name_order: list[str] = []
         self._settings = StudioSettings()
         self._params = {s: self._make_params(s, self._settings.stage(s)) for s in STAGES}
         self._vcs: dict[str, VideoController] = {}
@@ -197,10 +201,12 @@ class MocapCore(QObject):
                 lockstep=not realtime,
                 realtime=realtime,
                 time_of=lambda i: i / rate,
+                catch_up=realtime,
             ),
             labels,
             extra_names=the_scene.names,
         )
+        self._name_order = list(the_scene.names)
         self._settings = dataclasses.replace(
             self._settings, synthetic=SyntheticSettings(int(n_cameras), str(scene), rate)
         )
@@ -255,6 +261,53 @@ class MocapCore(QObject):
             labels,
         )
 
+    def use_cameras(
+        self,
+        cameras: Sequence[AbstractCamera],
+        calibration: Calibration | None = None,
+        *,
+        labels: InitialLabels | None = None,
+        sync: str = "index",
+    ) -> None:
+        """Live cameras (free-running, each at its own pace): frame sets are matched
+        by frame index, or by timestamp (``sync="timestamp"``) for cameras that
+        share no index."""
+        cameras = list(cameras)
+        if not cameras:
+            raise InputError("no cameras given", "cameras")
+        ids = [c.camera_id for c in cameras]
+        if len(set(ids)) != len(ids):
+            raise InputError(f"camera ids repeat: {ids}", "cameras")
+        if sync not in ("index", "timestamp"):
+            raise InputError(f"sync must be 'index' or 'timestamp', got {sync!r}", "sync")
+        if calibration is not None:
+            missing = [i for i in ids if i not in calibration]
+            if missing:
+                raise InputError(f"the calibration has no camera {', '.join(missing)}")
+            calibration = calibration.subset(ids)
+        fps = float(max(c.fps for c in cameras))
+        self._set_source(
+            _Source(
+                SourceKind.CAMERAS,
+                cameras,
+                calibration,
+                fps,
+                None,
+                lockstep=False,
+                realtime=True,
+                time_of=lambda i: i / fps,
+                sync=sync,
+            ),
+            labels,
+        )
+
+    def camera(self, camera_id: str) -> AbstractCamera:
+        """The source's camera object (e.g. a SyntheticCamera, for its ground truth)."""
+        for cam in self._source.cameras if self._source else []:
+            if cam.camera_id == camera_id:
+                return cam
+        raise InputError(f"no camera {camera_id!r} (cameras: {', '.join(self.camera_ids)})")
+
     def set_calibration(self, calibration: Calibration) -> None:
         """Replace the calibration (it must cover every camera of the source)."""
         src = self._source
@@ -282,6 +335,7 @@ class MocapCore(QObject):
         self._capture = None
         self._initial_labels = labels
         self._extra_names = []
+        self._name_order: list[str] = []
         self._start_position = 0
         self._playing_default = not source.lockstep or source.kind is SourceKind.SYNTHETIC
         if source.kind is SourceKind.TAKE:
@@ -332,6 +386,10 @@ class MocapCore(QObject):
 
     def _session_names(self) -> list[str]:
         names = list(self._initial_labels.names) if self._initial_labels else []
+        if self._name_order:
+            # A synthetic rig's markers in the scene's order (not first-clicked order).
+            rank = {n: i for i, n in enumerate(self._name_order)}
+            names.sort(key=lambda n: rank.get(n, len(rank)))
         return names + [n for n in self._extra_names if n not in names]
 
     def _pipeline_settings(self) -> PipelineSettings:
@@ -424,17 +482,20 @@ class MocapCore(QObject):
                 lockstep=src.lockstep,
                 playing=play,
                 initial_clicks=(
-                    None if src.lockstep or clicks is None or cid not in clicks[1]
+                    None
+                    if src.lockstep or clicks is None or cid not in clicks[1]
                     else (clicks[0], clicks[1][cid])
                 ),
                 start_barrier=barrier,
-                catch_up=src.realtime and not src.lockstep,
+                catch_up=src.catch_up and not src.lockstep,
             )
         capture = CaptureController(
             self._capture_stage(ps),
             vcs,
             budget_s=budget,
             lockstep=lockstep,
+            sync=src.sync,
+            period_s=period,
             on_frame_set=self._on_frame_set,
             on_recording_finished=self._on_recording_finished,
             on_status=self._on_camera_status,
@@ -629,10 +690,8 @@ class MocapCore(QObject):
                     v.stage.tracker.clear_labels()
                     v.publish_current()
 
-                try:
+                with contextlib.suppress(FutureTimeout, RuntimeError):
                     vc.submit(clear).result(CALL_TIMEOUT_S)
-                except (FutureTimeout, RuntimeError):
-                    pass
             labels = self._initial_labels
             if labels is not None and cid in labels.cameras and self._capture is None:
                 cams = {c: v for c, v in labels.cameras.items() if c != cid}
@@ -753,18 +812,15 @@ class MocapCore(QObject):
                     fn = lambda v, d=det: setattr(v.stage, "detector", d)  # noqa: E731
                 else:
                     fn = lambda v: v.stage.detector.update_params(**changes)  # noqa: E731
+            elif replace:
+                tracker = ps.make_tracker()
+                fn = lambda v, t=tracker: _switch_tracker(v, t)  # noqa: E731
             else:
-                fn = (
-                    (lambda v, t=ps.make_tracker(): _switch_tracker(v, t))
-                    if replace
-                    else (lambda v: v.stage.tracker.update_params(**changes))
-                )
+                fn = lambda v: v.stage.tracker.update_params(**changes)  # noqa: E731
             futures.append(vc.submit(fn))
         for f in futures:
-            try:
+            with contextlib.suppress(RuntimeError):  # a lost camera
                 f.result(CALL_TIMEOUT_S)
-            except RuntimeError:
-                pass  # a lost camera
 
     # -------------------------------------------------------------- recording
     def start_recording(
@@ -898,4 +954,3 @@ def _switch_tracker(vc: VideoController, tracker: Any) -> None:
             x, y = old.pois.xy[poi]
             tracker.set_label(name, float(x), float(y))
     vc.stage.tracker = tracker
-

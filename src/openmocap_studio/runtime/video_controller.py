@@ -26,6 +26,7 @@ Two modes:
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import queue
 import threading
@@ -154,10 +155,8 @@ class VideoController:
         True when the thread ended."""
         self._thread.join(timeout)
         if self._thread.is_alive():
-            try:
+            with contextlib.suppress(Exception):
                 self.camera.close()
-            except Exception:  # noqa: BLE001 (interrupting a stuck device, best effort)
-                pass
             self._thread.join(timeout)
         return not self._thread.is_alive()
 
@@ -192,10 +191,8 @@ class VideoController:
         if playing and not self._playing and self.last_index >= 0:
             # Restart the camera's pacing clock where it stopped (a live camera
             # would have dropped the paused frames; a synthetic one waits).
-            try:
+            with contextlib.suppress(NotImplementedError, ValueError, IndexError):
                 self.camera.seek(self.last_index + 1)
-            except (NotImplementedError, ValueError, IndexError):
-                pass
         self._playing = playing
         self._credits = 0
         self._clock = None
@@ -206,19 +203,17 @@ class VideoController:
     def _run(self) -> None:
         try:
             self._warm_up()
-        except Exception as exc:  # noqa: BLE001 (reported as lost below)
+        except Exception as exc:
             self._lost(exc)
         if self._barrier is not None:
             # Free-running rigs start together, so their frame clocks agree.
-            try:
+            with contextlib.suppress(threading.BrokenBarrierError):
                 self._barrier.wait(timeout=10.0)
-            except threading.BrokenBarrierError:
-                pass
         try:
             if self.status != "ok":
                 raise CameraError(f"{self.camera_id}: could not start")
             self.camera.open()
-        except Exception as exc:  # noqa: BLE001 (a camera that cannot open is lost)
+        except Exception as exc:
             if self.status == "ok":
                 self._lost(exc)
             self._drain_after_end()
@@ -229,10 +224,8 @@ class VideoController:
             else:
                 self._run_free()
         finally:
-            try:
+            with contextlib.suppress(Exception):
                 self.camera.close()
-            except Exception:  # noqa: BLE001
-                pass
             self._drain_after_end()
 
     def _warm_up(self) -> None:
@@ -253,7 +246,7 @@ class VideoController:
     def _run_command(self, cmd: _Command) -> None:
         try:
             result = cmd.fn(self)
-        except BaseException as exc:  # noqa: BLE001 (handed to the caller)
+        except BaseException as exc:
             if not cmd.future.done():
                 cmd.future.set_exception(exc)
             return
