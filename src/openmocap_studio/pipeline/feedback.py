@@ -17,21 +17,27 @@ import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.reconstruction import Reconstruction
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
 
 Points2D = dict[str, tuple[float, float]]
 
 
-def project_markers(calibration: Calibration, xyz: np.ndarray) -> np.ndarray:
-    """``(M, 3)`` world points → ``(C, M, 2)`` distorted px in calibration camera order;
-    NaN where a point is missing, behind the camera or outside the image."""
-    out = np.full((len(calibration), len(xyz), 2), np.nan)
-    valid = np.all(np.isfinite(xyz), axis=1)
-    if not np.any(valid):
-        return out
-    for c, cam in enumerate(calibration.cameras):
-        px = cam.project(xyz[valid])
-        px[~cam.in_image(px)] = np.nan
-        out[c, valid] = px
+def project_markers(cameras: Calibration | CameraArrays, xyz: np.ndarray) -> np.ndarray:
+    """``(M, 3)`` world points → ``(C, M, 2)`` distorted px in camera order; NaN where a
+    point is missing, behind the camera or outside the image. Pass prebuilt
+    :class:`CameraArrays` on hot paths."""
+    arrays = cameras if isinstance(cameras, CameraArrays) else CameraArrays(cameras)
+    out = arrays.project(xyz)
+    w = np.array([c.width for c in arrays.cameras], np.float64)[:, None]
+    h = np.array([c.height for c in arrays.cameras], np.float64)[:, None]
+    with np.errstate(invalid="ignore"):
+        inside = (
+            (out[:, :, 0] >= -0.5)
+            & (out[:, :, 0] <= w - 0.5)
+            & (out[:, :, 1] >= -0.5)
+            & (out[:, :, 1] <= h - 0.5)
+        )
+    out[~inside] = np.nan
     return out
 
 
@@ -74,10 +80,10 @@ class MarkerPredictor:
 
 
 def hints_by_camera(
-    calibration: Calibration, names: tuple[str, ...], xyz: np.ndarray
+    calibration: Calibration, names: tuple[str, ...], projected: np.ndarray
 ) -> dict[str, Points2D]:
-    """Reproject ``(M, 3)`` predictions into every camera: ``{camera_id: {name: (x, y)}}``."""
-    projected = project_markers(calibration, xyz)
+    """``(C, M, 2)`` projected predictions (:func:`project_markers`) as
+    ``{camera_id: {name: (x, y)}}``."""
     out: dict[str, Points2D] = {}
     for c, cam in enumerate(calibration.cameras):
         ok = np.all(np.isfinite(projected[c]), axis=1)
@@ -89,7 +95,7 @@ def hints_by_camera(
 
 
 def repairs_by_camera(
-    calibration: Calibration, reconstruction: Reconstruction
+    calibration: Calibration, reconstruction: Reconstruction, arrays: CameraArrays | None = None
 ) -> dict[str, Points2D]:
     """Where a camera's point was rejected, the reprojection of the 3D marker:
     ``{camera_id: {name: (x, y)}}`` (only cameras with something to repair)."""
@@ -97,7 +103,7 @@ def repairs_by_camera(
     rejected = reconstruction.rejected & reconstruction.valid[:, None]
     if not np.any(rejected):
         return out
-    projected = project_markers(calibration, reconstruction.xyz)
+    projected = project_markers(arrays or calibration, reconstruction.xyz)
     for c, cam in enumerate(calibration.cameras):
         ms = np.flatnonzero(rejected[:, c] & np.all(np.isfinite(projected[c]), axis=1))
         if len(ms):

@@ -201,12 +201,21 @@ class CaptureStage:
         # such a single view is not trusted to spread a name (step 4).
         self._coasted = coasted
         self._held = np.zeros((n_cams, n_markers), bool)
+        self._prediction: tuple[np.ndarray, np.ndarray] | None = None
 
     def hints(self) -> dict[str, Points2D]:
         """Where each marker should be next frame, per camera (empty without feedback)."""
         if not self.feedback:
             return {}
-        return hints_by_camera(self.calibration, self.names, self._predictor.predict())
+        return hints_by_camera(self.calibration, self.names, self._predicted_px()[1])
+
+    def _predicted_px(self) -> tuple[np.ndarray, np.ndarray]:
+        """The next frame's predicted ``(M, 3)`` points and their ``(C, M, 2)`` px,
+        computed once per frame (hints and reconstruction both use them)."""
+        if self._prediction is None:
+            xyz = self._predictor.predict()
+            self._prediction = (xyz, project_markers(self._arrays, xyz))
+        return self._prediction
 
     def reconstruct(
         self, results: Mapping[str, CameraResult | None], index: int, time_s: float
@@ -250,8 +259,7 @@ class CaptureStage:
         with self.timings.measure("reconstruct"):
             observed = points
             if self.feedback:
-                prediction = self._predictor.predict()
-                predicted = project_markers(self.calibration, prediction)
+                prediction, predicted = self._predicted_px()
                 area_ref = self._expected_area(prediction)
                 observed = self._select_views(points, area, area_ref, predicted, poi_xy, poi_area)
             rec = self.reconstructor.reconstruct(
@@ -261,10 +269,11 @@ class CaptureStage:
                 rec = self._resolve_duplicates(rec, predicted, repairs)
                 rec = self._propagate(rec, observed, free, repairs)
         self._predictor.observe(rec.xyz)
+        self._prediction = None
         self._ever_valid |= rec.valid
         self._learn_areas(area, points, observed, rec)
         if self.feedback:
-            for cam_id, fixes in repairs_by_camera(self.calibration, rec).items():
+            for cam_id, fixes in repairs_by_camera(self.calibration, rec, self._arrays).items():
                 for name, xy in fixes.items():
                     repairs.setdefault(cam_id, {}).setdefault(name, xy)
         return rec, repairs
