@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import logging
 import queue
 import threading
 import time
@@ -33,6 +34,8 @@ from openmocap_studio.pipeline.runner import CaptureStage
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController
+
+_log = logging.getLogger(__name__)
 
 #: Frame sets kept for the diagnostics plot.
 HISTORY_LENGTH = 6000
@@ -282,6 +285,7 @@ class CaptureController:
             else:
                 self._run_free()
         except Exception as exc:
+            _log.exception("capture thread failed")
             self._error(f"capture stopped: {exc!r}")
         finally:
             self.finish_recording()

@@ -410,12 +410,18 @@ class MocapCore(QObject):
 
     def _capture_stage(self, ps: PipelineSettings) -> CaptureStage:
         assert self._source is not None and self._source.calibration is not None
-        return CaptureStage(
+        names = self._session_names()
+        stage = CaptureStage(
             self._source.calibration,
-            self._session_names(),
+            names or ["(none)"],
             ps.make_reconstructor(),
             feedback=ps.feedback,
         )
+        # An empty name list leaves the current CaptureStage without its per-marker
+        # state (pipeline/runner.py); until something is named, one placeholder
+        # marker stands in (never reconstructed, never written: writers get
+        # the session's names).
+        return stage
 
     def _clicks(self) -> tuple[int, dict[str, list[tuple[str, float, float]]]] | None:
         labels = self._initial_labels
