@@ -89,7 +89,9 @@ def test_clicked_names_follow_their_markers_for_100_frames(core: MocapCore) -> N
             assert snap.index == i
             centers, _, visible = cam.project(i)
             names = cam.scene.names
-            for name, xy, poi in zip(snap.tracked.names, snap.tracked.xy, snap.tracked.poi_index):
+            for name, xy, poi in zip(
+                snap.tracked.names, snap.tracked.xy, snap.tracked.poi_index, strict=True
+            ):
                 m = names.index(name)
                 if poi < 0 or not visible[m]:
                     continue
@@ -149,7 +151,9 @@ def test_tracker_switch_live_keeps_the_labels(lockstep_rig: MocapCore) -> None:
         snap = core.latest_camera(cam.camera_id)
         assert len(set(snap.tracked.names) & held[cam.camera_id]) >= 0.8 * len(held[cam.camera_id])
         centers, _, visible = cam.project(snap.index)
-        for name, xy, poi in zip(snap.tracked.names, snap.tracked.xy, snap.tracked.poi_index):
+        for name, xy, poi in zip(
+            snap.tracked.names, snap.tracked.xy, snap.tracked.poi_index, strict=True
+        ):
             m = cam.scene.names.index(name)
             if poi >= 0 and visible[m]:
                 dist = np.hypot(*(centers - xy).T)
