@@ -60,7 +60,9 @@ def propagate_single_view_labels(
         if len(seen) != 1:
             continue
         source = int(seen[0])
-        best = _best_candidate(arrays, points_px[source, m], source, free_px, taken, tolerance_px)
+        best = find_point_through(
+            arrays, points_px[source, m], source, free_px, taken, tolerance_px
+        )
         if best is None:
             continue
         xyz, views = best
@@ -84,16 +86,18 @@ def propagate_single_view_labels(
     return placed
 
 
-def _best_candidate(
+def find_point_through(
     arrays: CameraArrays,
     source_px: np.ndarray,
     source: int,
     free_px: Sequence[np.ndarray],
-    taken: list[set[int]],
+    taken: Sequence[set[int]],
     tolerance_px: float,
 ) -> tuple[np.ndarray, dict[int, int]] | None:
-    """The unique best-supported 3D point through ``source_px`` of camera ``source``
-    and its views ``{camera: free POI index}`` (-1 for the source), or None."""
+    """The unique best-supported 3D point through ``source_px`` (2,) of camera
+    ``source``, made of free POIs (``free_px[c]`` ``(N_c, 2)``, minus the indices in
+    ``taken[c]``) of the other cameras: ``(xyz (3,), {camera: POI index})`` with -1
+    for the source view, or None when there is none or two points tie."""
     n_cams = len(arrays)
     candidates: list[tuple[np.ndarray, dict[int, int]]] = []
     for c2 in range(n_cams):
