@@ -34,7 +34,12 @@ from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.tracked import TrackedPoints
 from openmocap_studio.pipeline.detection import DETECTORS
 from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS
-from openmocap_studio.pipeline.runner import CameraStage, CaptureStage, PipelineSettings
+from openmocap_studio.pipeline.runner import (
+    CameraStage,
+    CaptureStage,
+    MocapPipeline,
+    PipelineSettings,
+)
 from openmocap_studio.pipeline.tracking import TRACKERS
 
 
@@ -209,12 +214,10 @@ class FakeCore(QObject):
         self.playbackChanged.emit()
 
     def _build_stages(self) -> None:
-        s = self._settings
-        self._stages = {
-            cam.id: CameraStage(cam.id, cam.width, cam.height, s.make_detector(), s.make_tracker())
-            for cam in self._calibration.cameras
-        }
-        self._capture = CaptureStage(self._calibration, self._names, s.make_reconstructor())
+        # The real pure pipeline, run frame set by frame set on this thread.
+        self._pipeline = MocapPipeline(self._calibration, self._names, self._settings)
+        self._stages = self._pipeline.cameras
+        self._capture = self._pipeline.capture
 
     def set_calibration(self, calibration: Calibration) -> None:
         self._calibration = calibration
@@ -314,56 +317,35 @@ class FakeCore(QObject):
 
     def _process(self, index: int) -> None:
         start = time.perf_counter()
-        hints = self._capture.hints()
-        results = {}
         t = index / self._fps
-        for cid, stage in self._stages.items():
-            image = self._read(cid, index)
-            if image is None:
-                continue
-            image.setflags(write=False)
-            res = stage.process(image, index, hints.get(cid))
-            results[cid] = res
-            self._latest[cid] = CameraSnapshot(
-                cid,
-                index,
-                t,
-                image,
-                res.pois,
-                res.tracked,
-                self._fps,
-                0,
-                (time.perf_counter() - start) * 1e3,
-                "ok",
-            )
+        images = {cid: self._read(cid, index) for cid in self._stages}
+        for image in images.values():
+            if image is not None:
+                image.setflags(write=False)
         labels = self._pending_labels
         if labels is not None and index >= labels.frame:
             self._pending_labels = None
-            for cid, clicks in labels.cameras.items():
-                if cid in results:
-                    self._stages[cid].apply_clicks([(c.name, c.x, c.y) for c in clicks])
-                    results[cid] = self._stages[cid].current(index)
-        rec, repairs = self._capture.reconstruct(results, index, t)
-        for cid, fixes in repairs.items():
-            for name, (x, y) in fixes.items():
-                self._stages[cid].tracker.correct(name, x, y)
-        for cid in results:
+            self._pipeline.schedule_labels(dataclasses.replace(labels, frame=index))
+        result = self._pipeline.process(images, index, t)
+        ms = (time.perf_counter() - start) * 1e3
+        for cid in result.cameras:
             cur = self._stages[cid].current(index)
-            old = self._latest[cid]
-            self._latest[cid] = dataclasses.replace(old, tracked=cur.tracked)
+            self._latest[cid] = CameraSnapshot(
+                cid, index, t, images[cid], cur.pois, cur.tracked, self._fps, 0, ms, "ok"
+            )
+        rec = result.reconstruction
         for writer in self._writers:
             writer.write_frame(rec)
         if self._writers:
             self._rec_frames += 1
             self._rec_times.append(t)
-        ms = (time.perf_counter() - start) * 1e3
-        snap = FrameSetSnapshot(
-            index,
-            t,
-            rec,
-            ms,
-            {"detect": ms * 0.5, "track": ms * 0.2, "reconstruct": ms * 0.25, "write": ms * 0.05},
-        )
+        stage_ms = {
+            "detect": ms * 0.5,
+            "track": ms * 0.2,
+            "reconstruct": ms * 0.25,
+            "write": ms * 0.05,
+        }
+        snap = FrameSetSnapshot(index, t, rec, ms, stage_ms)
         self._latest_set = snap
         self._history.append(snap)
 

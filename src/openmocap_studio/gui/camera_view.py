@@ -16,6 +16,7 @@ from collections import deque
 from typing import Any
 
 import numpy as np
+import pyqtgraph as pg
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import (
     QAction,
@@ -24,6 +25,7 @@ from PySide6.QtGui import (
     QImage,
     QMouseEvent,
     QPainter,
+    QPainterPath,
     QPaintEvent,
     QPen,
     QResizeEvent,
@@ -43,6 +45,26 @@ PICK_RADIUS_WIDGET_PX = 14.0
 MIN_PICK_RADIUS_IMAGE_PX = 6.0
 ZOOM_STEP = 1.25
 MAX_ZOOM = 40.0
+_RING_SEGMENTS = 20
+_RING = np.exp(2j * np.pi * np.arange(_RING_SEGMENTS + 1) / _RING_SEGMENTS)
+
+
+def _rings(centres: np.ndarray, radii: np.ndarray, cross: float = 0.0) -> QPainterPath:
+    """One path of circles ``(N, 2)`` paint px with radii ``(N,)`` (and a small cross at
+    each centre when ``cross`` > 0), built from arrays in a single call."""
+    n = len(centres)
+    if not n:
+        return QPainterPath()
+    pts = centres[:, None, :] + radii[:, None, None] * np.stack([_RING.real, _RING.imag], -1)
+    connect = np.ones((n, _RING_SEGMENTS + 1), np.int32)
+    connect[:, -1] = 0  # the last point of a ring does not join the next ring
+    if cross > 0:
+        arms = np.array([[-cross, 0], [cross, 0], [0, -cross], [0, cross]])
+        ticks = centres[:, None, :] + arms[None]
+        tick_connect = np.tile(np.array([1, 0, 1, 0], np.int32), (n, 1))
+        pts = np.concatenate([pts, ticks], axis=1)
+        connect = np.concatenate([connect, tick_connect], axis=1)
+    return pg.arrayToQPath(pts[..., 0].ravel(), pts[..., 1].ravel(), connect=connect.ravel())
 
 
 class CameraView(QWidget):
@@ -83,6 +105,8 @@ class CameraView(QWidget):
         self.setMouseTracking(False)
         self.setFocusPolicy(Qt.FocusPolicy.ClickFocus)
         self.setAttribute(Qt.WidgetAttribute.WA_OpaquePaintEvent)
+        self._label_font = QFont(self.font())
+        self._label_font.setPointSizeF(max(7.0, self._label_font.pointSizeF() * 0.85))
         w, h = self._resolution()
         self.setToolTip(f"{camera_id} ({w}x{h}): click a marker to name it, wheel to zoom")
         self._core.labelsChanged.connect(self._on_labels_changed)
@@ -222,36 +246,49 @@ class CameraView(QWidget):
             self._paint_times.append(time.perf_counter())
 
     def _draw_points(self, painter: QPainter, snap: Any, s: float) -> None:
+        # Few Qt calls per paint: every Python → Qt call may hand the GIL to a worker
+        # thread and wait for it back, so rings go in one path per colour.
         painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
-        font = QFont(self.font())
-        font.setPointSizeF(max(7.0, font.pointSizeF() * 0.9))
-        painter.setFont(font)
+        painter.setFont(self._label_font)
         pois, tracked = snap.pois, snap.tracked
-        used = np.zeros(len(pois), bool)
         idx = tracked.poi_index
+        used = np.zeros(len(pois), bool)
         used[idx[idx >= 0]] = True
         radius = np.sqrt(np.nan_to_num(pois.area, nan=12.0) / math.pi)
-        for i in np.flatnonzero(~used):
-            x, y = pois.xy[i]
-            p = self.image_to_widget(x, y)
-            r = max(5.0, radius[i] * s + 3.0)
-            painter.setPen(QPen(UNLABELLED, 1.5))
-            painter.drawEllipse(p, r, r)
-            painter.drawText(p + QPointF(r + 2, -r), f"({x:.1f}, {y:.1f})")
-        for name, (x, y), k in zip(tracked.names, tracked.xy, idx, strict=True):
-            if not (math.isfinite(x) and math.isfinite(y)):
-                continue
-            p = self.image_to_widget(x, y)
-            measured = k >= 0
-            r = max(5.0, (radius[k] if measured else 4.0) * s + 3.0)
-            pen = QPen(LABELLED if measured else COASTING, 2.0 if measured else 1.5)
-            if not measured:
-                pen.setStyle(Qt.PenStyle.DashLine)
+        free = np.flatnonzero(~used)
+        finite = np.all(np.isfinite(tracked.xy), axis=1)
+        measured = (idx >= 0) & finite
+        coasting = (idx < 0) & finite
+        r_free = np.maximum(5.0, radius[free] * s + 3.0)
+        r_meas = np.maximum(5.0, radius[idx[measured]] * s + 3.0)
+        free_w = self._to_widget(pois.xy[free])
+        meas_w = self._to_widget(tracked.xy[measured])
+        coast_w = self._to_widget(tracked.xy[coasting])
+        r_coast = np.full(len(coast_w), max(5.0, 4.0 * s + 3.0))
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+        painter.setPen(QPen(UNLABELLED, 1.5))
+        painter.drawPath(_rings(free_w, r_free))
+        for (x, y), (wx, wy), r in zip(pois.xy[free], free_w, r_free, strict=True):
+            painter.drawText(QPointF(wx + r + 2, wy - r), f"({x:.1f}, {y:.1f})")
+        painter.setPen(QPen(LABELLED, 2.0))
+        painter.drawPath(_rings(meas_w, r_meas, cross=3.0))
+        names = [n for n, ok in zip(tracked.names, measured, strict=True) if ok]
+        for name, (wx, wy), r in zip(names, meas_w, r_meas, strict=True):
+            painter.drawText(QPointF(wx + r + 2, wy - r), name)
+        if len(coast_w):
+            pen = QPen(COASTING, 1.5)
+            pen.setStyle(Qt.PenStyle.DashLine)
             painter.setPen(pen)
-            painter.drawEllipse(p, r, r)
-            painter.drawLine(p + QPointF(-3, 0), p + QPointF(3, 0))
-            painter.drawLine(p + QPointF(0, -3), p + QPointF(0, 3))
-            painter.drawText(p + QPointF(r + 2, -r), name if measured else f"{name} ?")
+            painter.drawPath(_rings(coast_w, r_coast))
+            names = [n for n, ok in zip(tracked.names, coasting, strict=True) if ok]
+            for name, (wx, wy), r in zip(names, coast_w, r_coast, strict=True):
+                painter.drawText(QPointF(wx + r + 2, wy - r), f"{name} ?")
+
+    def _to_widget(self, xy: np.ndarray) -> np.ndarray:
+        """``(N, 2)`` image px → ``(N, 2)`` paint coordinates (vectorised image_to_widget)."""
+        s = self.scale
+        off = np.array([self._offset.x(), self._offset.y()])
+        return (np.asarray(xy, np.float64).reshape(-1, 2) + 0.5) * s + off
 
     def _draw_overlay(self, painter: QPainter, snap: Any) -> None:
         painter.setRenderHint(QPainter.RenderHint.Antialiasing, False)

@@ -41,8 +41,10 @@ from openmocap_studio.gui.parameters_panel import ParametersPanel
 SETTINGS_ORG = "OpenMoCap Studio"
 SETTINGS_APP = "studio"
 DEFAULT_POLL_HZ = 50.0
-#: Ticks between refreshes of the slower parts (diagnostics ~10 Hz, status ~5 Hz at 50 Hz).
-DIAGNOSTICS_EVERY = 5
+#: Ticks between refreshes of the slower parts (at 50 Hz: 3D view ~17 Hz, diagnostics
+#: 2 Hz, status bar 5 Hz): on llvmpipe a 3D frame costs as much as all camera panes.
+GL_EVERY = 3
+DIAGNOSTICS_EVERY = 25
 STATUS_EVERY = 10
 
 
@@ -391,7 +393,13 @@ class MainWindow(QMainWindow):
         for view in self.camera_views.values():
             if view.isVisible():
                 view.refresh()
-        if self.gl_view is not None and self.gl_view.isVisible() and self.gl_view.refresh():
+        gl_due = self._ticks % GL_EVERY == 0
+        if (
+            gl_due
+            and self.gl_view is not None
+            and self.gl_view.isVisible()
+            and self.gl_view.refresh()
+        ):
             self.gl_view.update()
         if self._ticks % DIAGNOSTICS_EVERY == 0 and self.diagnostics.isVisible():
             self.diagnostics.refresh()
@@ -561,13 +569,12 @@ class MainWindow(QMainWindow):
         )
 
     def _restart(self, change: Callable[[], None], *, play: bool = True) -> None:
+        """Stop, change the source, start again: a rig plays, a take waits on frame 0."""
         self._core.stop()
         change()
         self._core.start()
-        if play:
+        if play and not self._core.is_playing:
             self._core.play()
-        else:
-            self._core.seek(0)
 
     def load_skeleton(self, path: str | Path) -> bool:
         return self._guard(lambda: self._core.load_skeleton(path))
