@@ -68,8 +68,11 @@ CALL_TIMEOUT_S = 3.0
 #: Lockstep: how long a frame set waits for a camera that does not answer, s.
 LOCKSTEP_BUDGET_S = 1.0
 #: Free-running: the latency budget is this many frame periods, at least MIN s.
-BUDGET_PERIODS = 5.0
-MIN_BUDGET_S = 0.05
+#: It only delays frame sets when a camera goes silent (once: it is then not
+#: waited for until it reports again); a healthy frame set leaves when complete.
+#: Generous, because a first-time numba compile holds the GIL for ~100 ms.
+BUDGET_PERIODS = 10.0
+MIN_BUDGET_S = 0.25
 #: GIL switch interval while the studio runs, s (Python's default is 5 ms).
 SWITCH_INTERVAL_S = 0.001
 #: playbackChanged is emitted at most this often while playing, Hz.
