@@ -61,10 +61,10 @@ def test_defaults_unknown_keys_and_bad_files(tmp_path) -> None:
         {"version": 7},
     ):
         path.write_text(json.dumps({**doc, **bad}))
-        with pytest.raises(InputError, match="s.json"):
+        with pytest.raises(InputError, match=r"s\.json"):
             load_settings(path)
     path.write_text("{not json")
-    with pytest.raises(InputError, match="s.json"):
+    with pytest.raises(InputError, match=r"s\.json"):
         load_settings(path)
 
 
@@ -80,7 +80,7 @@ def test_names_files(tmp_path) -> None:
     assert core.names == ["LKNE", "RKNE"] and seen == [1]
     for content in (b"", b"# only a comment\n\n", b"\x00\x01\x02binary"):
         f.write_bytes(content)
-        with pytest.raises(InputError, match="names.txt"):
+        with pytest.raises(InputError, match=r"names\.txt"):
             core.load_names(f)
     with pytest.raises(InputError):
         core.load_names(tmp_path / "missing.txt")
@@ -103,5 +103,5 @@ def test_skeleton_with_and_without_motion(tmp_path) -> None:
     with pytest.raises(InputError, match="HIERARCHY"):
         parse_bvh_hierarchy("ROOT Hips { }")
     f.write_bytes(b"\x00\x00")
-    with pytest.raises(InputError, match="m.bvh"):
+    with pytest.raises(InputError, match=r"m\.bvh"):
         core.load_skeleton(f)
