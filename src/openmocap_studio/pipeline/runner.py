@@ -154,8 +154,9 @@ class CaptureStage:
     2. reconstruct (the swappable reconstructor: robust, drops disagreeing views);
     3. two labels on one 3D point: the one that is not where its prediction says
        loses its 3D point and its 2D labels are moved back (or dropped);
-    4. markers named in one view only, never reconstructed, are spread to the
-       other views through epipolar geometry (pipeline/label_propagation.py);
+    4. markers with no 3D prediction (new, or lost) named in one trusted view only
+       (its label never coasted off the marker) are spread to the other views
+       through epipolar geometry (pipeline/label_propagation.py);
     5. repairs for the views whose point was rejected, hints for the next frame.
     """
 
@@ -202,6 +203,7 @@ class CaptureStage:
         self._coasted = coasted
         self._held = np.zeros((n_cams, n_markers), bool)
         self._prediction: tuple[np.ndarray, np.ndarray] | None = None
+        self._leaning = np.zeros(n_markers, np.int64)
 
     def hints(self) -> dict[str, Points2D]:
         """Where each marker should be next frame, per camera (empty without feedback)."""
@@ -253,6 +255,8 @@ class CaptureStage:
             poi_area.append(tracked.pois.area)
             free.append(tracked.pois.xy[tracked.unlabelled])
         measured = np.all(np.isfinite(points), axis=2)
+        # A view is untrusted from the frame its label coasts until the 3D result uses it
+        # again; a label taken up afresh (from a hint, a click, a spread) starts trusted.
         self._coasted = np.where(held & ~self._held, False, self._coasted) | (held & ~measured)
         self._held = held
         repairs: dict[str, Repairs] = {}
@@ -271,6 +275,7 @@ class CaptureStage:
         self._predictor.observe(rec.xyz)
         self._prediction = None
         self._ever_valid |= rec.valid
+        self._coasted &= ~(rec.used.T & rec.valid[None, :])
         self._learn_areas(area, points, observed, rec)
         if self.feedback:
             for cam_id, fixes in repairs_by_camera(self.calibration, rec, self._arrays).items():
@@ -296,13 +301,33 @@ class CaptureStage:
         with np.errstate(invalid="ignore"):
             jumped = np.linalg.norm(points - predicted, axis=2) > JUMP_GATE_PX
         clean = np.all(np.isfinite(points), axis=2) & ~merged & ~jumped
+        # A marker with no prediction (lost) comes back only from views whose label
+        # never left it, or from three untrusted views that agree: two labels that
+        # coasted off the marker can settle on one wrong marker together.
+        lost = ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
+        untrusted = clean & self._coasted & lost[None, :]
+        clean &= ~(untrusted & (untrusted.sum(axis=0) < 3)[None, :])
+        # A marker lost after it was seen needs three views to come back: two wrong
+        # labels can always meet somewhere along their epipolar lines.
+        relost = lost & self._ever_valid & (clean.sum(axis=0) < 3)
+        clean &= ~relost[None, :]
         observed = np.where(clean[:, :, None], points, np.nan)
         weak = clean.sum(axis=0) < 2
         if np.any(weak):
             wanted = ~clean & weak[None, :]
             split = split_merged_blobs(poi_xy, poi_area, predicted, area_ref, wanted)
             fill = wanted & np.all(np.isfinite(split), axis=2)
+            # A split position leans on the prediction: with two views an error along
+            # their epipolar line feeds the next prediction and drifts. So a marker
+            # seen by fewer than three views (clean or split) may lean on split views
+            # for a few frames only.
+            few = (clean | fill).sum(axis=0) < 3
+            leaning = np.any(fill, axis=0) & few
+            self._leaning = np.where(leaning, self._leaning + 1, 0)
+            fill &= ~(leaning & (self._leaning > MAX_LEANING_FRAMES))[None, :]
             observed[fill] = split[fill]
+        else:
+            self._leaning[:] = 0
         return observed
 
     def _resolve_duplicates(
@@ -359,7 +384,7 @@ class CaptureStage:
     ) -> Reconstruction:
         """Step 4: place markers named in one (trusted) view only."""
         single = ~rec.valid & (np.all(np.isfinite(points), axis=2).sum(axis=0) == 1)
-        single &= ~self._ever_valid
+        single &= ~np.any(np.all(np.isfinite(self._predicted_px()[1]), axis=2), axis=0)
         single &= ~np.any(np.all(np.isfinite(points), axis=2) & self._coasted, axis=0)
         candidates = np.flatnonzero(single)
         if not len(candidates) or not any(len(f) for f in free):
@@ -426,6 +451,8 @@ class CaptureStage:
 
 
 AREA_LEARNING_RATE = 0.2
+# Frames in a row a marker seen by < 3 views may be placed with split views.
+MAX_LEANING_FRAMES = 3
 # A 2D label this far (px) from its marker's predicted position has jumped off it.
 JUMP_GATE_PX = 6.0
 DEFAULT_TOLERANCE_PX = 2.0
