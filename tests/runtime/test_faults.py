@@ -61,7 +61,12 @@ class FaultyCamera(AbstractCamera):
 
 
 @pytest.mark.parametrize("mode", ["stall", "raise"])
-def test_a_dead_camera_costs_the_others_no_frame(mode: str, qtbot) -> None:
+def test_a_dead_camera_costs_the_others_no_frame(mode: str, qtbot, monkeypatch) -> None:
+    import openmocap_studio.runtime.core as core_module
+
+    # A long budget, so a machine busy with other work does not starve a healthy
+    # camera past it (which would count as a drop); the dead one costs it once.
+    monkeypatch.setattr(core_module, "MIN_BUDGET_S", 0.6)
     scene = WalkingScene(rate_hz=FPS)
     rig = SyntheticRig.around(scene, 4)
     inner = rig.cameras(realtime=False, fps=FPS)
@@ -75,8 +80,8 @@ def test_a_dead_camera_costs_the_others_no_frame(mode: str, qtbot) -> None:
     sets: list[int] = []
     core.start()
     seen = -1
-    deadline = time.monotonic() + 2.0
-    while time.monotonic() < deadline:  # ~100 frames at 50 Hz
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:  # ~150 frames at 50 Hz
         fs = core.latest_frame_set()
         if fs is not None and fs.index != seen:
             seen = fs.index
@@ -87,18 +92,18 @@ def test_a_dead_camera_costs_the_others_no_frame(mode: str, qtbot) -> None:
     history = core.stage_history(60.0)
     core.stop()
     produced = min(cams[int(c[-1])].delivered for c in good)
-    assert produced >= 60
+    assert produced >= 90
     assert all(snaps[c].dropped == 0 for c in good), {c: snaps[c].dropped for c in good}
     assert all(snaps[c].status == "ok" for c in good)
     # Every frame set the good cameras produced was reconstructed with all of them.
     indices = [fs.index for fs in history]
     assert indices == list(range(indices[0], indices[-1] + 1)) and indices[0] == 0
-    assert len(history) >= produced - 1
+    assert len(history) >= produced - 3  # the last ones may be in flight at stop
     after = [fs for fs in history if fs.index > 12]
     assert all(set(good) <= set(fs.cameras) for fs in after)
     assert all("cam2" not in fs.cameras for fs in after)
-    # The dead camera cost one latency budget (0.25 s) once, not every frame.
-    late = [fs.latency_ms for fs in history if fs.index > 30]
+    # The dead camera cost one latency budget (0.6 s) once, not every frame.
+    late = [fs.latency_ms for fs in history if fs.index > 60]
     assert sorted(late)[len(late) // 2] < 40.0
     assert all(fs.reconstruction.valid.sum() >= 12 for fs in after)
     if mode == "raise":

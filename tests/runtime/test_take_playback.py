@@ -105,6 +105,7 @@ def test_play_pause_step_seek(take_dir: Path, qtbot) -> None:
     assert core.is_playing
     wait_until(lambda: core.position >= 50)
     core.pause()
+    time.sleep(0.05)  # a frame set in flight when pausing still finishes
     stopped_at = core.position
     time.sleep(0.1)
     assert core.position == stopped_at and not core.is_playing
