@@ -10,6 +10,7 @@ from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import LFrameScene, WandScene
 from openmocap_studio.pipeline.calibration.base import CALIBRATORS, CalibrationError
 from openmocap_studio.pipeline.calibration.ground_plane import LFRAME_MM, align_to_lframe
+from openmocap_studio.pipeline.calibration.two_marker import order_pair, order_two_marker_views
 from openmocap_studio.pipeline.calibration.wand import WandSamples
 from openmocap_studio.pipeline.calibration.wand_detection import collect_wand_points, find_wand
 
@@ -137,3 +138,45 @@ def test_cameras_without_overlap() -> None:
     bad = WandSamples(pts, samples.camera_ids, samples.sizes, SPACING)
     with pytest.raises(CalibrationError, match="share fewer than"):
         CALIBRATORS.create("wand", min_coverage=0.0).calibrate(bad)
+
+
+def test_two_marker_wand_ends_matched_across_views() -> None:
+    """A 2-marker wand (0, 500 mm): each view's ends in a random order; the calibrator
+    matches them by epipolar consistency and the result is as metric as with 3."""
+    spacing = np.array([0.0, 500.0])
+    scene = WandScene(spacing, seed=1)
+    rig = SyntheticRig.around(scene, 4)
+    rng = np.random.default_rng(3)
+    b = scene.bounds()
+    markers = random_wand_poses(600, rng, spacing, b.mean(axis=0), 0.5 * (b[1] - b[0]))
+    pts = wand_observations(rig.models, markers, 0.1, rng)
+    swap = rng.random(pts.shape[:2]) < 0.5
+    pts[swap] = pts[swap][:, ::-1]
+    ids = [m.id for m in rig.models]
+    ordered, pairs = order_two_marker_views(pts)
+    assert len(pairs) == 6
+    # Every kept view of a frame names the same physical end first (up to one flip per frame).
+    truth = wand_observations(rig.models, markers, 0.0, rng)
+    kept = np.isfinite(ordered[..., 0, 0])
+    d_same = np.linalg.norm(ordered - truth, axis=-1).max(axis=-1)
+    flipped = np.linalg.norm(ordered[:, :, ::-1] - truth, axis=-1).max(axis=-1) < d_same
+    for f in range(ordered.shape[1]):
+        assert len(set(flipped[kept[:, f], f].tolist())) <= 1, f
+    assert kept.sum() >= 0.98 * np.isfinite(pts[..., 0, 0]).sum()
+    result = CALIBRATORS.create("wand").calibrate(
+        WandSamples(pts, ids, [(m.width, m.height) for m in rig.models], spacing)
+    )
+    aligned, _ = align_to_lframe(result.calibration, _floor_views(rig, rng, 0.1), LFRAME_MM)
+    for est, true in zip(aligned.cameras, rig.models, strict=True):
+        assert np.linalg.norm(est.center - true.center) <= 5.0, est.id
+        assert est.K[0, 0] == pytest.approx(true.K[0, 0], rel=0.005)
+    assert result.quality.rms_px <= 0.3
+    assert result.quality.wand_length_error_std_mm <= 0.6
+
+
+def test_two_marker_pair_without_geometry() -> None:
+    """Random blobs with no common epipolar geometry: no ordering, not a guess."""
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0.0, 640.0, (200, 2, 2))
+    b = rng.uniform(0.0, 640.0, (200, 2, 2))
+    assert order_pair(a, b, rng) is None

@@ -50,6 +50,7 @@ from openmocap_studio.pipeline.calibration.quality import (
     planarity,
     rms,
 )
+from openmocap_studio.pipeline.calibration.two_marker import order_two_marker_views
 from openmocap_studio.pipeline.calibration.wand_detection import check_spacing
 from openmocap_studio.pipeline.reconstruction.triangulation import (
     normalize_points,
@@ -64,7 +65,8 @@ class WandSamples:
 
     Attributes:
         points: ``(C, F, K, 2)`` float64 px, markers ordered as ``spacing``; NaN
-            where the wand was not found in that view.
+            where the wand was not found in that view. A 2-marker wand's ends may be
+            in any order per view: the calibrator matches them across views.
         camera_ids: C ids (camera 0 is the world frame before floor alignment).
         sizes: ``(width, height)`` px per camera.
         spacing: ``(K,)`` mm marker positions along the wand (0, 150, 500).
@@ -270,6 +272,23 @@ class WandCalibrator(AbstractCalibrator):
             edges.append(pair)
         return edges
 
+    def _order_ends(self, s: WandSamples) -> tuple[WandSamples, np.ndarray]:
+        """A 2-marker wand: its ends matched across views (:mod:`.two_marker`)."""
+        p: WandParams = self.params
+        ordered, _ = order_two_marker_views(s.points, p.min_shared_samples)
+        s = WandSamples(ordered, s.camera_ids, s.sizes, s.spacing)
+        seen = np.all(np.isfinite(s.points), axis=(2, 3))
+        for c, cid in enumerate(s.camera_ids):
+            n = int(seen[c].sum())
+            if n < p.min_samples_per_camera:
+                raise CalibrationError(
+                    f"{cid}: the ends of the 2-marker wand could be matched with another "
+                    f"camera in only {n} frames (need ≥ {p.min_samples_per_camera}): wave it "
+                    f"where {cid} and other cameras see it at once, across their views, or "
+                    "use a 3-marker wand"
+                )
+        return s, seen
+
     # ------------------------------------------------------------ initialise
     def _initialise(self, s: WandSamples, seen: np.ndarray, frames: np.ndarray) -> WandBundle:
         p: WandParams = self.params
@@ -351,6 +370,8 @@ class WandCalibrator(AbstractCalibrator):
         p: WandParams = self.params
         s = observations
         seen = self._check(s)
+        if len(s.spacing) == 2:
+            s, seen = self._order_ends(s)
         usable = np.nonzero(np.sum(seen, axis=0) >= 2)[0]
         if len(usable) < p.min_shared_samples:
             raise CalibrationError(
