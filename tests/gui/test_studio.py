@@ -6,16 +6,18 @@ step it, so every frame is known and the results are deterministic.
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QSlider
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import QApplication, QSlider
 
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import WalkingScene
 from openmocap_studio.cameras.synth_take import render_take
+from openmocap_studio.gui.app import main as studio_main
 from openmocap_studio.gui.main_window import MainWindow
 from openmocap_studio.io.trc import read_trc
 from openmocap_studio.pipeline.detection.threshold_cc import ThresholdCCDetector
@@ -60,9 +62,9 @@ def labelled_studio(qtbot, settings) -> Iterator[tuple[MainWindow, MocapCore]]:
 def step(qtbot, window: MainWindow, core: MocapCore, frames: int = 1) -> int:
     """Step through the window's action and wait until every pane has the new frame."""
     target = core.position + frames
-    for _ in range(frames):
-        window.step_action.trigger() if frames == 1 else None
-    if frames != 1:
+    if frames == 1:
+        window.step_action.trigger()
+    else:
         window.step(frames)
     qtbot.waitUntil(
         lambda: (
@@ -230,3 +232,33 @@ def test_display_fps_is_measured(qtbot, labelled_studio):
         step(qtbot, window, core)
         qtbot.wait(30)
     assert window.display_fps > 0
+
+
+def test_app_main_runs_and_stops_cleanly(qtbot, tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    MocapCore.reset_instance()
+    seen = {}
+
+    def close_studio() -> None:
+        for w in QApplication.topLevelWidgets():
+            if isinstance(w, MainWindow) and w.isVisible():
+                seen["cameras"] = list(w.camera_views)
+                seen["state"] = w.core.state.value
+                w.close()
+
+    QTimer.singleShot(1500, close_studio)
+    args = argparse.Namespace(
+        take=None,
+        synthetic=True,
+        cameras=2,
+        fps=50.0,
+        scene="walking",
+        duration=None,
+        output=None,
+        settings=None,
+    )
+    assert studio_main(args) == 0
+    assert seen == {"cameras": ["cam0", "cam1"], "state": "live"}
+    assert MocapCore.instance().state.value == "idle"
+    assert (tmp_path / "config" / "openmocap-studio" / "settings.json").is_file()
+    MocapCore.reset_instance()

@@ -235,6 +235,8 @@ class CameraView(QWidget):
             target = QRectF(self._offset.x(), self._offset.y(), w * s, h * s)
             painter.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, s < 1.0)
             painter.drawImage(target, self._image)
+            painter.setPen(QPen(QColor(70, 75, 85), 1.0))
+            painter.drawRect(target.adjusted(-1, -1, 0, 0))
         snap = self._snapshot
         if snap is not None:
             self._draw_points(painter, snap, s)

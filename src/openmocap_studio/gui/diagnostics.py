@@ -65,6 +65,7 @@ class DiagnosticsView(QWidget):
         self._fills: dict[str, pg.FillBetweenItem] = {}
         self._base = self.plot.plot([0.0], [0.0], pen=None)
         self.summary = QLabel("no frames yet")
+        self.summary.setWordWrap(True)
         self.summary.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.table = QTableWidget(0, len(CAMERA_COLUMNS))
         self.table.setHorizontalHeaderLabels(list(CAMERA_COLUMNS))
@@ -109,6 +110,9 @@ class DiagnosticsView(QWidget):
                 below = curve
             latency = np.array([h.latency_ms for h in history], np.float64)
             total = cum[-1]
+            # A few slow frame sets (a GC pause) must not flatten the plot.
+            top = float(np.percentile(total, 98)) * 1.3 if len(total) > 10 else float(total.max())
+            self.plot.setYRange(0.0, max(top, 0.5), padding=0)
             self.summary.setText(
                 f"{len(history)} frame sets in {-t[0]:.1f} s · processing "
                 f"{np.median(total):.2f} ms median · camera-frame→3D latency median "

@@ -142,10 +142,11 @@ class VisualizationView(gl.GLViewWidget):
         centres = np.array([c.center for c in calibration.cameras])
         middle = centres.mean(axis=0)
         radius = float(np.max(np.linalg.norm(centres[:, :2] - middle[:2], axis=1)))
+        # From outside the ring of cameras, slightly above: the volume fills the view.
         self.setCameraPosition(
-            pos=QVector3D(float(middle[0]), float(middle[1]), 700.0),
-            distance=max(2000.0, 2.6 * radius),
-            elevation=32,
+            pos=QVector3D(float(middle[0]), float(middle[1]), 600.0),
+            distance=max(2000.0, 1.9 * radius),
+            elevation=28,
             azimuth=-60,
         )
 

@@ -9,6 +9,7 @@ the status bar refresh every few ticks. Worker threads never touch a widget.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -41,11 +42,11 @@ from openmocap_studio.gui.parameters_panel import ParametersPanel
 SETTINGS_ORG = "OpenMoCap Studio"
 SETTINGS_APP = "studio"
 DEFAULT_POLL_HZ = 50.0
-#: Ticks between refreshes of the slower parts (at 50 Hz: 3D view ~17 Hz, diagnostics
-#: 2 Hz, status bar 5 Hz): on llvmpipe a 3D frame costs as much as all camera panes.
-GL_EVERY = 3
-DIAGNOSTICS_EVERY = 25
-STATUS_EVERY = 10
+#: Seconds between refreshes of the slower parts: on llvmpipe a 3D frame costs as
+#: much as all camera panes, and the diagnostics plot is for reading, not watching.
+GL_PERIOD_S = 0.06
+DIAGNOSTICS_PERIOD_S = 0.5
+STATUS_PERIOD_S = 0.25
 
 
 def next_free_path(path: Path) -> Path:
@@ -102,6 +103,7 @@ class MainWindow(QMainWindow):
         #: file the next recording goes to (None: ask); see :meth:`start_recording`
         self.recording_file: Path | None = None
         self._ticks = 0
+        self._last_refresh = {"gl": 0.0, "diagnostics": 0.0, "status": 0.0}
         self._arranged = False
         self._updating_position = False
         self._build_actions()
@@ -390,20 +392,21 @@ class MainWindow(QMainWindow):
     def poll(self) -> None:
         """One display tick: panes read the core's latest results."""
         self._ticks += 1
+        now = time.perf_counter()
         for view in self.camera_views.values():
             if view.isVisible():
                 view.refresh()
-        gl_due = self._ticks % GL_EVERY == 0
-        if (
-            gl_due
-            and self.gl_view is not None
-            and self.gl_view.isVisible()
-            and self.gl_view.refresh()
-        ):
-            self.gl_view.update()
-        if self._ticks % DIAGNOSTICS_EVERY == 0 and self.diagnostics.isVisible():
-            self.diagnostics.refresh()
-        if self._ticks % STATUS_EVERY == 0:
+        gl = self.gl_view
+        if gl is not None and now - self._last_refresh["gl"] >= GL_PERIOD_S:
+            self._last_refresh["gl"] = now
+            if gl.isVisible() and gl.refresh():
+                gl.update()
+        if now - self._last_refresh["diagnostics"] >= DIAGNOSTICS_PERIOD_S:
+            self._last_refresh["diagnostics"] = now
+            if self.diagnostics.isVisible():
+                self.diagnostics.refresh()
+        if now - self._last_refresh["status"] >= STATUS_PERIOD_S:
+            self._last_refresh["status"] = now
             self.update_status()
         self._update_position()
 

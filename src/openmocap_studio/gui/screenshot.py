@@ -30,6 +30,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=2.0, help="run this long first")
     parser.add_argument("--size", default="1600x1000", help="window size WxH")
     parser.add_argument("--skeleton", action="store_true", help="load the default skeleton")
+    parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="rig in lockstep (no frame dropped on a busy machine)",
+    )
     args = parser.parse_args(argv)
 
     from openmocap_studio.gui.main_window import MainWindow
@@ -42,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.take:
         core.open_take(args.take)
     else:
-        core.use_synthetic_rig(4, "walking", 100.0)
+        core.use_synthetic_rig(4, "walking", 100.0, realtime=not args.lockstep)
     if args.skeleton:
         core.load_skeleton(default_skeleton_path())
     core.start()
