@@ -180,7 +180,7 @@ class CaptureStage:
         old = getattr(self, "names", ())
         self.names: tuple[str, ...] = tuple(dict.fromkeys(names))
         self._slot = {n: i for i, n in enumerate(self.names)}
-        if self.names == old:
+        if self.names == old and hasattr(self, "_predictor"):
             return
         n_cams, n_markers = len(self.calibration), len(self.names)
         keep = [old.index(n) if n in old else -1 for n in self.names]

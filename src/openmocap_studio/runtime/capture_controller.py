@@ -30,7 +30,7 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
-from openmocap_studio.pipeline.runner import CaptureStage
+from openmocap_studio.pipeline.runner import CaptureStage, Repairs, apply_repairs
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController
@@ -521,7 +521,7 @@ class CaptureController:
 
 
 def _repair(
-    fixes: dict[str, tuple[float, float]], index: int, max_age: int | None
+    fixes: Repairs, index: int, max_age: int | None
 ) -> Callable[[VideoController], None]:
     """A command moving labels to where the 3D says they are (frame ``index``);
     free-running cameras skip it when they are more than ``max_age`` frames on."""
@@ -529,9 +529,7 @@ def _repair(
     def apply(vc: VideoController) -> None:
         if max_age is not None and vc.last_index - index > max_age:
             return
-        tracker = vc.stage.tracker
-        for name, (x, y) in fixes.items():
-            tracker.correct(name, x, y)
+        apply_repairs(vc.stage.tracker, fixes)
 
     return apply
 

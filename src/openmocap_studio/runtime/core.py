@@ -416,14 +416,10 @@ class MocapCore(QObject):
         names = self._session_names()
         stage = CaptureStage(
             self._source.calibration,
-            names or ["(none)"],
+            names,
             ps.make_reconstructor(),
             feedback=ps.feedback,
         )
-        # An empty name list leaves the current CaptureStage without its per-marker
-        # state (pipeline/runner.py); until something is named, one placeholder
-        # marker stands in (never reconstructed, never written: writers get
-        # the session's names).
         return stage
 
     def _clicks(self) -> tuple[int, dict[str, list[tuple[str, float, float]]]] | None:
