@@ -17,24 +17,19 @@ from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.calibration_file import read_calibration, write_calibration
 from openmocap_studio.io.labels_file import read_labels
-from openmocap_studio.io.take import TakeInfo, read_frame, read_take
+from openmocap_studio.io.take import TakeInfo, read_take
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.pipeline.calibration import CALIBRATORS, CalibrationResult
 from openmocap_studio.pipeline.calibration.chessboard import parse_inner
 from openmocap_studio.pipeline.calibration.de import Correspondences
-from openmocap_studio.pipeline.calibration.ground_plane import (
-    LFRAME_MM,
-    align_to_lframe,
-    parse_lframe,
-    static_points,
+from openmocap_studio.pipeline.calibration.ground_plane import LFRAME_MM, parse_lframe
+from openmocap_studio.pipeline.calibration.take_samples import (
+    TakePOIs,
+    calibrate_wand_take,
+    detect_take,
+    wand_samples,
 )
-from openmocap_studio.pipeline.calibration.wand import WandSamples
-from openmocap_studio.pipeline.calibration.wand_detection import (
-    collect_wand_points,
-    parse_spacing,
-)
-from openmocap_studio.pipeline.detection import threshold_cc  # noqa: F401  (registers it)
-from openmocap_studio.pipeline.detection.base import DETECTORS
+from openmocap_studio.pipeline.calibration.wand_detection import parse_spacing
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -99,24 +94,15 @@ def _bar_progress(bar: ProgressBar):
     return progress
 
 
-def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> list[list[np.ndarray | None]]:
+def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> TakePOIs:
     """Every camera's POI centroids per frame (None for dropped frames)."""
     kwargs = {}
     if args.threshold is not None:
         if not 0 <= args.threshold <= 255:
             raise InputError(f"{args.threshold} is outside 0-255", "--threshold")
         kwargs["threshold"] = args.threshold
-    out = []
     bar = ProgressBar(f"detect {label}")
-    total = take.frame_count * len(take.cameras)
-    for c, cam in enumerate(take.cameras):
-        det = DETECTORS.create(args.detector, **kwargs)
-        frames = []
-        for i in range(take.frame_count):
-            img = read_frame(take, cam.id, i)
-            frames.append(None if img is None else det.detect(img).xy)
-            bar(c * take.frame_count + i + 1, total)
-        out.append(frames)
+    out = detect_take(take, args.detector, kwargs, bar)
     bar.finish()
     return out
 
@@ -129,30 +115,32 @@ def _save(result: CalibrationResult, calibration: Calibration, path: str) -> int
 
 def run_wand(args: argparse.Namespace) -> int:
     spacing = parse_spacing(args.wand)
+    layout = parse_lframe(args.lframe) if args.lframe else LFRAME_MM
     take = read_take(args.take)
-    pois = _detect(take, args, "wand")
-    points = collect_wand_points(pois, spacing)
-    samples = WandSamples(
-        points, [c.id for c in take.cameras], [(c.width, c.height) for c in take.cameras], spacing
-    )
+    samples = wand_samples(take, _detect(take, args, "wand"), spacing)
     params = {}
     if args.intrinsics:
         params["intrinsics"] = read_calibration(args.intrinsics)
-    bar = ProgressBar("calibrate wand")
-    result = CALIBRATORS.create("wand", **params).calibrate(samples, _bar_progress(bar))
-    bar.finish(f"RMS {result.quality.rms_px:.3f} px")
-    calibration = result.calibration
+    floor = None
     if args.floor:
-        layout = parse_lframe(args.lframe) if args.lframe else LFRAME_MM
-        floor = read_take(args.floor)
-        if [c.id for c in floor.cameras] != list(calibration.ids):
-            raise InputError("the L-frame take must have the wand take's cameras", args.floor)
-        views = [static_points(frames, len(layout)) for frames in _detect(floor, args, "L-frame")]
-        calibration, misfit = align_to_lframe(calibration, views, layout, args.floor_offset_mm)
-        print(f"floor: L-frame misfit {misfit:.2f} mm")
+        floor_take = read_take(args.floor)
+        floor = (floor_take, _detect(floor_take, args, "L-frame"))
+    bar = ProgressBar("calibrate wand")
+    done = calibrate_wand_take(
+        samples,
+        floor,
+        layout_mm=layout,
+        floor_offset_mm=args.floor_offset_mm,
+        params=params,
+        progress=_bar_progress(bar),
+        floor_source=str(args.floor),
+    )
+    bar.finish(f"RMS {done.result.quality.rms_px:.3f} px")
+    if floor is not None:
+        print(f"floor: L-frame misfit {done.lframe_misfit_mm:.2f} mm")
     else:
         print("floor: none (world = camera 0; show the L-frame with --floor for Z up)")
-    return _save(result, calibration, args.output)
+    return _save(done.result, done.calibration, args.output)
 
 
 def _follow_labels(

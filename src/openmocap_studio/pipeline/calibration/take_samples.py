@@ -1,0 +1,128 @@
+"""Calibration samples from recorded takes: POIs per frame, the wand, the L-frame.
+
+Shared by ``openmocap-studio calibrate``, the calibration dialog's "collect from a
+take folder" and the end-to-end tests and benchmark, so a take is read and
+detected the same way everywhere.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from openmocap_studio.errors import InputError
+from openmocap_studio.io.take import TakeInfo, read_frame
+from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.pipeline.calibration.base import (
+    CALIBRATORS,
+    CalibrationResult,
+    ProgressCallback,
+)
+from openmocap_studio.pipeline.calibration.ground_plane import (
+    LFRAME_MM,
+    align_to_lframe,
+    static_points,
+)
+from openmocap_studio.pipeline.calibration.wand import WandSamples
+from openmocap_studio.pipeline.calibration.wand_detection import collect_wand_points
+from openmocap_studio.pipeline.detection import threshold_cc  # noqa: F401  (registers it)
+from openmocap_studio.pipeline.detection.base import DETECTORS
+
+#: ``progress(done, total)`` of a detection pass; returning False stops it.
+DetectProgress = Callable[[int, int], object]
+
+#: Per camera, per frame: ``(N, 2)`` px POI centroids, None for a dropped frame.
+TakePOIs = list[list[np.ndarray | None]]
+
+
+class DetectionCancelled(RuntimeError):
+    """The progress callback of :func:`detect_take` returned False."""
+
+
+def detect_take(
+    take: TakeInfo,
+    detector: str = "threshold-cc",
+    params: Mapping[str, Any] | None = None,
+    progress: DetectProgress | None = None,
+) -> TakePOIs:
+    """Every camera's POI centroids per frame of ``take``.
+
+    Args:
+        take: an opened take (``io.take.read_take``).
+        detector: registry name of the POI detector.
+        params: overrides of the detector's parameters (e.g. ``threshold``).
+        progress: ``progress(done, total)`` after each image; ``False`` stops with
+            :class:`DetectionCancelled`.
+
+    Returns:
+        per camera (take order), per frame, ``(N, 2)`` float64 px or None.
+    """
+    out: TakePOIs = []
+    total = take.frame_count * len(take.cameras)
+    for c, cam in enumerate(take.cameras):
+        det = DETECTORS.create(detector, **dict(params or {}))
+        frames: list[np.ndarray | None] = []
+        for i in range(take.frame_count):
+            image = read_frame(take, cam.id, i)
+            frames.append(None if image is None else det.detect(image).xy)
+            if progress is not None and progress(c * take.frame_count + i + 1, total) is False:
+                raise DetectionCancelled("detection cancelled")
+        out.append(frames)
+    return out
+
+
+def wand_samples(take: TakeInfo, pois: TakePOIs, spacing: np.ndarray) -> WandSamples:
+    """The wand found in every view of a detected take (see ``find_wand``)."""
+    points = collect_wand_points(pois, spacing)
+    return WandSamples(
+        points, [c.id for c in take.cameras], [(c.width, c.height) for c in take.cameras], spacing
+    )
+
+
+def lframe_views(pois: TakePOIs, n_markers: int) -> list[np.ndarray | None]:
+    """Per camera the static L-frame's blobs ``(M, 2)`` px (median over the frames
+    showing exactly ``n_markers`` blobs), None where never seen so."""
+    return [static_points(frames, n_markers) for frames in pois]
+
+
+@dataclass(frozen=True)
+class WandTakeCalibration:
+    """The outcome of :func:`calibrate_wand_take`.
+
+    Attributes:
+        result: the wand calibration and its quality (world = camera 0).
+        calibration: the calibration to use: floor-aligned when an L-frame take
+            was given, else ``result.calibration``.
+        lframe_misfit_mm: RMS misfit of the L-frame layout, mm (NaN without one).
+    """
+
+    result: CalibrationResult
+    calibration: Calibration
+    lframe_misfit_mm: float
+
+
+def calibrate_wand_take(
+    wand: WandSamples,
+    floor: tuple[TakeInfo, TakePOIs] | None = None,
+    *,
+    layout_mm: np.ndarray = LFRAME_MM,
+    floor_offset_mm: float = 0.0,
+    params: Mapping[str, Any] | None = None,
+    progress: ProgressCallback | None = None,
+    floor_source: str = "L-frame take",
+) -> WandTakeCalibration:
+    """Wand calibration, then (with ``floor``: the L-frame take and its POIs) the
+    ground plane. Raises CalibrationError / InputError with what to do."""
+    result = CALIBRATORS.create("wand", **dict(params or {})).calibrate(wand, progress)
+    calibration, misfit = result.calibration, float("nan")
+    if floor is not None:
+        take, pois = floor
+        if [c.id for c in take.cameras] != list(calibration.ids):
+            raise InputError("the L-frame take must have the wand take's cameras", floor_source)
+        layout = np.asarray(layout_mm, np.float64)
+        views = lframe_views(pois, len(layout))
+        calibration, misfit = align_to_lframe(calibration, views, layout, floor_offset_mm)
+    return WandTakeCalibration(result, calibration, misfit)
