@@ -188,7 +188,9 @@ def test_open_take_seek_step(qtbot, studio, tmp_path):
     assert window.camera_views["cam2"].snapshot.index == 21
     window.frame_spin.setValue(5)
     qtbot.waitUntil(lambda: core.latest_camera("cam1").index == 5, timeout=TIMEOUT_MS)
-    # The take's labels.json named the markers: the 3D view has them.
+    # Back to the frame of the take's labels.json: tracking restarts with its names.
+    window.frame_spin.setValue(0)
+    qtbot.waitUntil(lambda: core.latest_camera("cam1").index == 0, timeout=TIMEOUT_MS)
     step(qtbot, window, core)
     assert core.latest_frame_set().reconstruction.valid.sum() >= 12
 

@@ -455,9 +455,16 @@ class MainWindow(QMainWindow):
         self._guard(lambda: self._core.seek(int(index)))
 
     def _slider_moved(self, value: int) -> None:
-        if self._updating_position:
+        if self._updating_position or self._core.frame_count is None:
             return
-        if self._core.frame_count is not None and value != self._core.position:
+        # Slider and spin box show the same frame at once (not at the next poll).
+        self._updating_position = True
+        try:
+            self.frame_slider.setValue(value)
+            self.frame_spin.setValue(value)
+        finally:
+            self._updating_position = False
+        if value != self._core.position:
             self.seek(value)
 
     def _update_position(self) -> None:
