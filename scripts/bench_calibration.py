@@ -1,10 +1,20 @@
-"""Benchmark: wand calibration of 4 cameras x 3000 wand frames (target ≤ 60 s).
+"""Benchmark: wand calibration of 4 cameras x 3000 wand frames (target ≤ 60 s),
+and the issue's end-to-end check on rendered images.
 
-Times the calibration from wand observations (projected points with σ px noise
-on a 4-camera SyntheticRig, focal 600 px, k1 -0.1) and, with ``--take``, the
-detection of a rendered take as well. Prints the times and the quality figures.
+Default: times the calibration from wand observations (projected points with σ
+px noise on a 4-camera SyntheticRig, focal 600 px, k1 -0.1) and, with
+``--take``, the detection of a rendered take as well.
+
+``--walk``: for 4 and 8 cameras, renders (noise σ 2 grey levels) a wand take, an
+L-frame take and the walking take (tests/data gait TRC) through one rig framed
+around all their volumes, calibrates from the first two (wand + floor), then
+reconstructs the walk with that calibration and with the true one, and prints
+camera centre / focal errors, wand length std, reprojection RMS and the walk's
+RMS against the ground truth (the scenario of
+tests/pipeline/calibration/test_calibration_end_to_end.py).
 
     python scripts/bench_calibration.py [--cameras 4] [--frames 3000] [--sigma 0.1] [--take]
+    python scripts/bench_calibration.py --walk [--wand-frames 600]
 """
 
 from __future__ import annotations
@@ -35,13 +45,71 @@ def observations(rig: SyntheticRig, scene: WandScene, frames: int, sigma: float)
     return out
 
 
+def _end_to_end_module():
+    """The scenario shared with the end-to-end test (one definition of it)."""
+    import importlib.util
+
+    path = (
+        Path(__file__).resolve().parents[1]
+        / "tests"
+        / "pipeline"
+        / "calibration"
+        / "test_calibration_end_to_end.py"
+    )
+    spec = importlib.util.spec_from_file_location("calibration_end_to_end", path)
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    return module
+
+
+def walk(wand_frames: int) -> None:
+    e2e = _end_to_end_module()
+    for n in (4, 8):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rig, done, accuracy, walk_take = e2e.calibrate_and_walk(Path(tmp), n, wand_frames)
+            elapsed = time.perf_counter() - t0
+            reference = e2e.reconstruct(walk_take, rig.calibration, Path(tmp) / "truth.trc")
+        q = done.result.quality
+        centre = [
+            float(np.linalg.norm(e.center - t.center))
+            for e, t in zip(done.calibration.cameras, rig.models, strict=True)
+        ]
+        focal = [
+            100 * abs(e.K[0, 0] / t.K[0, 0] - 1)
+            for e, t in zip(done.calibration.cameras, rig.models, strict=True)
+        ]
+        print(
+            f"== {n} cameras, {wand_frames} wand frames (render + detect + calibrate + walk "
+            f"{elapsed:.1f} s)"
+        )
+        print(f"  camera centres after the floor: max {max(centre):.2f} mm (limit 5)")
+        print(f"  focal: max {max(focal):.3f} % (limit 0.5)")
+        print(
+            f"  wand length error: mean {q.wand_length_error_mean_mm:+.3f} mm, "
+            f"std {q.wand_length_error_std_mm:.3f} mm (limit 0.5)"
+        )
+        print(
+            f"  reprojection RMS: {q.rms_px:.3f} px (limit 0.3); coverage "
+            + ", ".join(f"{100 * c.coverage:.0f} %" for c in q.cameras)
+        )
+        print(f"  L-frame misfit: {done.lframe_misfit_mm:.3f} mm")
+        print(f"  walk, wand calibration: {accuracy.summary()}")
+        print(f"  walk, true calibration: {reference.summary()}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cameras", type=int, default=4)
     ap.add_argument("--frames", type=int, default=3000)
     ap.add_argument("--sigma", type=float, default=0.1, help="px noise on projected points")
     ap.add_argument("--take", action="store_true", help="render a take and detect it too")
+    ap.add_argument("--walk", action="store_true", help="end to end: calibrate, then the walk")
+    ap.add_argument("--wand-frames", type=int, default=600, help="wand frames for --walk")
     args = ap.parse_args()
+    if args.walk:
+        walk(args.wand_frames)
+        return
     scene = WandScene(seed=1)
     rig = SyntheticRig.around(scene, args.cameras)
     if args.take:

@@ -11,7 +11,6 @@ import argparse
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
@@ -27,6 +26,7 @@ from openmocap_studio.pipeline.calibration.take_samples import (
     TakePOIs,
     calibrate_wand_take,
     detect_take,
+    follow_labels,
     wand_samples,
 )
 from openmocap_studio.pipeline.calibration.wand_detection import parse_spacing
@@ -143,51 +143,10 @@ def run_wand(args: argparse.Namespace) -> int:
     return _save(done.result, done.calibration, args.output)
 
 
-def _follow_labels(
-    take: TakeInfo, pois: list[list[np.ndarray | None]], labels_path: str, frames: int | None
-) -> tuple[np.ndarray, list[str]]:
-    """Correspondences from the labels: each labelled POI is followed from the labels'
-    frame by nearest neighbour (within 5 % of the image diagonal, the original
-    tracker's radius); a static scene gives one correspondence per label and frame.
-
-    Returns ``(C, N, 2)`` px and the label name of each of the N columns."""
-    labels = read_labels(labels_path)
-    ids = [c.id for c in take.cameras]
-    unknown = [cid for cid in labels.cameras if cid not in ids]
-    if unknown:
-        raise InputError(f"labels name cameras not in the take: {', '.join(unknown)}", labels_path)
-    names = labels.names
-    if not names:
-        raise InputError("no labels: click at least one marker in two cameras", labels_path)
-    start = labels.frame
-    stop = take.frame_count if frames is None else min(take.frame_count, start + frames)
-    cols = []
-    for c, cam in enumerate(take.cameras):
-        radius = 0.05 * float(np.hypot(cam.width, cam.height))
-        pos = {k.name: np.array([k.x, k.y]) for k in labels.cameras.get(cam.id, ())}
-        track = np.full((stop - start, len(names), 2), np.nan)
-        for f in range(start, stop):
-            xy = pois[c][f]
-            if xy is None or not len(xy):
-                continue
-            used: dict[int, str] = {}
-            for n, name in enumerate(names):
-                if name not in pos:
-                    continue
-                dist = np.linalg.norm(xy - pos[name], axis=1)
-                i = int(np.argmin(dist))
-                if dist[i] <= radius and i not in used:
-                    used[i] = name
-                    track[f - start, n] = xy[i]
-                    pos[name] = xy[i]
-        cols.append(track.reshape(-1, 2))
-    return np.stack(cols), [n for _ in range(start, stop) for n in names]
-
-
 def run_de(args: argparse.Namespace) -> int:
     take = read_take(args.take)
     pois = _detect(take, args, "markers")
-    points, names = _follow_labels(take, pois, args.labels, args.frames)
+    points, names = follow_labels(take, pois, read_labels(args.labels), args.labels, args.frames)
     reference = None
     if args.reference:
         try:

@@ -10,6 +10,7 @@ complement on the frame blocks and a Huber loss (see :func:`_levenberg_marquardt
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,7 @@ def adjust(
     loss: str = "soft_l1",
     f_scale_px: float = 1.0,
     max_nfev: int = 100,
+    on_iteration: Callable[[int, float], None] | None = None,
 ) -> tuple[WandBundle, np.ndarray]:
     """Refine ``initial`` on observations.
 
@@ -75,6 +77,8 @@ def adjust(
         fix_k2: ``(C,)`` bool, hold k2 (samples do not reach the image corners,
             where alone k2 is observable).
         loss, f_scale_px: robust loss of least_squares and its scale px.
+        on_iteration: ``on_iteration(iteration, rms px)`` after each accepted step
+            (progress, live cost plot; it may raise to cancel).
 
     Returns:
         The refined bundle and the residuals ``(C, F, K, 2)`` px (NaN where unseen).
@@ -103,6 +107,7 @@ def adjust(
         frame_idx,
         huber_px=f_scale_px if loss != "linear" else None,
         max_iter=max_nfev,
+        on_iteration=on_iteration,
     )
     r = _residuals(cams, fr, d0, u, v, s, cam_idx, frame_idx, k_idx, target)
     d = _directions(fr, d0, u, v)
@@ -145,6 +150,7 @@ def _levenberg_marquardt(
     *,
     huber_px: float | None,
     max_iter: int,
+    on_iteration: Callable[[int, float], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Levenberg–Marquardt with the Schur complement on the wand-frame blocks.
 
@@ -171,7 +177,7 @@ def _levenberg_marquardt(
     cost, w = robust(r)
     lam = 1e-3
     eye_c = np.eye(N_CAM)
-    for _ in range(max_iter):
+    for iteration in range(max_iter):
         Jc = np.zeros((n, 2, N_CAM))
         for j in range(N_CAM):
             if not free[:, j].any():
@@ -229,6 +235,8 @@ def _levenberg_marquardt(
                 lam = max(lam / 3.0, 1e-9)
                 break
             lam *= 4.0
+        if on_iteration is not None:
+            on_iteration(iteration, float(np.sqrt(cost / max(n, 1))))
         if not improved or rel < 1e-10:
             break
     return cams, fr

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from os import PathLike
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.take import TakeInfo, read_frame
 from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.model.labels import InitialLabels
 from openmocap_studio.pipeline.calibration.base import (
     CALIBRATORS,
     CalibrationResult,
@@ -86,6 +88,50 @@ def lframe_views(pois: TakePOIs, n_markers: int) -> list[np.ndarray | None]:
     """Per camera the static L-frame's blobs ``(M, 2)`` px (median over the frames
     showing exactly ``n_markers`` blobs), None where never seen so."""
     return [static_points(frames, n_markers) for frames in pois]
+
+
+def follow_labels(
+    take: TakeInfo,
+    pois: TakePOIs,
+    labels: InitialLabels,
+    labels_path: str | PathLike[str] = "labels",
+    frames: int | None = None,
+) -> tuple[np.ndarray, list[str]]:
+    """Correspondences from the labels: each labelled POI is followed from the labels'
+    frame by nearest neighbour (within 5 % of the image diagonal, the original
+    tracker's radius); a static scene gives one correspondence per label and frame.
+
+    Returns ``(C, N, 2)`` px and the label name of each of the N columns."""
+    ids = [c.id for c in take.cameras]
+    unknown = [cid for cid in labels.cameras if cid not in ids]
+    if unknown:
+        raise InputError(f"labels name cameras not in the take: {', '.join(unknown)}", labels_path)
+    names = labels.names
+    if not names:
+        raise InputError("no labels: click at least one marker in two cameras", labels_path)
+    start = labels.frame
+    stop = take.frame_count if frames is None else min(take.frame_count, start + frames)
+    cols = []
+    for c, cam in enumerate(take.cameras):
+        radius = 0.05 * float(np.hypot(cam.width, cam.height))
+        pos = {k.name: np.array([k.x, k.y]) for k in labels.cameras.get(cam.id, ())}
+        track = np.full((stop - start, len(names), 2), np.nan)
+        for f in range(start, stop):
+            xy = pois[c][f]
+            if xy is None or not len(xy):
+                continue
+            used: dict[int, str] = {}
+            for n, name in enumerate(names):
+                if name not in pos:
+                    continue
+                dist = np.linalg.norm(xy - pos[name], axis=1)
+                i = int(np.argmin(dist))
+                if dist[i] <= radius and i not in used:
+                    used[i] = name
+                    track[f - start, n] = xy[i]
+                    pos[name] = xy[i]
+        cols.append(track.reshape(-1, 2))
+    return np.stack(cols), [n for _ in range(start, stop) for n in names]
 
 
 @dataclass(frozen=True)

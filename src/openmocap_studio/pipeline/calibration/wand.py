@@ -393,13 +393,26 @@ class WandCalibrator(AbstractCalibrator):
                 for c in range(len(s.camera_ids))
             ]
         )
-        bundle, res = adjust(bundle, obs, fix_intrinsics=fix, fix_k2=fix_k2, max_nfev=50)
+
+        def step(start: float, span: float):
+            # LM iterations → progress with the current RMS (the dialog's live cost plot).
+            return lambda i, cost: report(progress, start + span * min(i + 1, 50) / 50, cost)
+
+        bundle, res = adjust(
+            bundle, obs, fix_intrinsics=fix, fix_k2=fix_k2, max_nfev=50, on_iteration=step(0.2, 0.4)
+        )
         report(progress, 0.6, rms(res.reshape(-1, 2)))
         err = np.linalg.norm(res, axis=-1)
         limit = max(p.outlier_px, 5.0 * rms(err.ravel()))
         obs[err > limit] = np.nan
         bundle, res = adjust(
-            bundle, obs, fix_intrinsics=fix, fix_k2=fix_k2, loss="linear", max_nfev=50
+            bundle,
+            obs,
+            fix_intrinsics=fix,
+            fix_k2=fix_k2,
+            loss="linear",
+            max_nfev=50,
+            on_iteration=step(0.6, 0.3),
         )
         report(progress, 0.9, rms(res.reshape(-1, 2)))
         calibration, quality = self._result(s, seen, bundle, res, len(frames))
