@@ -35,6 +35,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="rig in lockstep (no frame dropped on a busy machine)",
     )
+    parser.add_argument(
+        "--chooser",
+        type=Path,
+        metavar="PNG",
+        help="also save camera 0's pane with the name chooser open on an unlabelled marker",
+    )
     args = parser.parse_args(argv)
 
     from openmocap_studio.gui.main_window import MainWindow
@@ -62,11 +68,41 @@ def main(argv: list[str] | None = None) -> int:
     _wait(app, args.seconds)
     ok = window.grab().save(str(args.output))
     print(f"display {window.display_fps:.1f} fps; saved {args.output}: {ok}")
+    if args.chooser is not None:
+        ok = _chooser_shot(app, window, core, args.chooser) and ok
     window.close()
     core.stop()
     settings_file = args.output.with_suffix(".ini")
     settings_file.unlink(missing_ok=True)
     return 0 if ok else 1
+
+
+def _chooser_shot(app: QApplication, window: object, core: object, path: Path) -> bool:
+    """Clear camera 0's labels, pause, open the chooser on its POI nearest the image
+    centre, and grab the screen round the pane and the menu."""
+    from PySide6.QtCore import QRect
+
+    core.pause()
+    core.clear_labels("cam0")
+    _wait(app, 0.5)
+    view = window.camera_views["cam0"]
+    view.refresh(force=True)
+    snap = view.snapshot
+    if snap is None or not len(snap.pois):
+        return False
+    i, _ = snap.pois.nearest(snap.image.shape[1] / 2, snap.image.shape[0] / 2)
+    x, y = snap.pois.xy[i]
+    view.zoom_by(3.0, view.image_to_widget(x, y))  # zoom in on the walker first
+    view.pan_by(view.width() / 2 - view.image_to_widget(x, y).x(), 0.0)
+    _wait(app, 0.2)
+    pos = view.widget_pixel(x, y)
+    view.click_at(pos)
+    _wait(app, 0.5)
+    pane = QRect(view.mapToGlobal(view.rect().topLeft()), view.size())
+    area = pane.united(view.chooser.geometry()) if view.chooser is not None else pane
+    shot = app.primaryScreen().grabWindow(0, area.x(), area.y(), area.width(), area.height())
+    view.close_chooser()
+    return shot.save(str(path))
 
 
 if __name__ == "__main__":
