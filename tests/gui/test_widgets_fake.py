@@ -125,3 +125,33 @@ def test_diagnostics_stack(qtbot, fake_core):
     assert view.table.rowCount() == 4
     assert view.table.item(0, 0).text() == "cam0"
     assert "latency" in view.summary.text()
+
+
+def test_errors_show_one_dialog_at_a_time(qtbot, window):
+    from PySide6.QtWidgets import QMessageBox
+
+    window.error_dialogs = True
+    window.show_error("cam0: lost")
+    window.show_error("cam1: lost")
+    boxes = [b for b in window.findChildren(QMessageBox) if b.isVisible()]
+    assert len(boxes) == 1 and boxes[0].text() == "cam1: lost"
+    assert "cam1: lost" in window.statusBar().currentMessage()
+    boxes[0].close()
+
+
+def test_bad_file_is_reported_not_raised(window, tmp_path):
+    empty = tmp_path / "names.txt"
+    empty.write_text("\n")
+    assert not window.load_names(empty)
+    assert "no names" in window.last_error
+
+
+def test_synthetic_rig_dialog_and_new_rig(qtbot, window, fake_core):
+    from openmocap_studio.gui.dialogs import SyntheticRigDialog
+
+    dialog = SyntheticRigDialog(window, cameras=3, scene="pendulum", fps=50.0)
+    qtbot.addWidget(dialog)
+    assert dialog.values() == (3, "pendulum", 50.0)
+    assert window.use_synthetic_rig(2, "walking", 60.0)
+    assert list(window.camera_views) == ["cam0", "cam1"] == fake_core.camera_ids
+    assert set(window.window_actions) >= {"Camera cam0 (640x480)", "3D visualization"}

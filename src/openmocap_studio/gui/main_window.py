@@ -644,7 +644,10 @@ class MainWindow(QMainWindow):
     def show_error(self, message: str) -> None:
         self.last_error = message
         self.statusBar().showMessage(f"⚠ {message}", 10000)
-        if self.error_dialogs and self.isVisible():
+        box = getattr(self, "_error_box", None)
+        if box is not None and box.isVisible():
+            box.setText(message)  # one dialog at a time: a burst of errors does not stack
+        elif self.error_dialogs and self.isVisible():
             box = QMessageBox(
                 QMessageBox.Icon.Warning,
                 "OpenMoCap Studio",
@@ -653,6 +656,8 @@ class MainWindow(QMainWindow):
                 self,
             )
             box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+            box.destroyed.connect(lambda: setattr(self, "_error_box", None))
+            self._error_box = box
             box.open()
 
     def _status_message(self, text: str) -> None:
