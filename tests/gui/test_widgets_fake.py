@@ -155,3 +155,10 @@ def test_synthetic_rig_dialog_and_new_rig(qtbot, window, fake_core):
     assert window.use_synthetic_rig(2, "walking", 60.0)
     assert list(window.camera_views) == ["cam0", "cam1"] == fake_core.camera_ids
     assert set(window.window_actions) >= {"Camera cam0 (640x480)", "3D visualization"}
+
+
+def test_capture_menu_opens_the_calibration_dialog(qtbot, window):
+    window.calibrate_action.trigger()
+    dialog = window.open_calibration()  # the same one, raised
+    assert dialog.isVisible() and dialog is window._calibration_dialog
+    dialog.close()

@@ -282,6 +282,11 @@ class MainWindow(QMainWindow):
             "Recording &file…", self._choose_recording_file, tip="Where the next recording goes"
         )
         self.csv_action = QAction("Also write &CSV", self, checkable=True)
+        self.calibrate_action = a(
+            "&Calibrate cameras…",
+            self.open_calibration,
+            tip="Wand, chessboard or self-calibration of the rig",
+        )
         self.play_action = a("&Play", self.toggle_play, "Space", "play", "Play / pause (Space)")
         self.step_action = a(
             "S&tep", lambda: self.step(1), "Right", "step", "One frame forward (Right)"
@@ -307,6 +312,8 @@ class MainWindow(QMainWindow):
         capture.addActions([self.record_action, self.stop_record_action])
         capture.addSeparator()
         capture.addActions([self.record_file_action, self.csv_action])
+        capture.addSeparator()
+        capture.addAction(self.calibrate_action)
         capture.addSeparator()
         capture.addActions([self.play_action, self.step_action, self.loop_action])
         self.algorithms_menu = bar.addMenu("&Algorithms")
@@ -627,6 +634,18 @@ class MainWindow(QMainWindow):
 
     def _save_labels_dialog(self) -> None:
         self._file_dialog("Save labels", "Labels (*.json)", self.save_labels, save=True)
+
+    def open_calibration(self) -> QDialog:
+        """The calibration dialog (one, non-modal: the panes keep running behind it)."""
+        dialog = getattr(self, "_calibration_dialog", None)
+        if dialog is None:
+            from openmocap_studio.gui.calibration_dialog import CalibrationDialog
+
+            dialog = CalibrationDialog(self, core=self._core)
+            self._calibration_dialog = dialog
+        dialog.show()
+        dialog.raise_()
+        return dialog
 
     # --------------------------------------------------------------- helpers
     #: False in tests and scripts: errors go to the status bar only, no dialog.
