@@ -89,6 +89,8 @@ def test_threshold_edit_changes_the_detector(qtbot, fake_core):
     qtbot.addWidget(panel)
     spin = panel.editor("detector", "threshold")
     assert isinstance(spin, QSpinBox) and spin.value() == 230
+    assert "belongs to a blob" in spin.toolTip()  # from the params' docstring
+    assert "percent of the image diagonal" in panel.editor("tracker", "search_radius").toolTip()
     slider = panel.forms["detector"].findChild(QSlider, "threshold_slider")
     slider.setValue(100)
     assert fake_core.stage_params("detector").threshold == 100

@@ -9,6 +9,7 @@ a value the stage rejects (InputError) is shown and the field goes back.
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 from typing import Any
 
@@ -58,6 +59,38 @@ LABELS = {
 }
 
 
+def field_docs(params: Any) -> dict[str, str]:
+    """``{field: text}`` from the "Attributes:" sections of the params class and its
+    bases (Google style: ``name: text`` with deeper-indented continuation lines;
+    ``a, b: text`` documents both)."""
+    docs: dict[str, str] = {}
+    for cls in reversed(type(params).__mro__):
+        section: int | None = None  # indent of the "Attributes:" line while inside it
+        entry: int | None = None  # indent of the entries
+        current: list[str] = []
+        for line in (cls.__doc__ or "").splitlines():
+            stripped = line.strip()
+            depth = len(line) - len(line.lstrip())
+            if stripped == "Attributes:":
+                section, entry, current = depth, None, []
+                continue
+            if section is None or not stripped:
+                continue
+            if depth <= section:
+                section = None  # the next section began
+                continue
+            head = re.match(r"^([\w, ]+):\s*(.*)$", stripped)
+            if head and (entry is None or depth <= entry):
+                entry = depth
+                current = [n.strip() for n in head.group(1).split(",") if n.strip()]
+                for name in current:
+                    docs[name] = head.group(2).strip()
+            elif current:
+                for name in current:
+                    docs[name] = f"{docs[name]} {stripped}".strip()
+    return docs
+
+
 def _field_types(params: Any) -> dict[str, Any]:
     try:
         return typing.get_type_hints(type(params))
@@ -94,10 +127,14 @@ class StageForm(QGroupBox):
         if not dataclasses.is_dataclass(params):
             return
         types = _field_types(params)
+        docs = field_docs(params)
         for f in dataclasses.fields(params):
             editor = self._make_editor(f.name, types.get(f.name), getattr(params, f.name))
             if editor is None:
                 continue
+            if f.name in docs:
+                for widget in (editor, self.editors[f.name]):
+                    widget.setToolTip(f"{f.name}: {docs[f.name]}")
             label = LABELS.get(f.name, f.name.replace("_", " ").capitalize())
             self._layout.addRow(label, editor)
         self._layout.addRow(self.error_label)
