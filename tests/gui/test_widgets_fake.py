@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from PySide6.QtCore import QRect
 from PySide6.QtWidgets import QSlider, QSpinBox
 
 from openmocap_studio.gui.diagnostics import DiagnosticsView, stacked_series
@@ -77,10 +78,15 @@ def test_geometry_is_restored(qtbot, fake_core, settings):
     win.resize(900, 700)
     win.show()
     qtbot.waitExposed(win)
+    qtbot.waitUntil(lambda: win._arranged)
+    win.diagnostics_window.setGeometry(10, 20, 300, 200)
     win.close()
     again = MainWindow(core=fake_core, settings=settings)
     qtbot.addWidget(again)
     assert (again.width(), again.height()) == (900, 700)
+    again.show()
+    qtbot.waitUntil(lambda: again._arranged)
+    assert again.diagnostics_window.geometry() == QRect(10, 20, 300, 200)
     again.close()
 
 

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QByteArray, QSettings, Qt, QTimer
+from PySide6.QtCore import QByteArray, QRect, QSettings, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QShowEvent
 from PySide6.QtWidgets import (
     QCheckBox,
@@ -214,7 +214,27 @@ class MainWindow(QMainWindow):
     def showEvent(self, event: QShowEvent) -> None:
         super().showEvent(event)
         if not self._arranged:
-            QTimer.singleShot(0, self.arrange_default)
+            QTimer.singleShot(0, self.restore_layout)
+
+    def _all_windows(self) -> list[QMdiSubWindow]:
+        subs = [*self.camera_windows.values()]
+        if self.gl_window is not None:
+            subs.append(self.gl_window)
+        return [*subs, self.diagnostics_window]
+
+    def restore_layout(self) -> None:
+        """The sub-windows where they were last time (same windows), else the default."""
+        saved = {}
+        for sub in self._all_windows():
+            rect = self._settings.value(f"windows/{sub.objectName()}")
+            if not isinstance(rect, QRect) or rect.isEmpty():
+                self.arrange_default()
+                return
+            saved[sub] = rect
+        for sub, rect in saved.items():
+            sub.showNormal()
+            sub.setGeometry(rect)
+        self._arranged = True
 
     def _show_window(self, sub: QMdiSubWindow) -> None:
         sub.show()
@@ -705,6 +725,8 @@ class MainWindow(QMainWindow):
     def save_geometry(self) -> None:
         self._settings.setValue("main/geometry", self.saveGeometry())
         self._settings.setValue("main/state", self.saveState())
+        for sub in self._all_windows():
+            self._settings.setValue(f"windows/{sub.objectName()}", sub.geometry())
         self._settings.sync()
 
     def shutdown(self) -> None:
