@@ -264,3 +264,21 @@ def test_app_main_runs_and_stops_cleanly(qtbot, tmp_path, monkeypatch):
     assert MocapCore.instance().state.value == "idle"
     assert (tmp_path / "config" / "openmocap-studio" / "settings.json").is_file()
     MocapCore.reset_instance()
+
+
+def test_a_name_moves_to_the_poi_clicked_last(qtbot, studio):
+    window, core = studio
+    view = window.camera_views["cam2"]
+    pois = core.latest_camera("cam2").pois
+    assert len(pois) >= 2
+    (xa, ya), (xb, yb) = pois.xy[0], pois.xy[-1]
+    for x, y in ((xa, ya), (xb, yb)):
+        qtbot.mouseClick(view, Qt.MouseButton.LeftButton, pos=view.widget_pixel(x, y))
+        with qtbot.waitSignal(core.labelsChanged, timeout=TIMEOUT_MS):
+            view.chooser_action("Head").trigger()
+        qtbot.waitUntil(lambda: "Head" in core.latest_camera("cam2").tracked.names)
+    window.poll()
+    tracked = view.snapshot.tracked
+    assert tracked.names.count("Head") == 1
+    k = tracked.names.index("Head")
+    assert tracked.xy[k] == pytest.approx((xb, yb), abs=1e-6)
