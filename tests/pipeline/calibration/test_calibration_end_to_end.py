@@ -88,6 +88,9 @@ def test_walk_reconstructed_with_wand_calibration(tmp_path: Path) -> None:
     assert q.rms_px <= 0.3
     assert q.wand_length_error_std_mm <= 0.5
     assert done.lframe_misfit_mm < 2.0
+    # First the pipeline itself: with the TRUE calibration (a failure here is not
+    # the calibration's).
+    assert reference.rms_mm <= 2.0, f"pipeline with the true calibration: {reference.summary()}"
     assert accuracy.rms_mm <= 2.0, accuracy.summary()
     assert accuracy.rms_mm <= reference.rms_mm + 0.1, (accuracy.summary(), reference.summary())
     assert accuracy.gross <= reference.gross, (accuracy.summary(), reference.summary())
