@@ -135,8 +135,19 @@ class CameraView(QWidget):
     def refresh(self, force: bool = False) -> bool:
         """Read the camera's latest snapshot; repaint if it is a new one. True if new."""
         snap = self._core.latest_camera(self.camera_id)
-        if snap is None or (snap is self._snapshot and not force):
+        if snap is None:
             return False
+        old = self._snapshot
+        same = old is not None and (
+            snap is old
+            or (
+                snap.image is old.image
+                and snap.tracked is old.tracked
+                and snap.status == old.status
+            )
+        )
+        if same and not force:
+            return False  # a copy of what is shown (e.g. new drop counters): no repaint
         new_frame = self._snapshot is None or snap.index != self._shown_index
         self._snapshot = snap
         image = np.ascontiguousarray(snap.image)
