@@ -52,6 +52,7 @@ class MarkerPredictor:
         self.max_gap = max_gap
         self._last = np.full((n_markers, 3), np.nan)
         self._velocity = np.zeros((n_markers, 3))
+        self._moving = np.zeros(n_markers, bool)  # velocity measured (two frames in a row)
         self._age = np.full(n_markers, np.iinfo(np.int32).max // 2, np.int64)
 
     def adopt(self, other: MarkerPredictor, source: np.ndarray) -> None:
@@ -60,6 +61,7 @@ class MarkerPredictor:
         have = source >= 0
         self._last[have] = other._last[source[have]]
         self._velocity[have] = other._velocity[source[have]]
+        self._moving[have] = other._moving[source[have]]
         self._age[have] = other._age[source[have]]
 
     def observe(self, xyz: np.ndarray) -> None:
@@ -68,6 +70,7 @@ class MarkerPredictor:
         fresh = valid & (self._age == 0)  # seen last frame too: velocity is one frame's motion
         self._velocity[fresh] = xyz[fresh] - self._last[fresh]
         self._velocity[valid & ~fresh] = 0.0
+        self._moving[valid] = fresh[valid]
         self._last[valid] = xyz[valid]
         self._age[valid] = 0
         self._age[~valid] += 1
@@ -77,6 +80,12 @@ class MarkerPredictor:
         out = self._last + self._velocity * (self._age[:, None] + 1)
         out[self._age > self.max_gap] = np.nan
         return out
+
+    @property
+    def velocity_known(self) -> np.ndarray:
+        """``(M,)`` bool: the velocity was measured (seen two frames in a row since the
+        marker was last lost)."""
+        return self._moving.copy()
 
 
 def hints_by_camera(

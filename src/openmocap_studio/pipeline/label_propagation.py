@@ -26,12 +26,14 @@ from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
 
 @dataclass(frozen=True)
 class PropagatedLabel:
-    """A marker placed from one view: its 3D point and the POI it was given in each
-    camera (``{camera index: (x, y) px}``, the source view included)."""
+    """A marker placed from one view: its 3D point, the POI it was given in each
+    camera (``{camera index: (x, y) px}``, the source view included) and that POI's
+    index in the camera's free POIs (``poi_index``, -1 for the source view)."""
 
     marker: int
     xyz: np.ndarray
     views: dict[int, tuple[float, float]]
+    poi_index: dict[int, int]
 
 
 def propagate_single_view_labels(
@@ -81,6 +83,7 @@ def propagate_single_view_labels(
                     else (float(points_px[source, m, 0]), float(points_px[source, m, 1]))
                     for c, k in views.items()
                 },
+                dict(views),
             )
         )
     return placed

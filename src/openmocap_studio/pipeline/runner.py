@@ -34,6 +34,7 @@ from openmocap_studio.pipeline.feedback import (
 )
 from openmocap_studio.pipeline.label_propagation import propagate_single_view_labels
 from openmocap_studio.pipeline.merged_blobs import (
+    MERGE_AREA_RATIO,
     coincident_markers,
     merged_views,
     split_merged_blobs,
@@ -186,21 +187,22 @@ class CaptureStage:
         keep = [old.index(n) if n in old else -1 for n in self.names]
         predictor = MarkerPredictor(n_markers)
         ever = np.zeros(n_markers, bool)
-        coasted = np.zeros((n_cams, n_markers), bool)
+        unconfirmed = np.zeros((n_cams, n_markers), np.int64)
         if old:
             src = np.array(keep)
             have = src >= 0
             predictor.adopt(self._predictor, src)
             ever[have] = self._ever_valid[src[have]]
-            coasted[:, have] = self._coasted[:, src[have]]
+            unconfirmed[:, have] = self._unconfirmed[:, src[have]]
         self._predictor = predictor
         # sqrt(blob area) * depth / focal: the markers' common size (px at unit
         # depth and focal), learned from clean views; NaN until seen.
         self._marker_size = getattr(self, "_marker_size", np.nan)
         self._ever_valid = ever
-        # Per view: the label coasted since it was (last) taken up in that camera;
-        # such a single view is not trusted to spread a name (step 4).
-        self._coasted = coasted
+        # Per view: frames since the 3D result last used the label (0 when it was just
+        # taken up; "never" once it coasted). A view is trusted for TRUST_FRAMES: an
+        # untrusted single view spreads no name, a lost marker needs 3 of them.
+        self._unconfirmed = unconfirmed
         self._held = np.zeros((n_cams, n_markers), bool)
         self._prediction: tuple[np.ndarray, np.ndarray] | None = None
         self._leaning = np.zeros(n_markers, np.int64)
@@ -209,7 +211,16 @@ class CaptureStage:
         """Where each marker should be next frame, per camera (empty without feedback)."""
         if not self.feedback:
             return {}
-        return hints_by_camera(self.calibration, self.names, self._predicted_px()[1])
+        hints = hints_by_camera(self.calibration, self.names, self._predicted_px()[1])
+        # A marker seen in one frame only has no velocity yet: its hint is where it
+        # was, and a fast marker is out of a hint's narrow gate. Such a hint keeps the
+        # tracker's own (wider) search, centred on the 3D position.
+        unsure = {self.names[m] for m in np.flatnonzero(~self._predictor.velocity_known)}
+        if unsure:
+            for cam_hints in hints.values():
+                for name in unsure & cam_hints.keys():
+                    cam_hints[name] = (*cam_hints[name], UNSURE_HINT_RADIUS_PX)
+        return hints
 
     def _predicted_px(self) -> tuple[np.ndarray, np.ndarray]:
         """The next frame's predicted ``(M, 3)`` points and their ``(C, M, 2)`` px,
@@ -235,12 +246,14 @@ class CaptureStage:
         poi_xy: list[np.ndarray] = []
         poi_area: list[np.ndarray] = []
         free: list[np.ndarray] = []
+        free_area: list[np.ndarray] = []
         for c, cam in enumerate(cams):
             result = results.get(cam.id)
             if result is None:
                 poi_xy.append(np.zeros((0, 2)))
                 poi_area.append(np.zeros(0))
                 free.append(np.zeros((0, 2)))
+                free_area.append(np.zeros(0))
                 continue
             tracked = result.tracked
             for name, xy, poi in zip(tracked.names, tracked.xy, tracked.poi_index, strict=True):
@@ -254,10 +267,12 @@ class CaptureStage:
             poi_xy.append(tracked.pois.xy)
             poi_area.append(tracked.pois.area)
             free.append(tracked.pois.xy[tracked.unlabelled])
+            free_area.append(tracked.pois.area[tracked.unlabelled])
         measured = np.all(np.isfinite(points), axis=2)
-        # A view is untrusted from the frame its label coasts until the 3D result uses it
-        # again; a label taken up afresh (from a hint, a click, a spread) starts trusted.
-        self._coasted = np.where(held & ~self._held, False, self._coasted) | (held & ~measured)
+        # A label taken up afresh (a click, a hint, a spread) starts trusted; one that
+        # coasted is untrusted until the 3D result uses it again.
+        self._unconfirmed = np.where(held & ~self._held, 0, self._unconfirmed + 1)
+        self._unconfirmed[held & ~measured] = NEVER
         self._held = held
         repairs: dict[str, Repairs] = {}
         with self.timings.measure("reconstruct"):
@@ -271,12 +286,15 @@ class CaptureStage:
             )
             if self.feedback:
                 rec = self._resolve_duplicates(rec, predicted, repairs)
-                rec = self._propagate(rec, observed, free, repairs)
+                # The markers' size first: it tells a spread through a merged blob.
+                self._learn_areas(area, points, observed, rec)
+                rec = self._propagate(rec, observed, free, free_area, area, repairs)
         self._predictor.observe(rec.xyz)
         self._prediction = None
         self._ever_valid |= rec.valid
-        self._coasted &= ~(rec.used.T & rec.valid[None, :])
-        self._learn_areas(area, points, observed, rec)
+        self._unconfirmed[rec.used.T & rec.valid[None, :]] = 0
+        if not self.feedback:
+            self._learn_areas(area, points, observed, rec)
         if self.feedback:
             for cam_id, fixes in repairs_by_camera(self.calibration, rec, self._arrays).items():
                 for name, xy in fixes.items():
@@ -298,14 +316,16 @@ class CaptureStage:
         merged = merged_views(points, area, area_ref, predicted)
         # A label far from where the 3D prediction puts its marker has left the marker
         # (two views can agree on a wrong point along their epipolar line).
+        # (Wider for a marker whose velocity is unknown: its prediction is where it was.)
+        gate = np.where(self._predictor.velocity_known, JUMP_GATE_PX, UNSURE_HINT_RADIUS_PX)
         with np.errstate(invalid="ignore"):
-            jumped = np.linalg.norm(points - predicted, axis=2) > JUMP_GATE_PX
+            jumped = np.linalg.norm(points - predicted, axis=2) > gate[None, :]
         clean = np.all(np.isfinite(points), axis=2) & ~merged & ~jumped
         # A marker with no prediction (lost) comes back only from views whose label
         # never left it, or from three untrusted views that agree: two labels that
         # coasted off the marker can settle on one wrong marker together.
         lost = ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
-        untrusted = clean & self._coasted & lost[None, :]
+        untrusted = clean & ~self._trusted() & lost[None, :]
         clean &= ~(untrusted & (untrusted.sum(axis=0) < 3)[None, :])
         # A marker lost after it was seen needs three views to come back: two wrong
         # labels can always meet somewhere along their epipolar lines.
@@ -380,12 +400,16 @@ class CaptureStage:
         rec: Reconstruction,
         points: np.ndarray,
         free: list[np.ndarray],
+        free_area: list[np.ndarray],
+        area: np.ndarray,
         repairs: dict[str, Repairs],
     ) -> Reconstruction:
-        """Step 4: place markers named in one (trusted) view only."""
+        """Step 4: place markers named in one (trusted) view only, never through a
+        blob that holds two markers (it would place the point off by a few px)."""
         single = ~rec.valid & (np.all(np.isfinite(points), axis=2).sum(axis=0) == 1)
         single &= ~np.any(np.all(np.isfinite(self._predicted_px()[1]), axis=2), axis=0)
-        single &= ~np.any(np.all(np.isfinite(points), axis=2) & self._coasted, axis=0)
+        untrusted = np.all(np.isfinite(points), axis=2) & ~self._trusted()
+        single &= ~np.any(untrusted, axis=0)
         candidates = np.flatnonzero(single)
         if not len(candidates) or not any(len(f) for f in free):
             return rec
@@ -398,6 +422,11 @@ class CaptureStage:
         ids = self.calibration.ids
         tol = self._tolerance_px()
         for p in placed:
+            expected = self._expected_area(p.xyz[None])[:, 0]  # (C,) px, NaN if unknown
+            blob = [area[c, p.marker] if k < 0 else free_area[c][k] for c, k in p.poi_index.items()]
+            with np.errstate(invalid="ignore"):
+                if np.any(np.array(blob) > MERGE_AREA_RATIO * expected[list(p.poi_index)]):
+                    continue
             projected = self._arrays.project(p.xyz[None])[:, 0]  # (C, 2)
             others = self._arrays.project(xyz)  # the points placed so far
             d = np.linalg.norm(others - projected[:, None, :], axis=2)  # (C, M)
@@ -446,6 +475,13 @@ class CaptureStage:
         else:
             self._marker_size += AREA_LEARNING_RATE * (size - self._marker_size)
 
+    def _trusted(self) -> np.ndarray:
+        """``(C, M)`` bool: the view's label can be believed without other views: the 3D
+        result used it within TRUST_FRAMES, or (a marker never placed yet) it was taken
+        up (the click) within TRUST_NEW_FRAMES and has not coasted since."""
+        recent = self._unconfirmed <= TRUST_FRAMES
+        return recent | (~self._ever_valid[None, :] & (self._unconfirmed <= TRUST_NEW_FRAMES))
+
     def _tolerance_px(self) -> float:
         return float(getattr(self.reconstructor.params, "tolerance_px", DEFAULT_TOLERANCE_PX))
 
@@ -453,6 +489,12 @@ class CaptureStage:
 AREA_LEARNING_RATE = 0.2
 # Frames in a row a marker seen by < 3 views may be placed with split views.
 MAX_LEANING_FRAMES = 3
+# A 2D label is trusted this many frames after the 3D result last used it.
+TRUST_FRAMES = 3
+TRUST_NEW_FRAMES = 10
+NEVER = np.iinfo(np.int64).max // 4
+# Gate px around the prediction of a marker whose velocity is not known yet.
+UNSURE_HINT_RADIUS_PX = 12.0
 # A 2D label this far (px) from its marker's predicted position has jumped off it.
 JUMP_GATE_PX = 6.0
 DEFAULT_TOLERANCE_PX = 2.0

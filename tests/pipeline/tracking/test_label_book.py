@@ -203,7 +203,20 @@ def test_non_finite_hints_are_ignored_and_bad_ones_raise(tracker: str) -> None:
     out = trk.update(THREE, {"A": (float("nan"), 1.0), "B": (float("inf"), 0.0)})
     assert out.names == ("A",) and out.poi_index.tolist() == [0]
     with pytest.raises(InputError):
-        trk.update(THREE, {"A": (1.0, 2.0, 3.0)})
+        trk.update(THREE, {"A": (1.0, 2.0, 3.0, 4.0)})
+    with pytest.raises(InputError):
+        trk.update(THREE, {"A": "xy"})
+
+
+@pytest.mark.parametrize("tracker", TRACKER_NAMES)
+def test_an_unsure_hint_keeps_the_wide_search_and_starts_no_label(tracker: str) -> None:
+    """(x, y, radius): the 3D position of a marker whose velocity is unknown. A held
+    label searches that far around it; a label not held is not started from it."""
+    trk = started(tracker)
+    trk.set_label("A", 100, 100)
+    far = POIs(THREE.xy + [9.0, 0.0])  # the marker moved 9 px: out of a sure hint's gate
+    out = trk.update(far, {"A": (100.0, 100.0, float("inf")), "Z": (200.0, 200.0, 1e9)})
+    assert out.names == ("A",) and out.poi_index.tolist() == [0]
 
 
 @pytest.mark.parametrize("tracker", TRACKER_NAMES)

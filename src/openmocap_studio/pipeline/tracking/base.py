@@ -10,7 +10,8 @@ from openmocap_studio.model.tracked import TrackedPoints
 from openmocap_studio.pipeline.stage import Stage
 from openmocap_studio.registry import Registry
 
-Hints = Mapping[str, tuple[float, float]]
+# {label: (x, y)} px, or (x, y, radius_px) for a hint less sure than usual.
+Hints = Mapping[str, tuple[float, ...]]
 
 
 class AbstractTracker(Stage, ABC):

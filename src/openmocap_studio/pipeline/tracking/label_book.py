@@ -199,14 +199,14 @@ class LabelledTracker(AbstractTracker):
         xy = pois.xy
         self._frame += 1
         self._pois = pois
-        hint_rows, hint_xy, new_hints = self._split_hints(hints)
+        hint_rows, hint_xy, hint_radius, new_hints = self._split_hints(hints)
 
         pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra)
         centers = pos_p.copy()
         gates, sigmas = (np.array(a, np.float64) for a in self._gate(pos_p, vel_p, ext_p))
         centers[hint_rows] = hint_xy
-        gates[hint_rows] = self.params.hint_radius_px
-        sigmas[hint_rows] = self.params.hint_radius_px / 3.0
+        gates[hint_rows] = hint_radius
+        sigmas[hint_rows] = hint_radius / 3.0
         assign = associate(centers, gates, xy, sigmas)
 
         meas = assign >= 0
@@ -289,30 +289,42 @@ class LabelledTracker(AbstractTracker):
 
     def _split_hints(
         self, hints: Hints | None
-    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """Rows of held labels with a hint, their hints ``(H, 2)``, and the hints of
-        labels not held."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Rows of held labels with a hint, their hints ``(H, 2)`` and gates ``(H,)`` px,
+        and the hints of labels not held.
+
+        A hint is ``(x, y)`` (gate ``hint_radius_px``) or ``(x, y, radius_px)`` for a
+        hint less sure than usual (capped at the search radius; ``inf`` means the
+        search radius: the 3D prediction of a marker whose velocity is unknown)."""
         rows: list[int] = []
         held_xy: list[tuple[float, float]] = []
+        radii: list[float] = []
         new: dict[str, np.ndarray] = {}
         for label, value in (hints or {}).items():
             try:
-                x, y = (float(v) for v in value)
+                numbers = [float(v) for v in value]
+                if len(numbers) not in (2, 3):
+                    raise ValueError
             except (TypeError, ValueError):
                 raise InputError(
-                    f"hint for {label!r} is not an (x, y) pair: {value!r}", _SOURCE
+                    f"hint for {label!r} is not (x, y) or (x, y, radius): {value!r}", _SOURCE
                 ) from None
+            x, y = numbers[:2]
             if not (math.isfinite(x) and math.isfinite(y)):
                 continue
+            radius = numbers[2] if len(numbers) == 3 else self.params.hint_radius_px
             row = self._rows.get(label)
             if row is None:
-                new[label] = np.array([x, y])
+                if len(numbers) == 2:  # only a sure hint starts a label
+                    new[label] = np.array([x, y])
             else:
                 rows.append(row)
                 held_xy.append((x, y))
+                radii.append(min(max(radius, self.params.hint_radius_px), self.search_radius_px))
         return (
             np.asarray(rows, np.int64),
             np.asarray(held_xy, np.float64).reshape(-1, 2),
+            np.asarray(radii, np.float64),
             new,
         )
 
