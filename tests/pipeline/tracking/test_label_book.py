@@ -214,7 +214,7 @@ def test_an_unsure_hint_keeps_the_wide_search_and_starts_no_label(tracker: str) 
     label searches that far around it; a label not held is not started from it."""
     trk = started(tracker)
     trk.set_label("A", 100, 100)
-    far = POIs(THREE.xy + [9.0, 0.0])  # the marker moved 9 px: out of a sure hint's gate
+    far = POIs(np.add(THREE.xy, [9.0, 0.0]))  # the marker moved 9 px: out of a sure hint's gate
     out = trk.update(far, {"A": (100.0, 100.0, float("inf")), "Z": (200.0, 200.0, 1e9)})
     assert out.names == ("A",) and out.poi_index.tolist() == [0]
 
