@@ -14,9 +14,10 @@ DATA = TESTS / "data"
 SHARED_DATA = TESTS.parent.parent / "shared" / "data"
 
 
+@pytest.hookimpl(trylast=True)
 def pytest_configure(config: pytest.Config) -> None:
-    # pytest-xvfb has set DISPLAY by now (when Xvfb is available): Qt must use xcb
-    # there (GL needs it); without a display, offscreen.
+    # After pytest-xvfb's own configure has set DISPLAY (when Xvfb is available): Qt
+    # must use xcb there (GL needs it); without a display, offscreen.
     os.environ["QT_QPA_PLATFORM"] = "xcb" if os.environ.get("DISPLAY") else "offscreen"
 
 
