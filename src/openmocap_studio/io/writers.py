@@ -10,6 +10,7 @@ from openmocap_studio.io.output_writer import WRITERS, AbstractOutputWriter
 
 
 def _load_writers() -> None:
+    import openmocap_studio.io.c3d
     import openmocap_studio.io.csv_writer
     import openmocap_studio.io.trc  # noqa: F401
 
