@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import time
 import zlib
 
-import cv2
 import numpy as np
 from scipy.special import erfc
 
@@ -60,8 +60,8 @@ def render_markers(
         noise_sigma: standard deviation of the additive Gaussian sensor noise
             (grey levels); 0 for a noise-free image.
         background: mean grey level of the dark background.
-        rng: noise source (one number is drawn from it to seed OpenCV's
-            per-thread generator); None draws fresh entropy (use a seeded
+        rng: noise source (it picks which pre-drawn noise frame, and where in
+            it, this image gets); None draws fresh entropy (use a seeded
             generator for reproducible images).
         out: optional ``(height, width)`` uint8 array to render into.
         edge_sigma_px: softness of the disk edge (px).
@@ -85,16 +85,15 @@ def render_markers(
         )
     if not noise_sigma >= 0:
         raise InputError(f"noise_sigma must be >= 0, got {noise_sigma}", "render_markers")
-    image = np.empty((height, width), np.float32)
+    if out is None:
+        out = np.empty((height, width), np.uint8)
     if noise_sigma > 0:
         rng = np.random.default_rng() if rng is None else rng
-        # OpenCV's generator is ~9x faster than numpy's for a whole frame and
-        # releases the GIL; its state is per thread, so seeding it here from
-        # ``rng`` just before use keeps the image a function of ``rng`` alone.
-        cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(image, float(background), float(noise_sigma))
+        dx, dy, k = (int(v) for v in rng.integers(0, [_NOISE_PAD, _NOISE_PAD, _NOISE_BANK]))
+        bank = _noise_bank(width, height, float(background), float(noise_sigma))
+        np.copyto(out, bank[k, dy : dy + height, dx : dx + width])
     else:
-        image.fill(background)
+        out.fill(round(background))
     amplitude = 255.0 - background
     with np.errstate(invalid="ignore"):
         ok = (
@@ -111,12 +110,41 @@ def render_markers(
         reach = r + 4.0 * edge_sigma_px + 1.0  # the edge is < 1e-8 beyond 4 sigma
         x0, x1 = max(0, math.floor(cx - reach)), min(width, math.ceil(cx + reach) + 1)
         y0, y1 = max(0, math.floor(cy - reach)), min(height, math.ceil(cy + reach) + 1)
-        dx = np.arange(x0, x1, dtype=np.float64) - cx
-        dy = np.arange(y0, y1, dtype=np.float64)[:, None] - cy
-        distance = np.sqrt(dx * dx + dy * dy)
+        dx_ = np.arange(x0, x1, dtype=np.float64) - cx
+        dy_ = np.arange(y0, y1, dtype=np.float64)[:, None] - cy
+        distance = np.sqrt(dx_ * dx_ + dy_ * dy_)
         profile = 0.5 * erfc((distance - r) * scale)
-        image[y0:y1, x0:x1] += (amplitude * profile).astype(np.float32)
-    return _to_uint8(image, out)
+        patch = out[y0:y1, x0:x1].astype(np.float32) + (amplitude * profile).astype(np.float32)
+        # Overlapping disks add up; rounding to nearest, saturated.
+        np.copyto(out[y0:y1, x0:x1], np.clip(patch + 0.5, 0.0, 255.0), casting="unsafe")
+    return out
+
+
+# Sensor noise is cut from a few pre-drawn frames at a random offset: a frame's
+# noise is still a function of ``rng`` alone, and drawing it costs a copy instead
+# of a full-frame Gaussian draw (0.6 ms at 640x480, most of a live frame's budget).
+_NOISE_BANK = 8
+_NOISE_PAD = 64
+_NOISE_CACHE: dict[tuple[int, int, float, float], np.ndarray] = {}
+_NOISE_LOCK = threading.Lock()
+
+
+def _noise_bank(width: int, height: int, background: float, sigma: float) -> np.ndarray:
+    """``(_NOISE_BANK, height + pad, width + pad)`` uint8 frames of background +
+    Gaussian noise (rounded, saturated), drawn once per size and level."""
+    key = (width, height, background, sigma)
+    with _NOISE_LOCK:
+        bank = _NOISE_CACHE.get(key)
+        if bank is None:
+            rng = np.random.default_rng(np.random.SeedSequence([width, height, 0x5EED]))
+            shape = (_NOISE_BANK, height + _NOISE_PAD, width + _NOISE_PAD)
+            noise = rng.normal(background, sigma, shape).astype(np.float32)
+            bank = np.clip(noise + 0.5, 0.0, 255.0).astype(np.uint8)
+            bank.setflags(write=False)
+            if len(_NOISE_CACHE) > 8:
+                _NOISE_CACHE.clear()
+            _NOISE_CACHE[key] = bank
+        return bank
 
 
 def _to_uint8(image: np.ndarray, out: np.ndarray | None) -> np.ndarray:
