@@ -128,6 +128,7 @@ class CaptureController:
         on_status: Callable[[str, str, str], None] | None = None,
         on_error: Callable[[str], None] | None = None,
         on_playback: Callable[[], None] | None = None,
+        on_take_done: Callable[[Any], None] | None = None,
         playing: bool = True,
         position: int = 0,
     ) -> None:
@@ -152,6 +153,8 @@ class CaptureController:
         )
         self._hints: dict[str, dict[str, tuple[float, float]]] = {}
         self._recording: Recording | None = None
+        self._take: Any = None  # the raw TakeRecorder
+        self._on_take_done = on_take_done
         self._gone: set[str] = set()
         self.frame_sets = 0
         # Lockstep playback (this thread's state; the core asks through commands).
@@ -243,6 +246,22 @@ class CaptureController:
             self._on_recording_finished(rec.path, rec.frames)
         return rec.path, rec.frames
 
+    def set_take_recorder(self, recorder: Any) -> None:
+        """Feed every camera frame from now on to ``recorder`` (a
+        :class:`~openmocap_studio.runtime.take_recorder.TakeRecorder`; None stops)."""
+        self._take = recorder
+
+    def _record_raw(self, report: CameraReport, slot: int) -> None:
+        take = self._take
+        if take is None or report.image is None:
+            return
+        pois = getattr(report.result, "pois", None)
+        take.add(report.camera_id, slot, report.image, report.time_s, pois)
+        if take.done:
+            self._take = None
+            if self._on_take_done is not None:
+                self._on_take_done(take)
+
     def set_playing(self, playing: bool) -> None:
         if self.source is None:
             for vc in self.cameras.values():
@@ -309,13 +328,18 @@ class CaptureController:
             else:
                 item.future.set_result(result)
         elif isinstance(item, _Status):
-            self._gone.add(item.camera_id)
-            self.assembler.mark_gone(item.camera_id)
+            if item.status == "ok":  # a lost camera was reopened
+                self._gone.discard(item.camera_id)
+                self.assembler.mark_back(item.camera_id)
+            elif item.status in ("lost", "ended"):
+                self._gone.add(item.camera_id)
+                self.assembler.mark_gone(item.camera_id)
             if self._on_status is not None:
                 self._on_status(item.camera_id, item.status, item.message)
         elif isinstance(item, CameraReport):
             if collecting:
                 return item
+            self._record_raw(item, self.assembler.slot(item))
             self.assembler.add(item)
         return None
 
@@ -450,6 +474,7 @@ class CaptureController:
                 )
                 continue
             waiting.discard(report.camera_id)
+            self._record_raw(report, index)
             fs.reports[report.camera_id] = report
             fs.first_arrival = min(fs.first_arrival, report.arrival)
         for cam in waiting:  # late: this frame goes on without it

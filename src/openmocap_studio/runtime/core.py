@@ -116,6 +116,7 @@ class MocapCore(QObject):
     stageChanged = Signal(str, str)
     paramsChanged = Signal(str)
     recordingFinished = Signal(str, int)
+    takeRecordingFinished = Signal(str, int)
     error = Signal(str)
     playbackChanged = Signal()
 
@@ -138,6 +139,9 @@ class MocapCore(QObject):
         self._capture: CaptureController | None = None
         self._pending_recording: Recording | None = None
         self._last_recording: Recording | None = None
+        self._take_recorder: Any = None  # the raw TakeRecorder (current or last)
+        self._take_active = False
+        self._take_closers: list[threading.Thread] = []
         self._start_position = 0
         self._playing_default = True
         self._loop = False
@@ -506,6 +510,7 @@ class MocapCore(QObject):
             on_status=self._on_camera_status,
             on_error=self.error.emit,
             on_playback=self.playbackChanged.emit,
+            on_take_done=self._on_take_done,
             playing=play,
             position=self._start_position,
         )
@@ -514,6 +519,8 @@ class MocapCore(QObject):
         self._vcs, self._capture = vcs, capture
         if self._pending_recording is not None:
             capture._recording, self._pending_recording = self._pending_recording, None
+        if self._take_active:
+            capture.set_take_recorder(self._take_recorder)
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             # The default 5 ms GIL slice would hold a camera's frame behind another
             # thread's work for several frame periods.
@@ -545,6 +552,10 @@ class MocapCore(QObject):
             for w in pending.writers:
                 w.close()
             self.recordingFinished.emit(pending.path, 0)
+        self.stop_take_recording()
+        for closer in self._take_closers:
+            closer.join()
+        self._take_closers = []
         if stuck:
             self.error.emit(f"thread(s) did not stop: {', '.join(stuck)}")
         self._set_state(CoreState.IDLE)
@@ -562,8 +573,27 @@ class MocapCore(QObject):
         self.recordingFinished.emit(path, frames)
 
     def _on_camera_status(self, camera_id: str, status: str, message: str) -> None:
-        if status == "lost":
+        if status in ("lost", "bad-frame"):
             self.error.emit(message)
+
+    def _on_take_done(self, recorder: Any) -> None:
+        """The raw recording reached its frame count (capture thread): finish it on
+        a helper thread, so the capture thread does not wait for the pool."""
+        closer = threading.Thread(
+            target=self._finish_take, args=(recorder,), name="TakeRecorder-close", daemon=True
+        )
+        self._take_closers.append(closer)
+        closer.start()
+
+    def _finish_take(self, recorder: Any, labels: InitialLabels | None = None) -> Any:
+        if recorder is not self._take_recorder or not self._take_active:
+            return recorder.close()
+        self._take_active = False
+        stats = recorder.close(labels, self._session_names())
+        if stats.error:
+            self.error.emit(stats.error)
+        self.takeRecordingFinished.emit(str(stats.path), stats.total_frames)
+        return stats
 
     def _call(self, fn: Any, timeout: float = CALL_TIMEOUT_S) -> Any:
         """Run ``fn(capture)`` on the capture thread and wait for it."""
@@ -886,6 +916,66 @@ class MocapCore(QObject):
         if self._capture is not None:
             self._set_state(CoreState.LIVE)
         return done[0] if done else None
+
+    def start_take_recording(
+        self,
+        path: str | PathLike[str],
+        *,
+        image_format: str = "png",
+        max_frames: int | None = None,
+        overwrite: bool = False,
+        workers: int = 2,
+    ) -> None:
+        """Record the raw camera frames (and their POIs, timestamps, the calibration
+        and the labels) into the take folder ``path`` from the next frame on
+        (:mod:`~openmocap_studio.runtime.take_recorder`). ``max_frames``: finish
+        by itself after that many frames. InputError for a bad folder."""
+        from openmocap_studio.runtime.take_recorder import TakeRecorder
+
+        src = self._source
+        if src is None:
+            raise InputError("no source to record")
+        self.stop_take_recording()
+        recorder = TakeRecorder(
+            path,
+            src.fps,
+            [(c.camera_id, *c.resolution) for c in src.cameras],
+            image_format=image_format,
+            workers=workers,
+            max_frames=max_frames,
+            calibration=src.calibration,
+            labels=self._initial_labels,
+            overwrite=overwrite,
+            on_error=self.error.emit,
+        )
+        self._take_recorder, self._take_active = recorder, True
+        if self._capture is not None:
+            self._call(lambda c: c.set_take_recorder(recorder))
+
+    def stop_take_recording(self) -> Any:
+        """Finish the raw recording (waits for the writer pool); its
+        :class:`~openmocap_studio.runtime.take_recorder.RecorderStats`, or None
+        when none was running."""
+        recorder = self._take_recorder
+        if recorder is None or not self._take_active:
+            return None
+        if self._capture is not None:
+            with contextlib.suppress(FutureTimeout, RuntimeError):
+                self._call(lambda c: c.set_take_recorder(None))
+        labels = self._initial_labels
+        origin = recorder.origin
+        if self._capture is not None and (labels is None or (origin or 0) > labels.frame):
+            labels = self.current_labels() if self.names else labels
+        return self._finish_take(recorder, labels)
+
+    @property
+    def take_recorder(self) -> Any:
+        """The raw TakeRecorder of the current (or last) take recording, or None."""
+        return self._take_recorder
+
+    @property
+    def is_recording_take(self) -> bool:
+        return self._take_active
 
     @property
     def recording_path(self) -> str | None:

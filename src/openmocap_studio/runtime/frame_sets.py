@@ -40,6 +40,7 @@ class CameraReport:
     result: Any
     detect_s: float = 0.0
     track_s: float = 0.0
+    image: Any = None  # the (H, W) uint8 frame, for the raw take recorder
 
 
 @dataclass
@@ -105,6 +106,10 @@ class FrameSetAssembler:
     def mark_gone(self, camera_id: str) -> None:
         """The camera is lost or ended: never wait for it again."""
         self._gone.add(camera_id)
+
+    def mark_back(self, camera_id: str) -> None:
+        """A lost camera was reopened: wait for it again."""
+        self._gone.discard(camera_id)
 
     @property
     def waiting_for(self) -> list[str]:

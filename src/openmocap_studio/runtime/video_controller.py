@@ -48,6 +48,8 @@ Clicks = Sequence[tuple[str, float, float]]
 
 #: How often an idle thread looks at its stop flag, s.
 POLL_S = 0.05
+#: A lost live camera is tried again this often, s.
+RECONNECT_S = 0.5
 
 
 @dataclasses.dataclass
@@ -89,7 +91,10 @@ class VideoController:
         report: called on this thread with every :class:`CameraReport`.
         hints: free-running: returns the latest hints of this camera (or None).
         on_status: called with ``(camera_id, status, message)`` when the camera is
-            lost ("lost", CameraError) or ends ("ended").
+            lost ("lost", CameraError), back after a loss ("ok": a free-running
+            camera is reopened every RECONNECT_S), ends ("ended"), or first
+            delivers a frame of the wrong size ("bad-frame": such frames are
+            dropped and counted).
         lockstep: see the module docstring.
         initial_clicks: ``(frame, clicks)`` applied after the first processed frame
             whose index is >= frame (free-running; in lockstep the jobs carry them).
@@ -130,6 +135,7 @@ class VideoController:
         self._arrivals: collections.deque[float] = collections.deque(maxlen=1000)
         self.status = "ok"
         self.gaps = 0
+        self.bad_frames = 0
         self.frames = 0
         self.last_index = -1
         self._image: np.ndarray | None = None
@@ -281,6 +287,8 @@ class VideoController:
             self._lost(exc)
             return
         arrival = time.perf_counter()
+        if frame is not None and not self._right_size(frame):
+            frame = None
         if frame is None:  # this camera dropped that frame
             self.gaps += 1
             self._report(CameraReport(self.camera_id, job.index, 0.0, arrival, None))
@@ -311,10 +319,16 @@ class VideoController:
                 if self._stop.is_set():
                     return  # closed to interrupt the read at stop
                 self._lost(exc)
-                return
+                frame = self._reconnect()
+                if frame is None:
+                    return
+                self._clock = None
+                self._set_status("ok", f"{self.camera_id}: camera back")
             if frame is None:
                 self._set_status("ended", f"{self.camera_id}: end of the source")
                 return
+            if not self._right_size(frame):
+                continue
             if self._credits > 0:
                 self._credits -= 1
             arrival = time.perf_counter()
@@ -329,6 +343,48 @@ class VideoController:
                 clicks = pending[1]
                 self._pending_clicks = None
             self._process_frame(frame, arrival, hints, clicks)
+
+    def _right_size(self, frame: Frame) -> bool:
+        """False (the frame is dropped and counted) for a frame of the wrong size:
+        a driver that switched mode under us must not crash the tracker."""
+        if frame.image.shape == (self.stage.height, self.stage.width):
+            return True
+        self.bad_frames += 1
+        if self.bad_frames == 1 and self._on_status is not None:
+            h, w = frame.image.shape[:2]
+            self._on_status(
+                self.camera_id,
+                "bad-frame",
+                f"{self.camera_id}: frame {frame.index} is {w}x{h} px, expected "
+                f"{self.stage.width}x{self.stage.height} (dropped)",
+            )
+        return False
+
+    def _reconnect(self) -> Frame | None:
+        """A lost live camera: close it and try to reopen it every RECONNECT_S
+        (queued commands still run) until it delivers a frame again; that frame,
+        or None when the controller is stopped."""
+        while not self._stop.is_set():
+            with contextlib.suppress(Exception):
+                self.camera.close()
+            deadline = time.perf_counter() + RECONNECT_S
+            while (left := deadline - time.perf_counter()) > 0:
+                try:
+                    item = self._queue.get(timeout=min(left, POLL_S))
+                except queue.Empty:
+                    continue
+                if not self._handle(item):
+                    return None
+            if self._stop.is_set():
+                return None
+            try:
+                self.camera.open()
+                frame = self.camera.read()
+            except Exception:  # still unplugged (CameraError) or a driver's own error
+                continue
+            if frame is not None:
+                return frame
+        return None
 
     def _skip_ahead(self, index: int, now: float) -> None:
         """A paced camera that fell behind real time (the CPU was busy) drops the
@@ -364,7 +420,14 @@ class VideoController:
         self._publish(result)
         self._report(
             CameraReport(
-                self.camera_id, frame.index, frame.time_s, arrival, result, detect_s, track_s
+                self.camera_id,
+                frame.index,
+                frame.time_s,
+                arrival,
+                result,
+                detect_s,
+                track_s,
+                image=frame.image,
             )
         )
 
