@@ -3,7 +3,7 @@
 Two things flow back from the 3D result to the per-camera trackers (this is what
 makes N cameras better than two; see docs/architecture.md):
 
-- *hints* for the next frame: each marker's constant-velocity 3D prediction
+- *hints* for a frame: each marker's constant-velocity 3D prediction
   reprojected into every camera, so a tracker follows a marker through a crossing
   in its own view and picks up a marker that came into view;
 - *repairs* for this frame: where a camera's 2D point for a marker was rejected
@@ -13,13 +13,16 @@ makes N cameras better than two; see docs/architecture.md):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
 
-Points2D = dict[str, tuple[float, float]]
+# {name: (x, y)} px (a hint may carry a third value: its gate radius px).
+Points2D = dict[str, tuple[float, ...]]
 
 
 def project_markers(cameras: Calibration | CameraArrays, xyz: np.ndarray) -> np.ndarray:
@@ -41,8 +44,37 @@ def project_markers(cameras: Calibration | CameraArrays, xyz: np.ndarray) -> np.
     return out
 
 
+_NEVER = np.iinfo(np.int64).min // 4
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """An immutable copy of a predictor's state (what a camera thread may read while
+    the capture thread goes on): last positions ``(M, 3)``, velocities ``(M, 3)`` per
+    frame, the frame index each marker was last seen at ``(M,)``, velocity known."""
+
+    last: np.ndarray
+    velocity: np.ndarray
+    last_index: np.ndarray
+    moving: np.ndarray
+    current: int
+    max_gap: int
+
+    def at(self, index: int | None = None) -> np.ndarray:
+        """``(M, 3)`` expected positions at frame ``index`` (default: the frame after
+        the last one seen), NaN where unknown."""
+        index = self.current + 1 if index is None else int(index)
+        steps = (index - self.last_index).astype(np.float64)
+        out = self.last + self.velocity * steps[:, None]
+        # Lost for more than max_gap frames before ``index``: too old to guide anyone.
+        out[(steps - 1 > self.max_gap) | (steps < 0)] = np.nan
+        return out
+
+
 class MarkerPredictor:
-    """Constant-velocity 3D prediction of every marker from its last two positions.
+    """Constant-velocity 3D prediction of every marker from its last two positions,
+    by frame index (a frame set that skipped indices, as free-running cameras that
+    drop frames do, still gives per-frame velocities).
 
     A marker lost for more than ``max_gap`` frames gets no prediction (its last
     position is too old to guide a tracker).
@@ -52,8 +84,9 @@ class MarkerPredictor:
         self.max_gap = max_gap
         self._last = np.full((n_markers, 3), np.nan)
         self._velocity = np.zeros((n_markers, 3))
-        self._moving = np.zeros(n_markers, bool)  # velocity measured (two frames in a row)
-        self._age = np.full(n_markers, np.iinfo(np.int32).max // 2, np.int64)
+        self._moving = np.zeros(n_markers, bool)  # velocity measured
+        self._last_index = np.full(n_markers, _NEVER, np.int64)
+        self._current = -1
 
     def adopt(self, other: MarkerPredictor, source: np.ndarray) -> None:
         """Take the history of ``other``'s marker ``source[m]`` for each marker m
@@ -62,45 +95,45 @@ class MarkerPredictor:
         self._last[have] = other._last[source[have]]
         self._velocity[have] = other._velocity[source[have]]
         self._moving[have] = other._moving[source[have]]
-        self._age[have] = other._age[source[have]]
+        self._last_index[have] = other._last_index[source[have]]
+        self._current = other._current
 
-    def observe(self, xyz: np.ndarray) -> None:
-        """Feed one frame's ``(M, 3)`` result (NaN = not reconstructed)."""
+    def observe(self, xyz: np.ndarray, index: int | None = None) -> None:
+        """Feed frame ``index``'s ``(M, 3)`` result (NaN = not reconstructed); without
+        an index, the frame after the last one."""
+        index = self._current + 1 if index is None else int(index)
         valid = np.all(np.isfinite(xyz), axis=1)
-        fresh = valid & (self._age == 0)  # seen last frame too: velocity is one frame's motion
-        self._velocity[fresh] = xyz[fresh] - self._last[fresh]
+        dt = index - self._last_index
+        # Seen in the previous frame set: the velocity is the motion per frame since
+        # (more than one frame when whole frame sets were dropped in between).
+        fresh = valid & (self._last_index == self._current) & (dt >= 1)
+        self._velocity[fresh] = (xyz[fresh] - self._last[fresh]) / dt[fresh, None]
         self._velocity[valid & ~fresh] = 0.0
         self._moving[valid] = fresh[valid]
         self._last[valid] = xyz[valid]
-        self._age[valid] = 0
-        self._age[~valid] += 1
+        self._last_index[valid] = index
+        self._current = max(self._current, index)
 
-    def predict(self) -> np.ndarray:
-        """``(M, 3)`` expected positions at the next frame, NaN where unknown."""
-        out = self._last + self._velocity * (self._age[:, None] + 1)
-        out[self._age > self.max_gap] = np.nan
-        return out
+    def snapshot(self) -> Prediction:
+        return Prediction(
+            self._last.copy(),
+            self._velocity.copy(),
+            self._last_index.copy(),
+            self._moving.copy(),
+            self._current,
+            self.max_gap,
+        )
+
+    def predict(self, index: int | None = None) -> np.ndarray:
+        """``(M, 3)`` expected positions at frame ``index`` (default: the next one),
+        NaN where unknown."""
+        return self.snapshot().at(index)
 
     @property
     def velocity_known(self) -> np.ndarray:
-        """``(M,)`` bool: the velocity was measured (seen two frames in a row since the
-        marker was last lost)."""
+        """``(M,)`` bool: the velocity was measured (seen in two frame sets in a row
+        since the marker was last lost)."""
         return self._moving.copy()
-
-
-def hints_by_camera(
-    calibration: Calibration, names: tuple[str, ...], projected: np.ndarray
-) -> dict[str, Points2D]:
-    """``(C, M, 2)`` projected predictions (:func:`project_markers`) as
-    ``{camera_id: {name: (x, y)}}``."""
-    out: dict[str, Points2D] = {}
-    for c, cam in enumerate(calibration.cameras):
-        ok = np.all(np.isfinite(projected[c]), axis=1)
-        out[cam.id] = {
-            names[m]: (float(projected[c, m, 0]), float(projected[c, m, 1]))
-            for m in np.flatnonzero(ok)
-        }
-    return out
 
 
 def repairs_by_camera(

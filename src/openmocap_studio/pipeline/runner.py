@@ -28,7 +28,7 @@ from openmocap_studio.pipeline.detection import DETECTORS, AbstractPOIDetector
 from openmocap_studio.pipeline.feedback import (
     MarkerPredictor,
     Points2D,
-    hints_by_camera,
+    Prediction,
     project_markers,
     repairs_by_camera,
 )
@@ -207,20 +207,17 @@ class CaptureStage:
         self._prediction: tuple[np.ndarray, np.ndarray] | None = None
         self._leaning = np.zeros(n_markers, np.int64)
 
-    def hints(self) -> dict[str, Points2D]:
-        """Where each marker should be next frame, per camera (empty without feedback)."""
+    def hints(self, index: int | None = None) -> dict[str, Points2D]:
+        """Where each marker should be at frame ``index`` (default: the next frame),
+        per camera (empty without feedback)."""
         if not self.feedback:
             return {}
-        hints = hints_by_camera(self.calibration, self.names, self._predicted_px()[1])
-        # A marker seen in one frame only has no velocity yet: its hint is where it
-        # was, and a fast marker is out of a hint's narrow gate. Such a hint keeps the
-        # tracker's own (wider) search, centred on the 3D position.
-        unsure = {self.names[m] for m in np.flatnonzero(~self._predictor.velocity_known)}
-        if unsure:
-            for cam_hints in hints.values():
-                for name in unsure & cam_hints.keys():
-                    cam_hints[name] = (*cam_hints[name], UNSURE_HINT_RADIUS_PX)
-        return hints
+        return hints_from(self.prediction(), self._arrays, self.names, index)
+
+    def prediction(self) -> Prediction:
+        """The 3D prediction's state, immutable: camera threads may turn it into hints
+        for the frame they hold (:func:`hints_from`) while this stage goes on."""
+        return self._predictor.snapshot()
 
     def _predicted_px(self) -> tuple[np.ndarray, np.ndarray]:
         """The next frame's predicted ``(M, 3)`` points and their ``(C, M, 2)`` px,
@@ -289,7 +286,7 @@ class CaptureStage:
                 # The markers' size first: it tells a spread through a merged blob.
                 self._learn_areas(area, points, observed, rec)
                 rec = self._propagate(rec, observed, free, free_area, area, repairs)
-        self._predictor.observe(rec.xyz)
+        self._predictor.observe(rec.xyz, index)
         self._prediction = None
         self._ever_valid |= rec.valid
         self._unconfirmed[rec.used.T & rec.valid[None, :]] = 0
@@ -484,6 +481,32 @@ class CaptureStage:
 
     def _tolerance_px(self) -> float:
         return float(getattr(self.reconstructor.params, "tolerance_px", DEFAULT_TOLERANCE_PX))
+
+
+def hints_from(
+    prediction: Prediction,
+    cameras: CameraArrays,
+    names: Sequence[str],
+    index: int | None = None,
+    camera: int | None = None,
+) -> dict[str, Points2D]:
+    """Hints ``{camera_id: {name: (x, y) or (x, y, radius)}}`` at frame ``index`` from a
+    :class:`Prediction` (all cameras, or camera number ``camera`` only).
+
+    A marker whose velocity is not known yet (seen in one frame) gets an unsure hint
+    ``(x, y, UNSURE_HINT_RADIUS_PX)``: it is where the marker was, and a fast marker
+    is out of a sure hint's narrow gate."""
+    projected = project_markers(cameras, prediction.at(index))
+    ids = [c.id for c in cameras.cameras]
+    out: dict[str, Points2D] = {}
+    for c in range(len(ids)) if camera is None else [camera]:
+        ok = np.flatnonzero(np.all(np.isfinite(projected[c]), axis=1))
+        hints: Points2D = {}
+        for m in ok:
+            x, y = float(projected[c, m, 0]), float(projected[c, m, 1])
+            hints[names[m]] = (x, y) if prediction.moving[m] else (x, y, UNSURE_HINT_RADIUS_PX)
+        out[ids[c]] = hints
+    return out
 
 
 AREA_LEARNING_RATE = 0.2

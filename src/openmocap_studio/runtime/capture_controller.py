@@ -30,7 +30,9 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
-from openmocap_studio.pipeline.runner import CaptureStage, Repairs, apply_repairs
+from openmocap_studio.pipeline.feedback import Points2D, Prediction
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+from openmocap_studio.pipeline.runner import CaptureStage, Repairs, apply_repairs, hints_from
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController
@@ -151,7 +153,11 @@ class CaptureController:
         self._history: collections.deque[FrameSetSnapshot] = collections.deque(
             maxlen=HISTORY_LENGTH
         )
-        self._hints: dict[str, dict[str, tuple[float, float]]] = {}
+        # Free-running: the latest 3D prediction (immutable) and the names it is of;
+        # camera threads turn it into hints for the frame each holds (hints_for).
+        self._prediction: tuple[Prediction, tuple[str, ...]] | None = None
+        self._arrays = CameraArrays(self.stage.calibration.cameras)
+        self._camera_slot = {cid: c for c, cid in enumerate(self.stage.calibration.ids)}
         self._recording: Recording | None = None
         self._take: Any = None  # the raw TakeRecorder
         self._on_take_done = on_take_done
@@ -211,10 +217,17 @@ class CaptureController:
         end = items[-1].time_s
         return [s for s in items if 0.0 <= end - s.time_s <= seconds]
 
-    def hints_for(self, camera_id: str) -> dict[str, tuple[float, float]] | None:
-        """The latest hints of one camera (free-running; read by camera threads)."""
+    def hints_for(self, camera_id: str, index: int | None = None) -> Points2D | None:
+        """Hints of one camera for its frame ``index`` (free-running; called by camera
+        threads): the latest 3D prediction carried to that frame, so a camera that
+        dropped frames still gets hints where the markers are now."""
         with self._lock:
-            return self._hints.get(camera_id)
+            latest = self._prediction
+        c = self._camera_slot.get(camera_id)
+        if latest is None or c is None:
+            return None
+        prediction, names = latest
+        return hints_from(prediction, self._arrays, names, index, camera=c).get(camera_id)
 
     def skipped(self, camera_id: str) -> int:
         return self.assembler.skipped.get(camera_id, 0)
@@ -495,10 +508,10 @@ class CaptureController:
             if vc is None or not fixes:
                 continue
             vc.submit(_repair(dict(fixes), fs.index, None if lockstep else 1))
-        if not lockstep:
-            hints = self.stage.hints()
+        if not lockstep and self.stage.feedback:
+            prediction = (self.stage.prediction(), self.stage.names)
             with self._lock:
-                self._hints = hints
+                self._prediction = prediction
         self._write(rec)
         t2 = time.perf_counter()
         if not lockstep:
@@ -545,9 +558,7 @@ class CaptureController:
             self.finish_recording()
 
 
-def _repair(
-    fixes: Repairs, index: int, max_age: int | None
-) -> Callable[[VideoController], None]:
+def _repair(fixes: Repairs, index: int, max_age: int | None) -> Callable[[VideoController], None]:
     """A command moving labels to where the 3D says they are (frame ``index``);
     free-running cameras skip it when they are more than ``max_age`` frames on."""
 

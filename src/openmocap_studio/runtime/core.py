@@ -486,7 +486,7 @@ class MocapCore(QObject):
                 cam,
                 self._camera_stage(cam, ps),
                 report=report,
-                hints=(lambda c=cid: capture_holder[0].hints_for(c)),
+                hints=(lambda index, c=cid: capture_holder[0].hints_for(c, index)),
                 on_status=status,
                 lockstep=src.lockstep,
                 playing=play,

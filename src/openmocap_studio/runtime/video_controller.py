@@ -89,7 +89,8 @@ class VideoController:
         camera: the source (opened and closed on this thread).
         stage: detector + tracker of this camera.
         report: called on this thread with every :class:`CameraReport`.
-        hints: free-running: returns the latest hints of this camera (or None).
+        hints: free-running: ``hints(index)`` returns this camera's hints for its
+            frame ``index`` (or None).
         on_status: called with ``(camera_id, status, message)`` when the camera is
             lost ("lost", CameraError), back after a loss ("ok": a free-running
             camera is reopened every RECONNECT_S), ends ("ended"), or first
@@ -106,7 +107,7 @@ class VideoController:
         stage: CameraStage,
         *,
         report: Callable[[CameraReport], None],
-        hints: Callable[[], Hints | None] | None = None,
+        hints: Callable[[int], Hints | None] | None = None,
         on_status: Callable[[str, str, str], None] | None = None,
         lockstep: bool = False,
         playing: bool = True,
@@ -336,7 +337,7 @@ class VideoController:
                 self._skip_ahead(frame.index, arrival)
             if self.last_index >= 0 and frame.index > self.last_index + 1:
                 self.gaps += frame.index - self.last_index - 1
-            hints = self._hints() if self._hints is not None else None
+            hints = self._hints(frame.index) if self._hints is not None else None
             clicks = None
             pending = self._pending_clicks
             if pending is not None and frame.index >= pending[0]:
