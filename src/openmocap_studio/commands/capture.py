@@ -28,20 +28,28 @@ def add_top_level_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--fps", type=float, metavar="F", help="synthetic frame rate (100)")
     g.add_argument("--scene", metavar="NAME", help="synthetic scene (walking)")
     g.add_argument("--settings", metavar="FILE", help="studio settings JSON")
+    g.add_argument(
+        "--record-take", metavar="DIR", help="also record the raw camera frames into a take folder"
+    )
+    g.add_argument(
+        "--take-format", choices=("png", "pgm"), default="png", help="raw frame files (png)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from openmocap_studio.runtime.core import MocapCore
     from openmocap_studio.runtime.settings import load_settings
 
-    if not args.output:
-        raise InputError("a headless capture needs -o OUT (.trc or .csv)", "-o")
+    record_take = getattr(args, "record_take", None)
+    if not args.output and not record_take:
+        raise InputError("a headless capture needs -o OUT (.trc or .csv) or --record-take", "-o")
     if bool(args.synthetic) == bool(args.take):
         raise InputError("give exactly one of --synthetic or --take DIR", "--headless")
     core = MocapCore.instance()
     settings = load_settings(args.settings) if args.settings else core.settings()
     core.apply_settings(settings)
-    out = Path(args.output)
+    out = Path(args.output) if args.output else None
+    take_stats = None
     try:
         if args.synthetic:
             duration = 10.0 if args.duration is None else args.duration
@@ -56,7 +64,14 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError(f"{fps}: must be positive", "--fps")
             core.use_synthetic_rig(cameras, scene, fps, realtime=True)
             frames = max(1, round(duration * fps))
-            core.start_recording(out, [out.suffix.lstrip(".").lower() or "trc"], max_frames=frames)
+            if record_take:
+                core.start_take_recording(
+                    record_take, image_format=args.take_format, max_frames=frames
+                )
+            if out is not None:
+                core.start_recording(
+                    out, [out.suffix.lstrip(".").lower() or "trc"], max_frames=frames
+                )
             core.start()
             _wait(core, frames, timeout_s=duration * 3 + 30)
         else:
@@ -65,11 +80,19 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError("has no calibration.json (calibrate the take first)", args.take)
             total = core.frame_count or 0
             core.start(playing=False)
-            core.start_recording(out, [out.suffix.lstrip(".").lower() or "trc"])
+            if record_take:
+                core.start_take_recording(
+                    record_take, image_format=args.take_format, max_frames=max(total, 1)
+                )
+            if out is not None:
+                core.start_recording(out, [out.suffix.lstrip(".").lower() or "trc"])
             core.play()
             _wait(core, total, timeout_s=None)
-        path = core.recording_path or str(out)
+        path = core.recording_path or (str(out) if out is not None else None)
         core.stop_recording()
+        take_stats = core.stop_take_recording()
+        if take_stats is None and core.take_recorder is not None:
+            take_stats = core.take_recorder.close()  # finished by itself: wait for it
         frames_written = core.recorded_frames
         elapsed = core.capture_time_s
         dropped = sum(
@@ -78,8 +101,15 @@ def run(args: argparse.Namespace) -> int:
     finally:
         MocapCore.reset_instance()
     fps_measured = (frames_written - 1) / elapsed if elapsed > 0 and frames_written > 1 else 0.0
-    print(path)
-    print(f"{frames_written} frames, {dropped} dropped, {fps_measured:.1f} fps")
+    if path is not None:
+        print(path)
+        print(f"{frames_written} frames, {dropped} dropped, {fps_measured:.1f} fps")
+    if take_stats is not None:
+        print(take_stats.path)
+        print(
+            f"take: {take_stats.frame_count} frames, {take_stats.total_frames} files, "
+            f"{take_stats.total_dropped} dropped by the writer"
+        )
     return 0
 
 
@@ -87,12 +117,15 @@ def _wait(core: object, frames: int, *, timeout_s: float | None) -> None:
     """Until the recording has finished (``frames`` written or the take ended)."""
     start = time.monotonic()
     last = 0.0
-    while core.recording_path is not None:  # type: ignore[attr-defined]
+    while core.recording_path is not None or core.is_recording_take:  # type: ignore[attr-defined]
         now = time.monotonic()
         if timeout_s is not None and now - start > timeout_s:
             raise RuntimeError(f"capture did not finish within {timeout_s:.0f} s")
         if now - last >= 1.0:
             last = now
             done = core.recorded_frames  # type: ignore[attr-defined]
+            recorder = core.take_recorder  # type: ignore[attr-defined]
+            if core.recording_path is None and recorder is not None:  # type: ignore[attr-defined]
+                done = recorder.frames_seen()
             print(f"capture: {done}/{frames} frames", file=sys.stderr, flush=True)
         time.sleep(0.02)
