@@ -50,6 +50,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         action="store_true",
         help="do not feed 3D predictions back to the 2D trackers",
     )
+    p.add_argument(
+        "--stream",
+        metavar="HOST:PORT",
+        help="also send every frame over OSC (docs/streaming.md; host 127.0.0.1 if omitted)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
     return p
@@ -101,18 +106,27 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     validate_inputs(take, calibration, labels, args.calibration, args.labels)
     bar = ProgressBar("process", force=False) if not args.quiet else None
+    sinks: list = [writer]
+    if args.stream:
+        from openmocap_studio.io.osc_stream import OscStreamWriter
+
+        stream = OscStreamWriter()
+        stream.open(args.stream, session_names(labels), take.fps, calibration.units)
+        sinks.append(stream)
     writer.open(out, session_names(labels), take.fps, calibration.units)
     try:
-        summary = run_take(take, calibration, labels, [writer], settings, progress=bar)
+        summary = run_take(take, calibration, labels, sinks, settings, progress=bar)
     except BaseException as exc:
         # Keep what was written (no data is lost) under a name that does not look complete.
-        writer.close()
+        for sink in sinks:
+            sink.close()
         kept = out.with_name(f"{out.stem}.incomplete{out.suffix}")
         out.replace(kept)
         if isinstance(exc, InputError):
             raise InputError(f"{exc.problem} (frames so far kept in {kept})", exc.source) from None
         raise
-    writer.close()
+    for sink in sinks:
+        sink.close()
     if bar is not None:
         pct = 100.0 * summary.reconstructed / max(summary.marker_frames, 1)
         bar.finish(f"{summary.frame_sets_per_s:.0f} frame sets/s, {pct:.1f} % marker-frames")

@@ -1,0 +1,148 @@
+"""Live stream of reconstructed frames over OSC (python-osc), one UDP bundle per frame.
+
+Address scheme (docs/streaming.md)::
+
+    /mocap/frame         int32 frame index, float32 time (s), int32 markers in this bundle
+    /mocap/marker/<name> float32 x, y, z (mm, world: Z up)   one per reconstructed marker
+
+``<name>`` is the marker label with the characters OSC forbids in an address
+(space ``# * , / ? [ ] { }``) replaced by ``_``. A marker not reconstructed in a
+frame is not sent in that bundle. The bundle's time tag is "immediately".
+
+:class:`OscStreamWriter` has the output-writer shape (``open`` / ``write_frame`` /
+``close``), so the runtime and ``process --stream`` feed it like a file writer;
+``open``'s ``path`` is ``HOST:PORT`` (or ``PORT``; host 127.0.0.1 by default).
+"""
+
+from __future__ import annotations
+
+import re
+import socket
+from collections.abc import Sequence
+from os import PathLike
+from types import TracebackType
+
+import numpy as np
+from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
+from pythonosc.osc_message_builder import OscMessageBuilder
+
+from openmocap_studio.errors import InputError
+from openmocap_studio.model.reconstruction import Reconstruction
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 9000
+PREFIX = "/mocap"
+_FORBIDDEN = re.compile(r"[\s#*,/?\[\]{}]")
+
+
+def osc_name(name: str) -> str:
+    """The address part for a marker label (forbidden characters → ``_``)."""
+    return _FORBIDDEN.sub("_", name) or "_"
+
+
+def parse_address(text: str, source: str = "--stream") -> tuple[str, int]:
+    """``"HOST:PORT"``, ``":PORT"`` or ``"PORT"`` → (host, port); InputError otherwise."""
+    text = str(text).strip()
+    host, _, port_text = text.rpartition(":")
+    host = host.strip("[]") or DEFAULT_HOST
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise InputError(f"{text!r} is not HOST:PORT (e.g. 127.0.0.1:9000)", source) from None
+    if not 0 < port < 65536:
+        raise InputError(f"port {port} is outside 1-65535", source)
+    return host, port
+
+
+class OscStreamWriter:
+    """Sends every frame written as one OSC bundle over UDP (scheme in the module
+    docstring). UDP never blocks the capture: a receiver that is not there loses
+    the frames, it does not slow us."""
+
+    name = "osc"
+    extension = ""
+
+    def __init__(self) -> None:
+        self.host = DEFAULT_HOST
+        self.port = DEFAULT_PORT
+        self.names: tuple[str, ...] = ()
+        self.frames_sent = 0
+        self.bytes_sent = 0
+        self._sock: socket.socket | None = None
+        self._target: tuple[str, int] | None = None
+        self._addresses: dict[str, str] = {}
+
+    def open(
+        self,
+        path: str | PathLike[str],
+        names: Sequence[str] = (),
+        rate_hz: float = 0.0,
+        units: str = "mm",
+    ) -> None:
+        """Start streaming to ``path`` = ``HOST:PORT``. ``names`` are optional (any
+        marker of a frame is sent); InputError for a bad address or unknown host."""
+        if self._sock is not None:
+            raise ValueError("OscStreamWriter is already open")
+        self.host, self.port = parse_address(str(path))
+        try:
+            info = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)[0]
+        except socket.gaierror as exc:
+            raise InputError(f"unknown host {self.host!r} ({exc.strerror})", "--stream") from None
+        self._sock = socket.socket(info[0], socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self._target = info[4][:2]
+        self.names = tuple(names)
+
+    def bundle(self, reconstruction: Reconstruction) -> bytes:
+        """The OSC bundle (bytes) for one frame."""
+        builder = OscBundleBuilder(IMMEDIATELY)
+        xyz = reconstruction.xyz
+        ok = np.all(np.isfinite(xyz), axis=1)
+        head = OscMessageBuilder(address=f"{PREFIX}/frame")
+        head.add_arg(int(reconstruction.index), "i")
+        head.add_arg(float(reconstruction.time_s), "f")
+        head.add_arg(int(ok.sum()), "i")
+        builder.add_content(head.build())
+        for name, point, present in zip(reconstruction.names, xyz, ok, strict=True):
+            if not present:
+                continue
+            address = self._addresses.get(name)
+            if address is None:
+                address = self._addresses[name] = f"{PREFIX}/marker/{osc_name(name)}"
+            msg = OscMessageBuilder(address=address)
+            for value in point:
+                msg.add_arg(float(value), "f")
+            builder.add_content(msg.build())
+        return builder.build().dgram
+
+    def write_frame(self, reconstruction: Reconstruction) -> None:
+        """Send the frame (dropped, not queued, when the OS buffer is full)."""
+        if self._sock is None:
+            raise ValueError("OscStreamWriter is not open")
+        data = self.bundle(reconstruction)
+        try:
+            self._sock.sendto(data, self._target)  # type: ignore[arg-type]
+        except (BlockingIOError, ConnectionRefusedError):
+            return  # nobody listening or buffer full: live data is not worth a stall
+        self.frames_sent += 1
+        self.bytes_sent += len(data)
+
+    def close(self) -> None:
+        """Stop (idempotent)."""
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def __enter__(self) -> OscStreamWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "OscStreamWriter", "osc_name", "parse_address"]
