@@ -57,15 +57,28 @@ class Fault:
 class FaultInjectingCamera(AbstractCamera):
     """Wraps ``inner`` (seekable) as a paced live camera with ``faults``.
 
+    ``index_base`` and ``offset_s`` make a free-running camera: its frame ``i`` is
+    numbered ``index_base + i`` and stamped (and delivered) ``offset_s + i / fps``.
+
     Attributes:
-        delivered: indices of the frames handed out by ``read`` (any size).
+        delivered: the inner frame numbers ``i`` handed out by ``read`` (any size).
         delivered_ok: those of the right size.
     """
 
     def __init__(
-        self, inner: AbstractCamera, faults: Sequence[Fault] = (), *, fps: float | None = None
+        self,
+        inner: AbstractCamera,
+        faults: Sequence[Fault] = (),
+        *,
+        fps: float | None = None,
+        index_base: int = 0,
+        offset_s: float = 0.0,
     ) -> None:
         self.inner = inner
+        # A free-running camera's own numbering and clock phase: its frame i is
+        # numbered index_base + i and exposed offset_s after the rig's frame i.
+        self.index_base = int(index_base)
+        self.offset_s = float(offset_s)
         self.faults = tuple(faults)
         self.camera_id = inner.camera_id
         self._fps = float(fps if fps is not None else inner.fps)
@@ -95,7 +108,7 @@ class FaultInjectingCamera(AbstractCamera):
 
     def _due(self, index: int) -> float:
         assert self._t0 is not None
-        return self._t0 + index / self._fps
+        return self._t0 + self.offset_s + index / self._fps
 
     def open(self) -> None:
         index = self._now_index()
@@ -147,4 +160,6 @@ class FaultInjectingCamera(AbstractCamera):
         else:
             self.delivered_ok.append(index)
         self.delivered.append(index)
-        return Frame(image, index, index / self._fps, self.camera_id)
+        return Frame(
+            image, self.index_base + index, self.offset_s + index / self._fps, self.camera_id
+        )

@@ -48,6 +48,15 @@ def stacked_series(history: list[Any]) -> tuple[np.ndarray, list[str], np.ndarra
     return t, keys, np.cumsum(np.nan_to_num(values), axis=0)
 
 
+def sync_skew_text(history: list[Any]) -> str:
+    """" · sync skew median a ms, max b ms" over the frame sets (the spread of their
+    cameras' timestamps), or "" when every frame set was exactly in sync."""
+    skew = np.array([getattr(h, "skew_ms", 0.0) for h in history], np.float64)
+    if not len(skew) or not skew.any():
+        return ""
+    return f" · sync skew median {np.median(skew):.2f} ms, max {skew.max():.2f} ms"
+
+
 class DiagnosticsView(QWidget):
     """Live stage-time plot and per-camera table (refreshed by the main window's timer)."""
 
@@ -117,6 +126,7 @@ class DiagnosticsView(QWidget):
                 f"{len(history)} frame sets in {-t[0]:.1f} s · processing "
                 f"{np.median(total):.2f} ms median · camera-frame→3D latency median "
                 f"{np.median(latency):.2f} ms, p95 {np.percentile(latency, 95):.2f} ms"
+                + sync_skew_text(history)
             )
         self._refresh_table()
 

@@ -529,6 +529,7 @@ class CaptureController:
                 "write": 1e3 * (t2 - t1),
             },
             cameras=tuple(c for c in self.cameras if c in results),
+            skew_ms=_skew_ms([r.time_s for r in reports if r.result is not None]),
         )
         with self._lock:
             self._latest = snap
@@ -556,6 +557,11 @@ class CaptureController:
         recording.frames = int(rows) if rows is not None else recording.frames + 1
         if recording.max_frames is not None and recording.frames >= recording.max_frames:
             self.finish_recording()
+
+
+def _skew_ms(times: Sequence[float]) -> float:
+    """Latest - earliest frame time of one frame set, ms (0 for fewer than two)."""
+    return 1e3 * (max(times) - min(times)) if len(times) > 1 else 0.0
 
 
 def _repair(fixes: Repairs, index: int, max_age: int | None) -> Callable[[VideoController], None]:

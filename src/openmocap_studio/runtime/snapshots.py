@@ -50,6 +50,9 @@ class FrameSetSnapshot:
             camera: cameras run in parallel, so that is the critical path),
             "reconstruct", "write".
         cameras: ids of the cameras that contributed a frame.
+        skew_ms: spread of the contributing frames' own timestamps (latest -
+            earliest), ms: 0 for synced cameras, the measured sync error of
+            free-running ones grouped by timestamp (below half a period).
     """
 
     index: int
@@ -58,3 +61,4 @@ class FrameSetSnapshot:
     latency_ms: float
     stage_ms: dict[str, float]
     cameras: tuple[str, ...] = field(default=())
+    skew_ms: float = 0.0
