@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -150,6 +151,9 @@ def main() -> None:
     parser.add_argument("--sinks", default=",".join(SINKS), help=f"comma list of {SINKS}")
     parser.add_argument("--folder", help="where to write (default: a temporary folder)")
     args = parser.parse_args()
+    # What MocapCore does while running: a camera thread waits 1 ms, not 5 ms, for
+    # the GIL when it wakes for its frame.
+    sys.setswitchinterval(0.001)
     rings = _rings(args.cameras, args.width, args.height, args.ring)
     expected = args.cameras * round(args.seconds * args.fps)
     print(
