@@ -121,9 +121,12 @@ def run(args: argparse.Namespace) -> int:
         for sink in sinks:
             sink.close()
         kept = out.with_name(f"{out.stem}.incomplete{out.suffix}")
-        out.replace(kept)
+        note = ""
+        if out.exists():  # a writer may create its file only with the first frame
+            out.replace(kept)
+            note = f" (frames so far kept in {kept})"
         if isinstance(exc, InputError):
-            raise InputError(f"{exc.problem} (frames so far kept in {kept})", exc.source) from None
+            raise InputError(f"{exc.problem}{note}", exc.source) from None
         raise
     for sink in sinks:
         sink.close()
