@@ -496,14 +496,17 @@ def hints_from(
     A marker whose velocity is not known yet (seen in one frame) gets an unsure hint
     ``(x, y, UNSURE_HINT_RADIUS_PX)``: it is where the marker was, and a fast marker
     is out of a sure hint's narrow gate."""
-    projected = project_markers(cameras, prediction.at(index))
+    xyz = prediction.at(index)
     ids = [c.id for c in cameras.cameras]
     out: dict[str, Points2D] = {}
     for c in range(len(ids)) if camera is None else [camera]:
-        ok = np.flatnonzero(np.all(np.isfinite(projected[c]), axis=1))
+        model = cameras.cameras[c]
+        px = model.project(xyz)  # one camera only: camera threads call this per frame
+        with np.errstate(invalid="ignore"):
+            ok = np.flatnonzero(np.all(np.isfinite(px), axis=1) & model.in_image(px))
         hints: Points2D = {}
         for m in ok:
-            x, y = float(projected[c, m, 0]), float(projected[c, m, 1])
+            x, y = float(px[m, 0]), float(px[m, 1])
             hints[names[m]] = (x, y) if prediction.moving[m] else (x, y, UNSURE_HINT_RADIUS_PX)
         out[ids[c]] = hints
     return out
