@@ -22,6 +22,7 @@ errors do not pile up along a chain. Output units are the markers' units (mm).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,6 +115,7 @@ def solve_skeleton(
     trajectories: MarkerTrajectories,
     skeleton: BvhFile,
     joint_markers: dict[str, str] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> SkeletonSolve:
     """Scale ``skeleton`` to the subject in ``trajectories`` and solve its motion.
 
@@ -123,6 +125,7 @@ def solve_skeleton(
             offsets. Every joint needs no rotation channels or all three.
         joint_markers: ``{joint name: marker name}``; joints not given use the marker
             of their own name when there is one. The root needs a marker.
+        progress: called with the fraction of frames solved (0..1) now and then.
 
     Returns:
         A :class:`SkeletonSolve` whose ``bvh`` has ``frame_time = 1 / rate``.
@@ -186,6 +189,8 @@ def solve_skeleton(
     # The root moves only along the axes it has position channels for.
     movable = np.array([f"{a}position" in joints[0].channels for a in "XYZ"], np.float64)
     for f in range(n_frames):
+        if progress is not None and f % 100 == 0:
+            progress(f / n_frames)
         if np.all(np.isfinite(obs[f, 0])):
             root_t = (obs[f, 0] - scaled[0].offset) * movable
         else:
@@ -238,6 +243,8 @@ def solve_skeleton(
         if np.isfinite(err[:, j]).any()
     }
     rms = float(np.sqrt(np.nanmean(err**2)))
+    if progress is not None:
+        progress(1.0)
     return SkeletonSolve(bvh, mapping, scale, rms, per_joint, held)
 
 
@@ -263,3 +270,55 @@ def _motion(
             else:
                 columns.append(np.zeros(len(local)))
     return np.stack(columns, axis=1) if columns else np.zeros((len(local), 0))
+
+
+def skeleton_from_bones(
+    trajectories: MarkerTrajectories, bones: Sequence[tuple[str, str]]
+) -> BvhFile:
+    """A BVH skeleton (no MOTION) for markers joined by ``(parent, child)`` bones: the
+    rest pose is the first frame where all its markers are present (world-aligned
+    offsets), the root has 6 channels, the others ``Zrotation Xrotation Yrotation``.
+
+    For the studio's semantics (names and bones without a BVH file). InputError when
+    the bones do not form one tree over markers in ``trajectories``.
+    """
+    parent_of: dict[str, str] = {}
+    for parent, child in bones:
+        if child in parent_of:
+            raise InputError(f"{child!r} has two parents", "bones")
+        parent_of[child] = parent
+    used = list(dict.fromkeys(n for bone in bones for n in bone))
+    roots = [n for n in used if n not in parent_of]
+    if len(roots) != 1:
+        raise InputError(
+            f"the bones need exactly one root, found {roots or 'none (a loop)'}", "bones"
+        )
+    absent = [n for n in used if n not in trajectories.names]
+    if absent:
+        raise InputError(f"bones name markers {absent} not in the trajectories", "bones")
+    order: list[str] = []
+    pending = roots[:]
+    while pending:  # depth first, so the file's joint order is a valid hierarchy
+        name = pending.pop()
+        order.append(name)
+        pending.extend(reversed([c for p, c in bones if p == name]))
+    xyz = np.stack([trajectories.marker(n) for n in order], axis=1)
+    full = np.flatnonzero(np.all(np.isfinite(xyz), axis=(1, 2)))
+    if not len(full):
+        raise InputError("no frame has all the skeleton's markers", "trajectories")
+    rest = xyz[full[0]]
+    index = {n: i for i, n in enumerate(order)}
+    joints = []
+    for i, name in enumerate(order):
+        parent = index[parent_of[name]] if name in parent_of else -1
+        offset = rest[i] - rest[parent] if parent >= 0 else np.zeros(3)
+        channels = ["Zrotation", "Xrotation", "Yrotation"]
+        if parent < 0:
+            channels = ["Xposition", "Yposition", "Zposition", *channels]
+        joints.append(BvhJoint(name, parent, offset, channels))
+    for i, joint in enumerate(joints):
+        kids = [k for k in joints if k.parent == i]
+        if not kids and joint.parent >= 0:
+            # Leaves get an End Site (BVH readers expect one): a tenth of the bone further.
+            joint.end_site = joint.offset * 0.1
+    return BvhFile(joints)
