@@ -123,8 +123,11 @@ class FakeCore(QObject):
     stageChanged = Signal(str, str)
     paramsChanged = Signal(str)
     recordingFinished = Signal(str, int)
+    takeRecordingFinished = Signal(str, int)
     error = Signal(str)
     playbackChanged = Signal()
+    is_recording_take = False  # raw take recording: not simulated here
+    take_recorder = None
 
     def __init__(self) -> None:
         super().__init__()

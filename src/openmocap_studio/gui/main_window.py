@@ -136,6 +136,7 @@ class MainWindow(QMainWindow):
             (c.namesChanged, self._on_names_changed),
             (c.playbackChanged, self._on_playback_changed),
             (c.recordingFinished, self._on_recording_finished),
+            (c.takeRecordingFinished, self._on_take_recording_finished),
             (c.error, self.show_error),
         ]
 
@@ -302,6 +303,11 @@ class MainWindow(QMainWindow):
             "Recording &file…", self._choose_recording_file, tip="Where the next recording goes"
         )
         self.csv_action = QAction("Also write &CSV", self, checkable=True)
+        self.record_take_action = a(
+            "Record &take…",
+            self.toggle_take_recording,
+            tip="Record the raw camera frames (and their POIs) into a take folder",
+        )
         self.calibrate_action = a(
             "&Calibrate cameras…",
             self.open_calibration,
@@ -327,11 +333,22 @@ class MainWindow(QMainWindow):
         file.addSeparator()
         file.addActions([self.load_labels_action, self.save_labels_action])
         file.addSeparator()
+        from openmocap_studio.gui.edit_menu import EditMenu
+        from openmocap_studio.gui.export_dialog import open_export_dialog
+
+        self.export_action = file.addAction(
+            "&Export take…", lambda: open_export_dialog(self, self._core)
+        )
+        file.addSeparator()
         file.addAction(self.quit_action)
+        self.edit_menu = EditMenu(self)
+        bar.addMenu(self.edit_menu)
         capture = bar.addMenu("&Capture")
         capture.addActions([self.record_action, self.stop_record_action])
         capture.addSeparator()
         capture.addActions([self.record_file_action, self.csv_action])
+        capture.addSeparator()
+        capture.addAction(self.record_take_action)
         capture.addSeparator()
         capture.addAction(self.calibrate_action)
         capture.addSeparator()
@@ -552,6 +569,36 @@ class MainWindow(QMainWindow):
         path = self._core.stop_recording()
         self.update_status()
         return path
+
+    def toggle_take_recording(self, path: str | Path | None = None) -> bool:
+        """Start recording the raw frames into a new (or empty) take folder, asked
+        for unless ``path`` is given; a second call stops it. True when recording."""
+        if self._core.is_recording_take:
+            stats = self._core.stop_take_recording()
+            self._on_take_recording_finished(str(stats.path) if stats else "", 0)
+            return False
+        if path is None:
+            chosen = QFileDialog.getExistingDirectory(
+                self, "Record the take into (an empty folder)"
+            )
+            if not chosen:
+                return False
+            path = chosen
+        if not self._guard(lambda: self._core.start_take_recording(path)):
+            return False
+        self.record_take_action.setText("Stop recording &take")
+        self._status_message(f"recording the take into {path}")
+        return True
+
+    def _on_take_recording_finished(self, path: str, frames: int) -> None:
+        self.record_take_action.setText("Record &take…")
+        recorder = self._core.take_recorder
+        if recorder is not None:
+            stats = recorder.stats()
+            self._status_message(
+                f"take: {stats.total_frames} frames written to {stats.path}"
+                + (f", {stats.total_dropped} dropped" if stats.total_dropped else "")
+            )
 
     def _ask_recording_file(self) -> Path | None:
         path, _ = QFileDialog.getSaveFileName(
