@@ -278,3 +278,13 @@ class ExportDialog(QDialog):
             self._job.cancel()
             self._job.wait()
         super().done(r)
+
+
+def open_export_dialog(window: QWidget, core: Any = None) -> ExportDialog:
+    """File → Export take…: show the window's one (non-modal) export dialog."""
+    dialog = window.findChild(ExportDialog)
+    if dialog is None:
+        dialog = ExportDialog(window, core)
+    dialog.show()
+    dialog.raise_()
+    return dialog
