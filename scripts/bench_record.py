@@ -9,11 +9,12 @@ hands every frame to a sink:
 - ``imwrite``: the baseline, a plain ``cv2.imwrite(path, image)`` (PNG, OpenCV's
   defaults) on the camera's own thread.
 
-A camera that falls behind real time drops the frames it missed (a real
-camera's driver would), so "dropped" counts the frames never delivered plus
-the frames the recorder refused (pool full). Reported per sink: frames written
-per second, dropped frames, CPU (process CPU time / wall time, in cores) and
-MB/s on disk.
+A camera whose thread falls behind real time loses the frames its driver no
+longer holds (``--buffers``: 1 = a frame must be taken within its own period,
+4 = V4L2's queue through OpenCV), so "dropped" counts the frames never
+delivered ("late") plus the frames the recorder refused (pool full).
+Reported per sink: frames written per second, dropped frames, CPU (process CPU
+time / wall time, in cores) and MB/s on disk.
 
 Frames come from :class:`~openmocap_studio.cameras.synthetic.SyntheticCamera`
 (the walking scene, noise sigma 2); ``--ring N`` (default 100) frames per
@@ -76,9 +77,12 @@ def _run_cameras(
     fps: float,
     seconds: float,
     deliver: Callable[[int, int, np.ndarray, float], None],
+    buffers: int = 1,
 ) -> int:
     """Paced camera threads calling ``deliver(camera, index, image, time_s)``;
-    returns the frames the cameras missed because a delivery made them late."""
+    returns the frames the cameras missed because a delivery made them late: more
+    than ``buffers`` frames behind (a driver's queue of frames; 1 = every frame
+    must be taken within its own period)."""
     total = round(seconds * fps)
     missed = [0] * len(rings)
     start = time.perf_counter() + 0.05
@@ -93,10 +97,13 @@ def _run_cameras(
             if due > now:
                 time.sleep(due - now)
             else:
-                late = int((now - start) * fps)  # the frame the camera is on now
-                if late > index + 1:
-                    missed[k] += min(late, total) - index - 1
-                    index = late
+                # The frame the camera is on now; the driver holds the last
+                # ``buffers`` frames, older ones were overwritten (lost).
+                current = int((now - start) * fps)
+                oldest = current - buffers + 1
+                if oldest > index:
+                    missed[k] += min(oldest, total) - index
+                    index = oldest
                     if index >= total:
                         break
             deliver(k, index, rings[k][index % len(rings[k])], index / fps)
@@ -111,7 +118,12 @@ def _run_cameras(
 
 
 def bench_sink(
-    sink: str, rings: list[list[np.ndarray]], fps: float, seconds: float, folder: Path
+    sink: str,
+    rings: list[list[np.ndarray]],
+    fps: float,
+    seconds: float,
+    folder: Path,
+    buffers: int = 1,
 ) -> Result:
     out = folder / sink
     ids = [f"cam{k}" for k in range(len(rings))]
@@ -119,7 +131,9 @@ def bench_sink(
     cpu0, wall0 = time.process_time(), time.perf_counter()
     if sink.startswith("recorder"):
         rec = TakeRecorder(out, fps, [(c, w, h) for c in ids], image_format=sink.split("-")[1])
-        missed = _run_cameras(rings, fps, seconds, lambda k, i, img, t: rec.add(ids[k], i, img, t))
+        missed = _run_cameras(
+            rings, fps, seconds, lambda k, i, img, t: rec.add(ids[k], i, img, t), buffers
+        )
         stats = rec.close()
         frames, refused, size = stats.total_frames, stats.total_dropped, stats.bytes_written
     elif sink == "imwrite":
@@ -129,7 +143,7 @@ def bench_sink(
         def write(k: int, i: int, img: np.ndarray, t: float) -> None:
             cv2.imwrite(str(out / ids[k] / f"{i:06d}.png"), img)
 
-        missed = _run_cameras(rings, fps, seconds, write)
+        missed = _run_cameras(rings, fps, seconds, write, buffers)
         files = [f for c in ids for f in (out / c).iterdir()]
         frames, refused, size = len(files), 0, sum(f.stat().st_size for f in files)
     else:
@@ -150,6 +164,12 @@ def main() -> None:
     parser.add_argument("--ring", type=int, default=100, help="pre-rendered frames per camera")
     parser.add_argument("--sinks", default=",".join(SINKS), help=f"comma list of {SINKS}")
     parser.add_argument("--folder", help="where to write (default: a temporary folder)")
+    parser.add_argument(
+        "--buffers",
+        type=int,
+        default=1,
+        help="frames a camera's driver queues (V4L2 through OpenCV: 4); 1 = none",
+    )
     args = parser.parse_args()
     # What MocapCore does while running: a camera thread waits 1 ms, not 5 ms, for
     # the GIL when it wakes for its frame.
@@ -158,13 +178,13 @@ def main() -> None:
     expected = args.cameras * round(args.seconds * args.fps)
     print(
         f"{args.cameras} x {args.width}x{args.height} at {args.fps:g} Hz for {args.seconds:g} s "
-        f"({expected} frames), {os.cpu_count()} CPUs"
+        f"({expected} frames), {os.cpu_count()} CPUs, driver queue {args.buffers} frame(s)"
     )
     root = Path(args.folder) if args.folder else Path(tempfile.mkdtemp(prefix="bench_record_"))
     root.mkdir(parents=True, exist_ok=True)
     try:
         for sink in args.sinks.split(","):
-            result = bench_sink(sink.strip(), rings, args.fps, args.seconds, root)
+            result = bench_sink(sink.strip(), rings, args.fps, args.seconds, root, args.buffers)
             print(result.line(), flush=True)
     finally:
         if not args.folder:

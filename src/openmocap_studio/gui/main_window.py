@@ -278,6 +278,11 @@ class MainWindow(QMainWindow):
             "Ctrl+Shift+N",
             tip="Cameras filming a synthetic scene",
         )
+        self.cameras_action = a(
+            "&Cameras…",
+            self.open_cameras_dialog,
+            tip="Find the webcams and PS3 Eyes plugged in, open several, see their settings",
+        )
         self.load_skeleton_action = a(
             "Load s&keleton…",
             self._load_skeleton_dialog,
@@ -327,7 +332,7 @@ class MainWindow(QMainWindow):
     def _build_menus(self) -> None:
         bar = self.menuBar()
         file = bar.addMenu("&File")
-        file.addActions([self.open_take_action, self.synthetic_action])
+        file.addActions([self.open_take_action, self.synthetic_action, self.cameras_action])
         file.addSeparator()
         file.addActions([self.load_skeleton_action, self.load_names_action])
         file.addSeparator()
@@ -569,6 +574,17 @@ class MainWindow(QMainWindow):
         path = self._core.stop_recording()
         self.update_status()
         return path
+
+    def open_cameras_dialog(self) -> Any:
+        """File → Cameras… (non-modal, one instance); returns the dialog."""
+        from openmocap_studio.gui.cameras_dialog import CamerasDialog
+
+        dialog = getattr(self, "_cameras_dialog", None)
+        if dialog is None:
+            dialog = self._cameras_dialog = CamerasDialog(self, core=self._core)
+        dialog.show()
+        dialog.raise_()
+        return dialog
 
     def toggle_take_recording(self, path: str | Path | None = None) -> bool:
         """Start recording the raw frames into a new (or empty) take folder, asked

@@ -315,6 +315,16 @@ class MocapCore(QObject):
                 return cam
         raise InputError(f"no camera {camera_id!r} (cameras: {', '.join(self.camera_ids)})")
 
+    def camera_call(self, camera_id: str, fn: Any, timeout: float = CALL_TIMEOUT_S) -> Any:
+        """``fn(camera)`` for a camera control (exposure, gain…): on the camera's own
+        thread between two frames while running (drivers are not thread-safe),
+        directly otherwise. Returns its result; InputError for an unknown camera."""
+        camera = self.camera(camera_id)
+        vc = self._vcs.get(camera_id)
+        if vc is None or self._capture is None or not vc.is_alive():
+            return fn(camera)
+        return vc.submit(lambda v: fn(v.camera)).result(timeout)
+
     def set_calibration(self, calibration: Calibration) -> None:
         """Replace the calibration (it must cover every camera of the source)."""
         src = self._source
