@@ -6,6 +6,8 @@ hands every frame to a sink:
 - ``recorder-pgm`` / ``recorder-png``: the studio's
   :class:`~openmocap_studio.runtime.take_recorder.TakeRecorder` (writer pool,
   binary PGM or fast PNG), exactly as the capture thread feeds it;
+- ``none``: the control, cameras that hand their frames to nobody (what the
+  machine's scheduling alone costs);
 - ``imwrite``: the baseline, a plain ``cv2.imwrite(path, image)`` (PNG, OpenCV's
   defaults) on the camera's own thread.
 
@@ -44,7 +46,7 @@ from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import WalkingScene
 from openmocap_studio.runtime.take_recorder import TakeRecorder
 
-SINKS = ("recorder-pgm", "recorder-png", "imwrite")
+SINKS = ("none", "recorder-pgm", "recorder-png", "imwrite")
 
 
 @dataclass
@@ -136,6 +138,9 @@ def bench_sink(
         )
         stats = rec.close()
         frames, refused, size = stats.total_frames, stats.total_dropped, stats.bytes_written
+    elif sink == "none":  # the control: paced cameras alone, nothing written
+        missed = _run_cameras(rings, fps, seconds, lambda k, i, img, t: None, buffers)
+        frames, refused, size = len(rings) * round(seconds * fps) - missed, 0, 0
     elif sink == "imwrite":
         for c in ids:
             (out / c).mkdir(parents=True)
