@@ -108,3 +108,28 @@ def test_fault_validation() -> None:
         Fault("explode", at=1)
     with pytest.raises(InputError):
         Fault("late", at=-1)
+
+
+def test_a_camera_missing_at_the_start_is_waited_for(core: MocapCore, monkeypatch) -> None:
+    import openmocap_studio.runtime.core as core_module
+
+    monkeypatch.setattr(core_module, "MIN_BUDGET_S", 0.6)
+    rig = SyntheticRig.around(WalkingScene(rate_hz=FPS), 3, width=320, height=240)
+    inner = rig.cameras(realtime=False, fps=FPS, loop=True)
+    faults = {"cam2": [Fault("unplug", at=0, frames=30)]}
+    cams = [FaultInjectingCamera(c, faults.get(c.camera_id, ())) for c in inner]
+    core.use_cameras(cams, rig.calibration, labels=initial_labels(inner, 0))
+    core.start()
+    deadline = time.monotonic() + 10.0
+    seen_lost = False
+    while time.monotonic() < deadline:
+        snap = core.latest_camera("cam2")
+        seen_lost |= snap is None or snap.status == "lost"
+        if snap is not None and snap.status == "ok" and snap.index > 60:
+            break
+        time.sleep(0.01)
+    snaps = {c: core.latest_camera(c) for c in core.camera_ids}
+    core.stop()
+    assert seen_lost and snaps["cam2"].status == "ok"
+    assert cams[2].delivered_ok[0] >= 30  # it came back on its clock, frames 0..29 are gone
+    assert snaps["cam0"].dropped == 0 and snaps["cam1"].dropped == 0

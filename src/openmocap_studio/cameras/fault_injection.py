@@ -111,6 +111,8 @@ class FaultInjectingCamera(AbstractCamera):
         return self._t0 + self.offset_s + index / self._fps
 
     def open(self) -> None:
+        if self._t0 is None:
+            self._t0 = time.perf_counter()  # the camera's clock runs from the first try
         index = self._now_index()
         if self._fault("unplug", index) is not None:
             raise CameraError(f"{self.camera_id}: no such device (unplugged)")

@@ -142,6 +142,7 @@ class MocapCore(QObject):
         self._take_recorder: Any = None  # the raw TakeRecorder (current or last)
         self._take_active = False
         self._take_closers: list[threading.Thread] = []
+        self._take_lock = threading.Lock()
         self._start_position = 0
         self._playing_default = True
         self._loop = False
@@ -596,9 +597,12 @@ class MocapCore(QObject):
         closer.start()
 
     def _finish_take(self, recorder: Any, labels: InitialLabels | None = None) -> Any:
-        if recorder is not self._take_recorder or not self._take_active:
-            return recorder.close()
-        self._take_active = False
+        with self._take_lock:  # the capture thread's closer and stop may race
+            mine = recorder is self._take_recorder and self._take_active
+            if mine:
+                self._take_active = False
+        if not mine:
+            return recorder.close()  # idempotent: waits for the other closer
         stats = recorder.close(labels, self._session_names())
         if stats.error:
             self.error.emit(stats.error)

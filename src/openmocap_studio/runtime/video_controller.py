@@ -137,6 +137,7 @@ class VideoController:
         self.status = "ok"
         self.gaps = 0
         self.bad_frames = 0
+        self._first_frame: Frame | None = None  # read by a reconnect before the loop
         self.frames = 0
         self.last_index = -1
         self._image: np.ndarray | None = None
@@ -216,15 +217,23 @@ class VideoController:
             # Free-running rigs start together, so their frame clocks agree.
             with contextlib.suppress(threading.BrokenBarrierError):
                 self._barrier.wait(timeout=10.0)
+        warmed = self.status == "ok"
         try:
-            if self.status != "ok":
+            if not warmed:
                 raise CameraError(f"{self.camera_id}: could not start")
             self.camera.open()
         except Exception as exc:
             if self.status == "ok":
                 self._lost(exc)
-            self._drain_after_end()
-            return
+            # A live camera not there at the start (unplugged) is waited for.
+            first = None if self.lockstep or not warmed else self._reconnect()
+            if first is None:
+                with contextlib.suppress(Exception):
+                    self.camera.close()
+                self._drain_after_end()
+                return
+            self._first_frame = first
+            self._set_status("ok", f"{self.camera_id}: camera back")
         try:
             if self.lockstep:
                 self._run_lockstep()
@@ -315,7 +324,7 @@ class VideoController:
                     return
                 continue
             try:
-                frame = self.camera.read()
+                frame, self._first_frame = self._first_frame or self.camera.read(), None
             except CameraError as exc:
                 if self._stop.is_set():
                     return  # closed to interrupt the read at stop
