@@ -1,0 +1,47 @@
+"""``openmocap-studio --headless --synthetic --record-take DIR``: the raw take, headless."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from openmocap_studio.io.take import read_take
+from openmocap_studio.io.trc import read_trc
+
+
+def test_headless_record_take_and_process_it(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "QT_QPA_PLATFORM")}
+    take_dir = tmp_path / "take"
+    cmd = [sys.executable, "-m", "openmocap_studio.cli"]
+    r = subprocess.run(
+        [*cmd, "--headless", "--synthetic", "--duration", "1", "--cameras", "2", "--fps", "30",
+         "--record-take", str(take_dir), "--take-format", "pgm"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[0] == str(take_dir)
+    assert r.stdout.splitlines()[1].startswith("take: 30 frames")
+    take = read_take(take_dir)
+    assert take.complete and take.frame_count == 30 and take.ids == ["cam0", "cam1"]
+    assert take.frame_path("cam0", 0).suffix == ".pgm"
+    for name in ("calibration.json", "labels.json", "cam0/pois.csv", "cam1/timestamps.csv"):
+        assert (take_dir / name).is_file(), name
+    out = tmp_path / "again.trc"
+    r = subprocess.run(
+        [*cmd, "process", str(take_dir), "--calibration", str(take_dir / "calibration.json"),
+         "--labels", str(take_dir / "labels.json"), "-o", str(out)],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    trc = read_trc(out)
+    assert trc.xyz.shape[0] == 30 and len(trc.names) >= 14
+
+
+def test_headless_needs_an_output_or_a_take(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "openmocap_studio.cli", "--headless", "--synthetic"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2 and "--record-take" in r.stderr
