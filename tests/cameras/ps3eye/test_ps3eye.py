@@ -170,3 +170,27 @@ def test_absent_camera_and_no_permission() -> None:
     found = list_ps3eyes(FakeBackend(FakePS3Eye(bus=2, address=9), FakePS3Eye(bus=1, address=3)))
     assert [(i.index, i.bus, i.address) for i in found] == [(0, 1, 3), (1, 2, 9)]
     assert "USB bus 1" in found[0].name
+
+
+def test_bayer_mode_and_reopen_keeps_numbering() -> None:
+    fake = FakePS3Eye()
+    cam = _camera(fake, width=640, fps=30, pixel_format="bayer")
+    rng = np.random.default_rng(5)
+    raw = [rng.integers(0, 256, (480, 640), dtype=np.uint8) for _ in range(3)]
+    fake.queue_frame(raw[0].tobytes(), pts=10, fid=0)
+    cam.open()
+    try:
+        assert _is_subsequence(list(R.SENSOR_START[(640, "bayer")]), fake.sensor_writes())
+        frame = cam.read()
+        assert frame.index == 0
+        assert np.array_equal(frame.image, bayer_to_gray(raw[0].tobytes(), 640, 480))
+    finally:
+        cam.close()
+    # Unplugged and back: the numbering goes on (a frame torn on the way counts too).
+    fake.queue_frame(raw[1].tobytes(), pts=20, fid=1, drop_last=True)
+    fake.queue_frame(raw[2].tobytes(), pts=30, fid=0)
+    cam.open()
+    try:
+        assert cam.read().index == 2
+    finally:
+        cam.close()
