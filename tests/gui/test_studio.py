@@ -282,3 +282,35 @@ def test_a_name_moves_to_the_poi_clicked_last(qtbot, studio):
     assert tracked.names.count("Head") == 1
     k = tracked.names.index("Head")
     assert tracked.xy[k] == pytest.approx((xb, yb), abs=1e-6)
+
+
+def test_stream_action_sends_frames_over_osc(qtbot, labelled_studio):
+    """Capture → Stream OSC (toolbar too): every stepped frame set arrives on loopback."""
+    import socket
+    import threading
+
+    from pythonosc.dispatcher import Dispatcher
+    from pythonosc.osc_server import ThreadingOSCUDPServer
+
+    window, core = labelled_studio
+    frames: list[int] = []
+    dispatcher = Dispatcher()
+    dispatcher.map("/mocap/frame", lambda _a, index, *_rest: frames.append(int(index)))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = ThreadingOSCUDPServer(("127.0.0.1", port), dispatcher)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        window.toggle_stream(f"127.0.0.1:{port}")
+        assert window.stream_action.isChecked() and core.stream_target is not None
+        step(qtbot, window, core, 10)
+        qtbot.waitUntil(lambda: len(frames) >= 10, timeout=10000)
+        assert frames == sorted(frames)
+        window.toggle_stream()
+        assert not window.stream_action.isChecked() and core.stream_target is None
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(5)

@@ -294,6 +294,12 @@ class MainWindow(QMainWindow):
         self.load_labels_action = a("&Load labels…", self._load_labels_dialog)
         self.save_labels_action = a("Sa&ve labels…", self._save_labels_dialog)
         self.quit_action = a("&Quit", self.close, QKeySequence.StandardKey.Quit)
+        self.stream_action = a(
+            "Stream &OSC…",
+            self.toggle_stream,
+            tip="Send every reconstructed frame over OSC (docs/streaming.md)",
+        )
+        self.stream_action.setCheckable(True)
         self.record_action = a(
             "Start &recording", self.start_recording, "Ctrl+R", "record", "Start recording (Ctrl+R)"
         )
@@ -356,6 +362,7 @@ class MainWindow(QMainWindow):
         capture.addAction(self.record_take_action)
         capture.addSeparator()
         capture.addAction(self.calibrate_action)
+        capture.addAction(self.stream_action)
         capture.addSeparator()
         capture.addActions([self.play_action, self.step_action, self.loop_action])
         self.algorithms_menu = bar.addMenu("&Algorithms")
@@ -408,6 +415,7 @@ class MainWindow(QMainWindow):
         bar.addWidget(self.capture_time_label)
         bar.addSeparator()
         bar.addActions([self.play_action, self.step_action])
+        bar.addAction(self.stream_action)
         self.loop_box = QCheckBox("Loop")
         self.loop_box.toggled.connect(self.loop_action.setChecked)
         self.loop_action.toggled.connect(self.loop_box.setChecked)
@@ -742,6 +750,31 @@ class MainWindow(QMainWindow):
             self.show_error(str(exc))
             return False
         return True
+
+    def toggle_stream(self, target: str | None = None) -> None:
+        """Start the OSC stream (asking HOST:PORT, 127.0.0.1:9000 by default) or stop it."""
+        from PySide6.QtWidgets import QInputDialog
+
+        if self.core.stream_target is not None:
+            self.core.stop_stream()
+            self.stream_action.setChecked(False)
+            self.statusBar().showMessage("OSC stream stopped", 3000)
+            return
+        if target is None:
+            target, ok = QInputDialog.getText(
+                self, "Stream OSC", "Send every frame to HOST:PORT", text="127.0.0.1:9000"
+            )
+            if not ok:
+                self.stream_action.setChecked(False)
+                return
+        try:
+            self.core.start_stream(target)
+        except InputError as exc:
+            self.stream_action.setChecked(False)
+            self.show_error(str(exc))
+            return
+        self.stream_action.setChecked(True)
+        self.statusBar().showMessage(f"streaming OSC to {target}", 3000)
 
     def show_error(self, message: str) -> None:
         self.last_error = message

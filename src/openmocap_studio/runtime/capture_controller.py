@@ -159,6 +159,7 @@ class CaptureController:
         self._arrays = CameraArrays(self.stage.calibration.cameras)
         self._camera_slot = {cid: c for c, cid in enumerate(self.stage.calibration.ids)}
         self._recording: Recording | None = None
+        self._stream: Any = None  # a live stream sink (OSC), fed every frame set
         self._take: Any = None  # the raw TakeRecorder
         self._on_take_done = on_take_done
         self._gone: set[str] = set()
@@ -538,7 +539,20 @@ class CaptureController:
         if self._on_frame_set is not None:
             self._on_frame_set(snap)
 
+    def set_stream(self, stream: Any) -> Any:
+        """Feed ``stream`` (``write_frame(rec)``) every frame set from now on (None
+        stops); returns the previous one, which the caller closes."""
+        previous, self._stream = self._stream, stream
+        return previous
+
     def _write(self, rec: Any) -> None:
+        stream = self._stream
+        if stream is not None:
+            try:
+                stream.write_frame(rec)
+            except OSError as exc:  # the stream never stops the capture
+                self._error(f"stream stopped: {exc}")
+                self._stream = None
         recording = self._recording
         if recording is None:
             return

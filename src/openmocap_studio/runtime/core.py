@@ -164,6 +164,7 @@ class MocapCore(QObject):
             core, cls._instance = cls._instance, None
         if core is not None:
             core.stop()
+            core.stop_stream()
 
     # --------------------------------------------------------------- sources
     def use_synthetic_rig(
@@ -528,6 +529,8 @@ class MocapCore(QObject):
         capture.loop = self._loop
         capture_holder.append(capture)
         self._vcs, self._capture = vcs, capture
+        if getattr(self, "_stream", None) is not None:
+            capture.set_stream(self._stream)
         if self._pending_recording is not None:
             capture._recording, self._pending_recording = self._pending_recording, None
         if self._take_active:
@@ -915,6 +918,40 @@ class MocapCore(QObject):
             self._set_state(CoreState.RECORDING)
         else:
             self._pending_recording = rec
+
+    # -------------------------------------------------------------- streaming
+    def start_stream(self, target: str = "127.0.0.1:9000") -> None:
+        """Send every frame set over OSC to ``HOST:PORT`` (docs/streaming.md) until
+        :meth:`stop_stream`; the names are the session's at the start. InputError for
+        a bad address."""
+        from openmocap_studio.io.osc_stream import OscStreamWriter
+
+        src = self._source
+        if src is None:
+            raise InputError("no source to stream")
+        stream = OscStreamWriter()
+        stream.open(target, self._session_names() or list(self._names), src.fps)
+        self.stop_stream()
+        self._stream = stream
+        self._stream_target = target
+        if self._capture is not None:
+            self._call(lambda c: c.set_stream(stream))
+
+    def stop_stream(self) -> None:
+        """Stop the OSC stream (idempotent)."""
+        stream = getattr(self, "_stream", None)
+        self._stream = None
+        self._stream_target = None
+        if stream is None:
+            return
+        if self._capture is not None:
+            self._call(lambda c: c.set_stream(None))
+        stream.close()
+
+    @property
+    def stream_target(self) -> str | None:
+        """``HOST:PORT`` being streamed to, or None."""
+        return getattr(self, "_stream_target", None)
 
     def stop_recording(self) -> str | None:
         """Finalise the recording; returns its path (None when not recording)."""
