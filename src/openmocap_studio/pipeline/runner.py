@@ -282,6 +282,7 @@ class CaptureStage:
                 observed, self.calibration, self.names, index=index, time_s=time_s
             )
             if self.feedback:
+                rec = self._require_views_when_lost(rec, predicted)
                 rec = self._resolve_duplicates(rec, predicted, repairs)
                 # The markers' size first: it tells a spread through a merged blob.
                 self._learn_areas(area, points, observed, rec)
@@ -346,6 +347,24 @@ class CaptureStage:
         else:
             self._leaning[:] = 0
         return observed
+
+    def _require_views_when_lost(
+        self, rec: Reconstruction, predicted: np.ndarray
+    ) -> Reconstruction:
+        """A marker lost after it was seen comes back only where three views agree
+        (the reconstructor may have kept two of the views offered): two wrong labels
+        can always meet somewhere along their epipolar lines."""
+        lost = ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
+        weak = rec.valid & lost & self._ever_valid & (rec.used.sum(axis=1) < 3)
+        if not np.any(weak):
+            return rec
+        keep = ~weak
+        return replace(
+            rec,
+            xyz=np.where(keep[:, None], rec.xyz, np.nan),
+            residual_px=np.where(keep, rec.residual_px, np.nan),
+            used=rec.used & keep[:, None],
+        )
 
     def _resolve_duplicates(
         self, rec: Reconstruction, predicted: np.ndarray, repairs: dict[str, Repairs]
