@@ -67,7 +67,7 @@ class Prediction:
         steps = (index - self.last_index).astype(np.float64)
         out = self.last + self.velocity * steps[:, None]
         # Lost for more than max_gap frames before ``index``: too old to guide anyone.
-        out[(steps - 1 > self.max_gap) | (steps < 0)] = np.nan
+        out[np.abs(steps) - 1 > self.max_gap] = np.nan
         return out
 
 

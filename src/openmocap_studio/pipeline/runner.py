@@ -204,7 +204,8 @@ class CaptureStage:
         # untrusted single view spreads no name, a lost marker needs 3 of them.
         self._unconfirmed = unconfirmed
         self._held = np.zeros((n_cams, n_markers), bool)
-        self._prediction: tuple[np.ndarray, np.ndarray] | None = None
+        self._prediction: tuple[int | None, np.ndarray, np.ndarray] | None = None
+        self._frame_index: int | None = None
         self._leaning = np.zeros(n_markers, np.int64)
 
     def hints(self, index: int | None = None) -> dict[str, Points2D]:
@@ -219,13 +220,13 @@ class CaptureStage:
         for the frame they hold (:func:`hints_from`) while this stage goes on."""
         return self._predictor.snapshot()
 
-    def _predicted_px(self) -> tuple[np.ndarray, np.ndarray]:
-        """The next frame's predicted ``(M, 3)`` points and their ``(C, M, 2)`` px,
-        computed once per frame (hints and reconstruction both use them)."""
-        if self._prediction is None:
-            xyz = self._predictor.predict()
-            self._prediction = (xyz, project_markers(self._arrays, xyz))
-        return self._prediction
+    def _predicted_px(self, index: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``index``'s predicted ``(M, 3)`` points and their ``(C, M, 2)`` px
+        (default: the frame after the last one), computed once per frame set."""
+        if self._prediction is None or self._prediction[0] != index:
+            xyz = self._predictor.predict(index)
+            self._prediction = (index, xyz, project_markers(self._arrays, xyz))
+        return self._prediction[1], self._prediction[2]
 
     def reconstruct(
         self, results: Mapping[str, CameraResult | None], index: int, time_s: float
@@ -275,7 +276,8 @@ class CaptureStage:
         with self.timings.measure("reconstruct"):
             observed = points
             if self.feedback:
-                prediction, predicted = self._predicted_px()
+                prediction, predicted = self._predicted_px(index)
+                self._frame_index = index
                 area_ref = self._expected_area(prediction)
                 observed = self._select_views(points, area, area_ref, predicted, poi_xy, poi_area)
             rec = self.reconstructor.reconstruct(
@@ -423,7 +425,8 @@ class CaptureStage:
         """Step 4: place markers named in one (trusted) view only, never through a
         blob that holds two markers (it would place the point off by a few px)."""
         single = ~rec.valid & (np.all(np.isfinite(points), axis=2).sum(axis=0) == 1)
-        single &= ~np.any(np.all(np.isfinite(self._predicted_px()[1]), axis=2), axis=0)
+        predicted = self._predicted_px(self._frame_index)[1]
+        single &= ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
         untrusted = np.all(np.isfinite(points), axis=2) & ~self._trusted()
         single &= ~np.any(untrusted, axis=0)
         candidates = np.flatnonzero(single)
@@ -611,7 +614,7 @@ class MocapPipeline:
         self, images: Mapping[str, np.ndarray | None], index: int, time_s: float
     ) -> FrameSetResult:
         """One frame set: ``images`` maps camera id → ``(H, W)`` uint8 or None (dropped)."""
-        hints = self.capture.hints()
+        hints = self.capture.hints(index)
         results: dict[str, CameraResult] = {}
         for cam_id, stage in self.cameras.items():
             image = images.get(cam_id)
