@@ -106,8 +106,23 @@ def render_markers(
             & (centers[:, 1] <= height - 0.5)
         )
     scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
-    for (cx, cy), r in zip(centers[ok], radii[ok], strict=True):
-        reach = r + 4.0 * edge_sigma_px + 1.0  # the edge is < 1e-8 beyond 4 sigma
+    _draw_disks(out, centers[ok], radii[ok], float(amplitude), scale, 4.0 * edge_sigma_px + 1.0)
+    return out
+
+
+def _draw_disks_numpy(
+    out: np.ndarray,
+    centers: np.ndarray,
+    radii: np.ndarray,
+    amplitude: float,
+    scale: float,
+    margin: float,
+) -> None:
+    """Add each disk ``amplitude * 0.5 erfc((d - r) * scale)`` over its patch of ``out``
+    (uint8, in place; overlapping disks add up, rounded to nearest, saturated)."""
+    height, width = out.shape
+    for (cx, cy), r in zip(centers, radii, strict=True):
+        reach = r + margin  # the edge is < 1e-8 beyond 4 sigma
         x0, x1 = max(0, math.floor(cx - reach)), min(width, math.ceil(cx + reach) + 1)
         y0, y1 = max(0, math.floor(cy - reach)), min(height, math.ceil(cy + reach) + 1)
         dx_ = np.arange(x0, x1, dtype=np.float64) - cx
@@ -115,9 +130,66 @@ def render_markers(
         distance = np.sqrt(dx_ * dx_ + dy_ * dy_)
         profile = 0.5 * erfc((distance - r) * scale)
         patch = out[y0:y1, x0:x1].astype(np.float32) + (amplitude * profile).astype(np.float32)
-        # Overlapping disks add up; rounding to nearest, saturated.
         np.copyto(out[y0:y1, x0:x1], np.clip(patch + 0.5, 0.0, 255.0), casting="unsafe")
-    return out
+
+
+def _make_numba_drawer():  # -> a compiled function, or None
+    """The same drawing compiled (nogil: camera threads render in parallel), or None
+    without numba. Rendering is most of a live synthetic camera's frame time."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency; keep working without
+        return None
+
+    @numba.njit(cache=True, nogil=True)
+    def draw(out, centers, radii, amplitude, scale, margin):  # pragma: no cover - compiled
+        height, width = out.shape
+        for k in range(centers.shape[0]):
+            cx, cy, r = centers[k, 0], centers[k, 1], radii[k]
+            reach = r + margin
+            # int(): an integer type for numba's range on every numba version.
+            x0 = max(0, int(math.floor(cx - reach)))  # noqa: RUF046
+            x1 = min(width, int(math.ceil(cx + reach)) + 1)  # noqa: RUF046
+            y0 = max(0, int(math.floor(cy - reach)))  # noqa: RUF046
+            y1 = min(height, int(math.ceil(cy + reach)) + 1)  # noqa: RUF046
+            for y in range(y0, y1):
+                dy = y - cy
+                for x in range(x0, x1):
+                    dx = x - cx
+                    d = math.sqrt(dx * dx + dy * dy)
+                    value = np.float32(out[y, x]) + np.float32(
+                        amplitude * 0.5 * math.erfc((d - r) * scale)
+                    )
+                    value = value + np.float32(0.5)
+                    if value > 255.0:
+                        value = np.float32(255.0)
+                    out[y, x] = np.uint8(value)
+
+    return draw
+
+
+_NUMBA_DRAW = _make_numba_drawer()
+
+
+def _draw_disks(
+    out: np.ndarray,
+    centers: np.ndarray,
+    radii: np.ndarray,
+    amplitude: float,
+    scale: float,
+    margin: float,
+) -> None:
+    if _NUMBA_DRAW is not None:
+        _NUMBA_DRAW(
+            out,
+            np.ascontiguousarray(centers, np.float64),
+            np.ascontiguousarray(radii, np.float64),
+            amplitude,
+            scale,
+            margin,
+        )
+    else:
+        _draw_disks_numpy(out, centers, radii, amplitude, scale, margin)
 
 
 # Sensor noise is cut from a few pre-drawn frames at a random offset: a frame's
