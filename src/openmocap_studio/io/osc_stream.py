@@ -20,13 +20,13 @@ import re
 import socket
 from collections.abc import Sequence
 from os import PathLike
-from types import TracebackType
 
 import numpy as np
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
 from openmocap_studio.errors import InputError
+from openmocap_studio.io.output_writer import AbstractOutputWriter
 from openmocap_studio.model.reconstruction import Reconstruction
 
 DEFAULT_HOST = "127.0.0.1"
@@ -54,10 +54,11 @@ def parse_address(text: str, source: str = "--stream") -> tuple[str, int]:
     return host, port
 
 
-class OscStreamWriter:
+class OscStreamWriter(AbstractOutputWriter):
     """Sends every frame written as one OSC bundle over UDP (scheme in the module
     docstring). UDP never blocks the capture: a receiver that is not there loses
-    the frames, it does not slow us."""
+    the frames, it does not slow us. An output writer whose "path" is HOST:PORT
+    (not registered by extension: it is chosen with ``--stream``)."""
 
     name = "osc"
     extension = ""
@@ -132,17 +133,6 @@ class OscStreamWriter:
         if self._sock is not None:
             self._sock.close()
             self._sock = None
-
-    def __enter__(self) -> OscStreamWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "OscStreamWriter", "osc_name", "parse_address"]
