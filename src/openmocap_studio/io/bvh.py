@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from openmocap_studio.errors import InputError
+from openmocap_studio.io.text_file import read_text_file
 
 _CHANNELS = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"}
 
@@ -102,11 +103,7 @@ def _axis_rotation(axis: int, angle: np.ndarray) -> np.ndarray:
 def read_bvh(path: str | PathLike[str]) -> BvhFile:
     """Read a BVH file (with or without MOTION). InputError naming the file and line."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8-sig", errors="replace")
-    except OSError as exc:
-        raise InputError(f"cannot read ({exc.strerror or exc})", path) from None
-    return parse_bvh(text, path)
+    return parse_bvh(read_text_file(path, "BVH text file"), path)
 
 
 def parse_bvh(text: str, source: str | PathLike[str] = "BVH") -> BvhFile:

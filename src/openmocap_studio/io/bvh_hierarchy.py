@@ -13,6 +13,7 @@ from os import PathLike
 from pathlib import Path
 
 from openmocap_studio.errors import InputError
+from openmocap_studio.io.text_file import read_text_file
 
 
 @dataclass(frozen=True)
@@ -32,18 +33,7 @@ def read_bvh_hierarchy(path: str | PathLike[str]) -> BvhHierarchy:
     """Parse ``path``'s HIERARCHY; InputError naming the file for a file that is not
     text, has no HIERARCHY/ROOT, unbalanced braces, a joint without a name, or a
     name used twice."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read ({exc.strerror or exc})", path) from None
-    if b"\0" in raw:
-        raise InputError("is a binary file, not a BVH text file", path)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return parse_bvh_hierarchy(text, path)
+    return parse_bvh_hierarchy(read_text_file(path, "BVH text file"), Path(path))
 
 
 def parse_bvh_hierarchy(text: str, source: str | PathLike[str] = "BVH") -> BvhHierarchy:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.bvh_hierarchy import read_bvh_hierarchy
+from openmocap_studio.io.text_file import read_text_file
 
 RESOURCES = "openmocap_studio.resources"
 DEFAULT_NAMES_FILE = "default_names.txt"
@@ -48,16 +49,7 @@ def read_names(path: str | PathLike[str]) -> tuple[str, ...]:
     """The names of a text file (see :func:`parse_names`); InputError for an
     unreadable, binary or empty file."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read ({exc.strerror or exc})", path) from None
-    if b"\0" in raw:
-        raise InputError("is a binary file, not a text file of names", path)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError("is not UTF-8 text", path) from None
+    text = read_text_file(path, "text file of names", latin1_fallback=False)
     if any(ord(c) < 32 and c not in "\t\r\n\f\v" for c in text):
         raise InputError("has control characters (a binary file?)", path)
     return parse_names(text, path)
