@@ -1,0 +1,104 @@
+"""Accuracy over several captures and rigs: the capture stage's regression harness.
+
+Run ``python scripts/bench_accuracy.py`` (``--quick`` for the walking takes only).
+Renders real marker captures through synthetic rigs (640x480, f 600 px, k1 -0.1,
+noise σ 2), processes each with the true calibration and the synth's frame-0
+labels, and prints RMS / max error, marker-frames off by more than 30 mm
+(swaps among them) and coverage against the ground truth. Captures: the OpenSim
+walk (tests/data) through 2, 4 and 8 cameras; the two OpenSim running captures
+through 4 and 6 cameras (from ../shared/data when present); the walk through a
+wider rig framed for a wand volume (markers smaller in the images).
+
+The capture stage is tuned on these: a change should not add a gross error to
+any line (the target is 0 everywhere).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from openmocap_studio.cameras.rig import SyntheticRig
+from openmocap_studio.cameras.scenes import TrajectoryScene, WandScene
+from openmocap_studio.cameras.synth_take import render_take
+from openmocap_studio.io.calibration_file import read_calibration
+from openmocap_studio.io.labels_file import read_labels
+from openmocap_studio.io.take import read_take
+from openmocap_studio.io.trc import TrcWriter, read_trc
+from openmocap_studio.pipeline.evaluation import compare
+from openmocap_studio.pipeline.runner import run_take
+
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "tests" / "data" / "opensim_gait2354_subject01_walk1.trc"
+SHARED = ROOT.parent / "shared" / "data" / "trajectories"
+RUNS = ("opensim_rajagopal_motion_capture_run.trc", "opensim_hamner_subject02_running.trc")
+
+
+def cases(quick: bool) -> list[tuple[str, Path, int, int, bool]]:
+    """(label, trajectory, cameras, seed, wand-volume rig)."""
+    out = [(f"walk, {n} cameras", WALK, n, 0, False) for n in (2, 4, 8)]
+    if quick:
+        return out
+    for name in RUNS:
+        if (SHARED / name).is_file():
+            out += [
+                (f"{name.split('_')[1]} run, {n} cameras", SHARED / name, n, 3, False)
+                for n in (4, 6)
+            ]
+    out.append(("walk, 4 cameras, wand-volume rig", WALK, 4, 0, True))
+    return out
+
+
+def run_case(tmp: Path, trajectory: Path, n_cameras: int, seed: int, wide: bool):
+    scene = TrajectoryScene.from_file(trajectory)
+    if wide:
+        wand = WandScene()
+        lo = np.minimum(scene.bounds()[0], wand.bounds()[0])
+        hi = np.maximum(scene.bounds()[1], wand.bounds()[1])
+        rig = SyntheticRig.around(
+            np.stack([lo, hi]), n_cameras, seed=seed, marker_radius_mm=wand.marker_radius_mm
+        )
+    else:
+        rig = SyntheticRig.around(scene, n_cameras, seed=seed)
+    take_dir = render_take(scene, rig, tmp / "take", noise_sigma=2.0, seed=seed).take_dir
+    take = read_take(take_dir)
+    cal = read_calibration(take_dir / "calibration.json")
+    labels = read_labels(take_dir / "labels.json")
+    out = tmp / "out.trc"
+    writer = TrcWriter()
+    writer.open(out, labels.names, take.fps, cal.units)
+    start = time.perf_counter()
+    try:
+        run_take(take, cal, labels, [writer])
+    finally:
+        writer.close()
+    seconds = time.perf_counter() - start
+    return compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal), seconds
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="the walking takes only")
+    args = parser.parse_args()
+    print(f"{'capture':<40} {'RMS mm':>7} {'max mm':>7} {'>30mm':>6} {'swaps':>6} {'coverage':>9}")
+    worst = 0
+    for label, trajectory, n, seed, wide in cases(args.quick):
+        with tempfile.TemporaryDirectory() as tmp:
+            report, _ = run_case(Path(tmp), trajectory, n, seed, wide)
+        worst = max(worst, report.gross)
+        print(
+            f"{label:<40} {report.rms_mm:>7.3f} {report.max_mm:>7.1f} {report.gross:>6d} "
+            f"{report.swapped:>6d} {100 * report.coverage:>8.2f}%",
+            flush=True,
+        )
+    print(f"most marker-frames off by > 30 mm in one capture: {worst}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
