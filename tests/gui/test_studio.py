@@ -179,8 +179,11 @@ def test_open_take_seek_step(qtbot, studio, tmp_path):
     assert window.frame_slider.isEnabled() and window.frame_slider.maximum() == 29
     assert not core.is_playing and core.position == 0
     window.frame_slider.setValue(20)  # the user drags the slider
+    # The seek is done when every camera shows frame 20 (not only the first one).
     qtbot.waitUntil(
-        lambda: core.position == 20 and core.latest_camera("cam0").index == 20,
+        lambda: (
+            core.position == 20 and all(core.latest_camera(c).index == 20 for c in core.camera_ids)
+        ),
         timeout=TIMEOUT_MS,
     )
     step(qtbot, window, core)
