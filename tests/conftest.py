@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -19,6 +21,17 @@ def pytest_configure(config: pytest.Config) -> None:
     # After pytest-xvfb's own configure has set DISPLAY (when Xvfb is available): Qt
     # must use xcb there (GL needs it); without a display, offscreen.
     os.environ["QT_QPA_PLATFORM"] = "xcb" if os.environ.get("DISPLAY") else "offscreen"
+
+
+@pytest.fixture(autouse=True)
+def collect_garbage_on_the_main_thread() -> Iterator[None]:
+    """Collect a test's garbage here, after it: Qt objects left in reference cycles
+    must be destroyed on the GUI thread. Left to Python's collector, they may be
+    destroyed on whatever worker thread triggers a collection next, which
+    deadlocks Qt (a QMenu deleted by a camera thread while the main thread builds
+    menus: seen in CI)."""
+    yield
+    gc.collect()
 
 
 @pytest.fixture
