@@ -88,10 +88,14 @@ def test_a_dead_camera_costs_the_others_no_frame(mode: str, qtbot, monkeypatch) 
             sets.append(fs.index)
         time.sleep(0.002)
     good = [c for c in core.camera_ids if c != "cam2"]
+    # Frames delivered up to now, then the frame sets reconstructed a moment later:
+    # counted the other way round, frames delivered while a busy machine gets to
+    # the stop would look lost.
+    produced = min(cams[int(c[-1])].delivered for c in good)
+    time.sleep(0.2)
     snaps = {c: core.latest_camera(c) for c in core.camera_ids}
     history = core.stage_history(60.0)
     core.stop()
-    produced = min(cams[int(c[-1])].delivered for c in good)
     assert produced >= 90
     assert all(snaps[c].dropped == 0 for c in good), {c: snaps[c].dropped for c in good}
     assert all(snaps[c].status == "ok" for c in good)

@@ -9,6 +9,7 @@ is kept in QSettings.
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from pathlib import Path
 
@@ -54,6 +55,10 @@ def configure_core(core: object, args: argparse.Namespace) -> Path:
     return path
 
 
+# How often the GUI thread collects garbage (ms): see main().
+GC_INTERVAL_MS = 2000
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the studio until its window closes; the core is stopped (threads joined)."""
     from openmocap_studio.runtime.core import MocapCore
@@ -79,8 +84,17 @@ def main(args: argparse.Namespace) -> int:
                 window.start_recording(Path(output))
                 QTimer.singleShot(int(duration * 1000), window.stop_recording)
         window.show()
+        # Garbage is collected on this (the GUI) thread only: Python's collector,
+        # run by whichever thread allocates, would otherwise destroy Qt objects left
+        # in reference cycles on a camera thread, which deadlocks Qt.
+        gc.disable()
+        collector = QTimer()
+        collector.timeout.connect(gc.collect)
+        collector.start(GC_INTERVAL_MS)
         code = int(app.exec())
+        collector.stop()
     finally:
+        gc.enable()
         core.stop()
         try:
             save_settings(core.settings(), settings_path)
