@@ -39,7 +39,7 @@ import numpy as np
 
 from openmocap_studio import __version__
 from openmocap_studio.errors import InputError
-from openmocap_studio.io.output_writer import WRITERS, AbstractOutputWriter
+from openmocap_studio.io.output_writer import WRITERS, AbstractOutputWriter, skipped_indices
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.trajectory import MarkerTrajectories
 
@@ -305,16 +305,10 @@ class C3dWriter(AbstractOutputWriter):
             raise ValueError("C3dWriter is not open")
         index = int(reconstruction.index)
         m = len(self.names)
+        for _ in skipped_indices(self.path, self._last_index, index):
+            self._xyz.append(np.full((m, 3), np.nan))
         if self._first_index is None:
             self._first_index = index
-        elif index <= self._last_index:  # type: ignore[operator]
-            raise ValueError(
-                f"{self.path}: frame {index} after frame {self._last_index} "
-                "(frame indices must increase)"
-            )
-        else:
-            for _ in range(self._last_index + 1, index):  # type: ignore[operator]
-                self._xyz.append(np.full((m, 3), np.nan))
         positions = self._mapping.get(reconstruction.names)
         if positions is None:
             lookup = {n: i for i, n in enumerate(reconstruction.names)}

@@ -48,4 +48,17 @@ class AbstractOutputWriter(ABC):
         self.close()
 
 
+def skipped_indices(path: object, last_index: int | None, index: int) -> range:
+    """The frame indices between the last one written and ``index`` (empty rows a
+    file writer fills in); ValueError naming ``path`` when ``index`` does not
+    increase. ``last_index`` None: nothing written yet."""
+    if last_index is None:
+        return range(0)
+    if index <= last_index:
+        raise ValueError(
+            f"{path}: frame {index} after frame {last_index} (frame indices must increase)"
+        )
+    return range(last_index + 1, index)
+
+
 WRITERS: Registry[AbstractOutputWriter] = Registry("writer")

@@ -32,7 +32,7 @@ from typing import BinaryIO
 import numpy as np
 
 from openmocap_studio.errors import InputError
-from openmocap_studio.io.output_writer import WRITERS, AbstractOutputWriter
+from openmocap_studio.io.output_writer import WRITERS, AbstractOutputWriter, skipped_indices
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.trajectory import MarkerTrajectories
 
@@ -278,17 +278,11 @@ class TextRowWriter(AbstractOutputWriter):
         if self._file is None:
             raise ValueError(f"{type(self).__name__} is not open")
         index = int(reconstruction.index)
+        empty = [""] * (3 * len(self.names))
+        for skipped in skipped_indices(self.path, self._last_index, index):
+            self._file.write(self._numbered_row(skipped, empty))
         if self._first_index is None:
             self._first_index = index
-        elif index <= self._last_index:  # type: ignore[operator]
-            raise ValueError(
-                f"{self.path}: frame {index} after frame {self._last_index} "
-                "(frame indices must increase)"
-            )
-        else:
-            empty = [""] * (3 * len(self.names))
-            for skipped in range(self._last_index + 1, index):  # type: ignore[operator]
-                self._file.write(self._numbered_row(skipped, empty))
         self._file.write(self._numbered_row(index, self._cells(reconstruction)))
         self._last_index = index
         self.rows_written = index - self._first_index + 1
