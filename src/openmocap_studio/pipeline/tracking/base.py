@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+
+import numpy as np
 
 from openmocap_studio.model.pois import POIs
 from openmocap_studio.model.tracked import TrackedPoints
@@ -12,6 +14,51 @@ from openmocap_studio.registry import Registry
 
 # {label: (x, y)} px, or (x, y, radius_px) for a hint less sure than usual.
 Hints = Mapping[str, tuple[float, ...]]
+
+
+class HintArray(Mapping[str, tuple[float, ...]]):
+    """One camera's hints as arrays (what the capture stage makes on the hot path):
+    a read-only :data:`Hints` mapping, so any tracker can take it, whose arrays a
+    tracker may use directly instead of one Python tuple per label.
+
+    Attributes:
+        names: ``(H,)`` the labels, distinct.
+        xy: ``(H, 2)`` float64 distorted px, finite.
+        radius: ``(H,)`` float64 px gate of an unsure hint, NaN for a sure hint
+            (the tracker's own ``hint_radius_px``).
+    """
+
+    __slots__ = ("_index", "names", "radius", "xy")
+
+    def __init__(self, names: tuple[str, ...], xy: np.ndarray, radius: np.ndarray) -> None:
+        self.names = tuple(names)
+        self.xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        self.radius = np.asarray(radius, np.float64).reshape(-1)
+        if not (len(self.names) == len(self.xy) == len(self.radius)):
+            raise ValueError("HintArray names, xy and radius differ in length")
+        self._index: dict[str, int] | None = None
+
+    @property
+    def sure(self) -> np.ndarray:
+        """``(H,)`` bool: the hint is sure (no radius of its own)."""
+        return np.isnan(self.radius)
+
+    def __getitem__(self, name: str) -> tuple[float, ...]:
+        if self._index is None:
+            self._index = {n: i for i, n in enumerate(self.names)}
+        i = self._index[name]
+        x, y = float(self.xy[i, 0]), float(self.xy[i, 1])
+        r = float(self.radius[i])
+        return (x, y) if r != r else (x, y, r)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __repr__(self) -> str:
+        return f"HintArray({dict(self.items())!r})"
 
 
 class AbstractTracker(Stage, ABC):
