@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,7 @@ from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS, AbstractRec
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
 from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.pipeline.tracking import TRACKERS, AbstractTracker
+from openmocap_studio.pipeline.tracking.base import HintArray
 
 Progress = Callable[[int, int], None]
 
@@ -120,6 +122,11 @@ class CameraStage:
 
     def process(self, image: np.ndarray, index: int, hints: Points2D | None = None) -> CameraResult:
         """Detect and track one ``(H, W)`` uint8 frame."""
+        return self.track(self.detect(image, index), index, hints)
+
+    def detect(self, image: np.ndarray, index: int) -> POIs:
+        """The POIs of one ``(H, W)`` uint8 frame (the camera's thread: the detector
+        is compiled ``nogil``, so cameras detect in parallel)."""
         if image.shape != (self.height, self.width):
             raise InputError(
                 f"frame {index} is {image.shape[1]}x{image.shape[0]} px, "
@@ -127,7 +134,10 @@ class CameraStage:
                 self.camera_id,
             )
         with self.timings.measure("detect"):
-            pois = self.detector.detect(image)
+            return self.detector.detect(image)
+
+    def track(self, pois: POIs, index: int, hints: Points2D | None = None) -> CameraResult:
+        """Advance the tracker one frame on detected ``pois`` (the frame-set engine)."""
         with self.timings.measure("track"):
             tracked = self.tracker.update(pois, hints or None)
         return CameraResult(self.camera_id, index, pois, tracked)
@@ -208,7 +218,7 @@ class CaptureStage:
         self._frame_index: int | None = None
         self._leaning = np.zeros(n_markers, np.int64)
 
-    def hints(self, index: int | None = None) -> dict[str, Points2D]:
+    def hints(self, index: int | None = None) -> dict[str, HintArray]:
         """Where each marker should be at frame ``index`` (default: the next frame),
         per camera (empty without feedback)."""
         if not self.feedback:
@@ -511,26 +521,25 @@ def hints_from(
     names: Sequence[str],
     index: int | None = None,
     camera: int | None = None,
-) -> dict[str, Points2D]:
-    """Hints ``{camera_id: {name: (x, y) or (x, y, radius)}}`` at frame ``index`` from a
-    :class:`Prediction` (all cameras, or camera number ``camera`` only).
+) -> dict[str, HintArray]:
+    """Hints ``{camera_id: HintArray}`` at frame ``index`` from a :class:`Prediction`
+    (all cameras, or camera number ``camera`` only): every marker with a prediction
+    that falls inside the image, in marker order.
 
     A marker whose velocity is not known yet (seen in one frame) gets an unsure hint
-    ``(x, y, UNSURE_HINT_RADIUS_PX)``: it is where the marker was, and a fast marker
+    (radius ``UNSURE_HINT_RADIUS_PX``): it is where the marker was, and a fast marker
     is out of a sure hint's narrow gate."""
     xyz = prediction.at(index)
+    names = tuple(names)
     ids = [c.id for c in cameras.cameras]
-    out: dict[str, Points2D] = {}
+    radius = np.where(prediction.moving, np.nan, UNSURE_HINT_RADIUS_PX)
+    out: dict[str, HintArray] = {}
     for c in range(len(ids)) if camera is None else [camera]:
         model = cameras.cameras[c]
-        px = model.project(xyz)  # one camera only: camera threads call this per frame
+        px = model.project(xyz)  # (M, 2) px, the camera's own lens model
         with np.errstate(invalid="ignore"):
             ok = np.flatnonzero(np.all(np.isfinite(px), axis=1) & model.in_image(px))
-        hints: Points2D = {}
-        for m in ok:
-            x, y = float(px[m, 0]), float(px[m, 1])
-            hints[names[m]] = (x, y) if prediction.moving[m] else (x, y, UNSURE_HINT_RADIUS_PX)
-        out[ids[c]] = hints
+        out[ids[c]] = HintArray(tuple(names[m] for m in ok), px[ok], radius[ok])
     return out
 
 
@@ -567,8 +576,83 @@ class FrameSetResult:
     reconstruction: Reconstruction
 
 
+Clicks = Sequence[tuple[str, float, float]]
+Guard = Callable[[str], AbstractContextManager[Any]]
+
+
+def _unguarded(camera_id: str) -> AbstractContextManager[Any]:
+    return nullcontext()
+
+
+class FrameSetEngine:
+    """One frame set, camera POIs → 3D: the one orchestration that offline
+    ``process``, replayed takes and live cameras all run.
+
+    In order: the hints of the frame set's own index (the 3D prediction
+    reprojected) → each camera's tracker → the clicks due at this frame → the
+    capture stage (reconstruction and its rules) → the repairs applied to the
+    trackers, before the next frame set is tracked.
+
+    Detection is not here: it needs only the image and runs where the frame is
+    (the camera's thread, or the offline loop). The camera stages are passed per
+    call (the studio swaps trackers live); ``guard(camera_id)`` is held around every
+    use of that camera's tracker (the studio's lock against a click arriving from
+    the GUI meanwhile; nothing offline).
+    """
+
+    def __init__(self, capture: CaptureStage) -> None:
+        self.capture = capture
+        self._clicks: dict[str, tuple[int, list[tuple[str, float, float]]]] = {}
+        self.unmatched_clicks: dict[str, list[str]] = {}
+
+    def schedule_clicks(self, frame: int, clicks: Mapping[str, Clicks]) -> None:
+        """Apply ``{camera_id: [(name, x, y)]}`` to each camera at its first frame
+        ``>= frame`` (its frame then; a camera that dropped it, at its next one)."""
+        for cam_id, cam_clicks in clicks.items():
+            self._clicks[cam_id] = (int(frame), [(n, float(x), float(y)) for n, x, y in cam_clicks])
+
+    def clear_clicks(self) -> None:
+        self._clicks.clear()
+
+    def process(
+        self,
+        detected: Mapping[str, POIs | None],
+        index: int,
+        time_s: float,
+        stages: Mapping[str, CameraStage],
+        guard: Guard = _unguarded,
+    ) -> tuple[dict[str, CameraResult], Reconstruction, dict[str, Repairs]]:
+        """Track and reconstruct frame set ``index``: ``detected`` maps camera id →
+        that camera's POIs, or None / absent when it has no frame. Returns every
+        camera's labelled result, the reconstruction and the repairs (applied)."""
+        hints = self.capture.hints(index)
+        results: dict[str, CameraResult] = {}
+        for cam_id, pois in detected.items():
+            stage = stages.get(cam_id)
+            if pois is None or stage is None:
+                continue
+            with guard(cam_id):
+                result = stage.track(pois, index, hints.get(cam_id))
+                due = self._clicks.get(cam_id)
+                if due is not None and index >= due[0]:
+                    del self._clicks[cam_id]
+                    missed = stage.apply_clicks(due[1])
+                    if missed:
+                        self.unmatched_clicks[cam_id] = missed
+                    result = stage.current(index)
+            results[cam_id] = result
+        rec, repairs = self.capture.reconstruct(results, index, time_s)
+        for cam_id, fixes in repairs.items():
+            stage = stages.get(cam_id)
+            if stage is not None and fixes:
+                with guard(cam_id):
+                    apply_repairs(stage.tracker, fixes)
+        return results, rec, repairs
+
+
 class MocapPipeline:
-    """Every camera's stage and the capture stage, run one frame set at a time."""
+    """Every camera's stage and the frame-set engine, run one frame set at a time
+    (detection in the same thread: the offline form)."""
 
     def __init__(
         self,
@@ -588,18 +672,26 @@ class MocapPipeline:
             )
             for cam in calibration.cameras
         }
-        self.capture = CaptureStage(
-            calibration,
-            names,
-            self.settings.make_reconstructor(),
-            feedback=self.settings.feedback,
+        self.engine = FrameSetEngine(
+            CaptureStage(
+                calibration,
+                names,
+                self.settings.make_reconstructor(),
+                feedback=self.settings.feedback,
+            )
         )
-        self._pending_labels: InitialLabels | None = None
-        self.unmatched_clicks: dict[str, list[str]] = {}
+
+    @property
+    def capture(self) -> CaptureStage:
+        return self.engine.capture
 
     @property
     def names(self) -> tuple[str, ...]:
         return self.capture.names
+
+    @property
+    def unmatched_clicks(self) -> dict[str, list[str]]:
+        return self.engine.unmatched_clicks
 
     def schedule_labels(self, labels: InitialLabels) -> None:
         """Apply these clicks when frame ``labels.frame`` is processed; their names
@@ -607,32 +699,23 @@ class MocapPipeline:
         unknown = sorted(set(labels.cameras) - set(self.cameras))
         if unknown:
             raise InputError(f"labels name camera(s) {', '.join(unknown)} not in the calibration")
-        self._pending_labels = labels
+        self.engine.clear_clicks()
+        self.engine.schedule_clicks(
+            labels.frame,
+            {cam: [(c.name, c.x, c.y) for c in clicks] for cam, clicks in labels.cameras.items()},
+        )
         self.capture.set_names([*self.capture.names, *labels.names])
 
     def process(
         self, images: Mapping[str, np.ndarray | None], index: int, time_s: float
     ) -> FrameSetResult:
         """One frame set: ``images`` maps camera id → ``(H, W)`` uint8 or None (dropped)."""
-        hints = self.capture.hints(index)
-        results: dict[str, CameraResult] = {}
-        for cam_id, stage in self.cameras.items():
-            image = images.get(cam_id)
-            if image is not None:
-                results[cam_id] = stage.process(image, index, hints.get(cam_id))
-        labels = self._pending_labels
-        if labels is not None and index >= labels.frame:
-            self._pending_labels = None
-            for cam_id, clicks in labels.cameras.items():
-                if cam_id not in results:
-                    continue
-                missed = self.cameras[cam_id].apply_clicks([(c.name, c.x, c.y) for c in clicks])
-                if missed:
-                    self.unmatched_clicks[cam_id] = missed
-                results[cam_id] = self.cameras[cam_id].current(index)
-        rec, repairs = self.capture.reconstruct(results, index, time_s)
-        for cam_id, fixes in repairs.items():
-            apply_repairs(self.cameras[cam_id].tracker, fixes)
+        detected = {
+            cam_id: stage.detect(image, index)
+            for cam_id, stage in self.cameras.items()
+            if (image := images.get(cam_id)) is not None
+        }
+        results, rec, _ = self.engine.process(detected, index, time_s, self.cameras)
         return FrameSetResult(index, time_s, results, rec)
 
     def timings(self) -> StageTimings:
