@@ -19,8 +19,29 @@ another label needs it more.
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+_KERNELS: ModuleType | None = None
+
+
+def _kernels() -> ModuleType:
+    """The compiled gating kernels (numba imported on first use, not at import)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from openmocap_studio.pipeline.tracking import _kernels
+
+        _KERNELS = _kernels
+    return _KERNELS
+
+
+def _f64(a: object, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array of ``shape`` (no copy when it already is)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a.reshape(shape)
+    return np.ascontiguousarray(a, np.float64).reshape(shape)
 
 
 def associate(
@@ -44,39 +65,24 @@ def associate(
         ``(M,)`` int64 index into ``points`` for each label, -1 for no match. No
         index appears twice.
     """
-    centers = np.asarray(centers, np.float64).reshape(-1, 2)
-    gates = np.asarray(gates, np.float64).reshape(-1)
-    sigmas = gates / 3.0 if sigmas is None else np.asarray(sigmas, np.float64).reshape(-1)
-    points = np.asarray(points, np.float64).reshape(-1, 2)
+    centers = _f64(centers, (-1, 2))
+    gates = _f64(gates, (-1,))
+    sigmas = gates / 3.0 if sigmas is None else _f64(sigmas, (-1,))
+    points = _f64(points, (-1, 2))
     m, n = len(centers), len(points)
     out = np.full(m, -1, np.int64)
     if m == 0 or n == 0:
         return out
-    diff = centers[:, None, :] - points[None, :, :]
-    d2 = np.einsum("mnk,mnk->mn", diff, diff)
-    allowed = d2 <= (gates * gates)[:, None]
-    # Only labels and points with at least one allowed pair take part: keeps
-    # the solver's problem small when most labels have a single candidate.
-    rows = np.flatnonzero(allowed.any(axis=1))
-    if not len(rows):
-        return out
-    cols = np.flatnonzero(allowed[rows].any(axis=0))
-    sub_ok = allowed[np.ix_(rows, cols)]
-    sig = sigmas[rows]
-    log_term = 2.0 * np.log(sig)
-    cost = 0.5 * d2[np.ix_(rows, cols)] / (sig * sig)[:, None] + log_term[:, None]
-    miss = float(np.max(0.5 * (gates[rows] / sig) ** 2 + log_term))
-    r, c = sub_ok.shape
-    # A forbidden entry costs more than any feasible total, and a feasible total
-    # always exists (every row may take its own miss column).
-    span = max(abs(miss), float(np.abs(np.where(sub_ok, cost, 0.0)).max()))
-    forbidden = (2.0 * span + 1.0) * (r + 1)
-    full = np.full((r, c + r), forbidden)
-    full[:, :c] = np.where(sub_ok, cost, forbidden)
-    full[np.arange(r), c + np.arange(r)] = miss
-    ri, ci = linear_sum_assignment(full)
-    hit = ci < c
-    ri, ci = ri[hit], ci[hit]
-    hit = sub_ok[ri, ci]
-    out[rows[ri[hit]]] = cols[ci[hit]]
+    kernels = _kernels()
+    # Only labels and points with at least one allowed pair take part: keeps the
+    # solver's problem small. When no label has a choice and no point is wanted
+    # twice (most frames: each label has its own blob) the kernel assigns
+    # directly, exactly as the solver would; otherwise it builds the solver's
+    # matrix, the same one (to the bit) this function always solved.
+    code, full, sub_ok, rows, _cols = kernels.gate_and_cost(
+        centers, gates, sigmas, 2.0 * np.log(sigmas), points, out
+    )
+    if code == kernels.SOLVE:
+        _, col_of_row = linear_sum_assignment(full)
+        kernels.scatter(col_of_row, sub_ok, rows, _cols, out)
     return out
