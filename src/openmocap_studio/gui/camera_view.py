@@ -94,6 +94,9 @@ class CameraView(QWidget):
         self._press: QPointF | None = None
         self._panning = False
         self._paint_times: deque[float] = deque(maxlen=256)
+        #: paint events and new snapshots taken (tests and benches count repaints)
+        self.paints = 0
+        self.redraws = 0
         self._pending_new_frame = False
         self.chooser: QMenu | None = None
         self.context_menu: QMenu | None = None
@@ -133,7 +136,9 @@ class CameraView(QWidget):
         return self._snapshot
 
     def refresh(self, force: bool = False) -> bool:
-        """Read the camera's latest snapshot; repaint if it is a new one. True if new."""
+        """Read the camera's latest snapshot; repaint if it is a new one (another
+        image, labels or status than the one shown). True if new; else nothing is
+        touched, so polling an idle camera costs no paint."""
         snap = self._core.latest_camera(self.camera_id)
         if snap is None:
             return False
@@ -158,6 +163,7 @@ class CameraView(QWidget):
                 image.data, w, h, image.strides[0], QImage.Format.Format_Grayscale8
             )
         self._pending_new_frame = self._pending_new_frame or new_frame
+        self.redraws += 1
         self.update()
         return True
 
@@ -238,6 +244,7 @@ class CameraView(QWidget):
         return len(recent) / span if span > 0.5 else (len(recent) - 1) / (recent[-1] - recent[0])
 
     def paintEvent(self, event: QPaintEvent) -> None:
+        self.paints += 1
         painter = QPainter(self)
         painter.fillRect(self.rect(), QColor(18, 18, 20))
         s = self.scale

@@ -49,7 +49,7 @@ def stacked_series(history: list[Any]) -> tuple[np.ndarray, list[str], np.ndarra
 
 
 def sync_skew_text(history: list[Any]) -> str:
-    """" · sync skew median a ms, max b ms" over the frame sets (the spread of their
+    """ " · sync skew median a ms, max b ms" over the frame sets (the spread of their
     cameras' timestamps), or "" when every frame set was exactly in sync."""
     skew = np.array([getattr(h, "skew_ms", 0.0) for h in history], np.float64)
     if not len(skew) or not skew.any():
@@ -73,6 +73,10 @@ class DiagnosticsView(QWidget):
         self._curves: dict[str, pg.PlotDataItem] = {}
         self._fills: dict[str, pg.FillBetweenItem] = {}
         self._base = self.plot.plot([0.0], [0.0], pen=None)
+        self._plotted: Any = None  # the last frame set plotted (identity)
+        self._y_top: float | None = None
+        #: times the plot was redrawn with new frame sets (tests count them)
+        self.redraws = 0
         self.summary = QLabel("no frames yet")
         self.summary.setWordWrap(True)
         self.summary.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
@@ -106,9 +110,21 @@ class DiagnosticsView(QWidget):
             self._fills[key] = fill
         return self._curves[key]
 
-    def refresh(self) -> None:
-        """Redraw from ``core.stage_history()`` and the cameras' latest snapshots."""
+    def refresh(self) -> bool:
+        """Redraw from ``core.stage_history()`` and the cameras' latest snapshots,
+        only what changed: the plot when a new frame set came (True then), the
+        table's cells whose text changed."""
         history = self._core.stage_history(HISTORY_S)
+        last = history[-1] if history else None
+        new = last is not None and last is not self._plotted
+        if new:
+            self._plotted = last
+            self.redraws += 1
+            self._plot(history)
+        self._refresh_table()
+        return new
+
+    def _plot(self, history: list[Any]) -> None:
         t, keys, cum = stacked_series(history)
         if len(t):
             self._base.setData(t, np.zeros_like(t))
@@ -121,14 +137,16 @@ class DiagnosticsView(QWidget):
             total = cum[-1]
             # A few slow frame sets (a GC pause) must not flatten the plot.
             top = float(np.percentile(total, 98)) * 1.3 if len(total) > 10 else float(total.max())
-            self.plot.setYRange(0.0, max(top, 0.5), padding=0)
+            top = max(top, 0.5)
+            if self._y_top is None or not 0.8 <= top / self._y_top <= 1.25:
+                self._y_top = top  # only a real change rescales (each one repaints the axis)
+                self.plot.setYRange(0.0, top, padding=0)
             self.summary.setText(
                 f"{len(history)} frame sets in {-t[0]:.1f} s · processing "
                 f"{np.median(total):.2f} ms median · camera-frame→3D latency median "
                 f"{np.median(latency):.2f} ms, p95 {np.percentile(latency, 95):.2f} ms"
                 + sync_skew_text(history)
             )
-        self._refresh_table()
 
     def _refresh_table(self) -> None:
         ids = list(self._core.camera_ids)

@@ -1,7 +1,9 @@
 """The 3D visualization window: floor grid (mm, Z up), markers, bones, camera frustums.
 
 pyqtgraph's GLViewWidget: items are updated with ``setData`` from the main
-window's poll timer (:meth:`VisualizationView.refresh`), never per camera frame.
+window's poll timer (:meth:`VisualizationView.refresh`), never per camera frame,
+and only when the core has a new frame set: under Xvfb the GL is software
+(llvmpipe), so a frame drawn for nothing costs two cores' worth of threads.
 Drag orbits, wheel zooms, right-click → "Reset view".
 """
 
@@ -88,6 +90,9 @@ class VisualizationView(gl.GLViewWidget):
         self.addItem(self._markers)
         self._labels: list[gl.GLTextItem] = []
         self._shown: Any = None
+        #: frames rendered (paintGL calls) and new frame sets drawn, for tests and benches
+        self.paints = 0
+        self.redraws = 0
         self._count = 0
         self._bone_count = 0
         reset = QAction("Reset view", self)
@@ -151,24 +156,33 @@ class VisualizationView(gl.GLViewWidget):
         )
 
     # --------------------------------------------------------------- markers
+    def paintGL(self, *args: Any, **kwargs: Any) -> None:
+        self.paints += 1
+        super().paintGL(*args, **kwargs)
+
     def refresh(self) -> bool:
-        """Show the latest frame set (True when it was a new one)."""
+        """Show the latest frame set and schedule one repaint, when it is a new one
+        (another snapshot than the one shown); else touch nothing. True when new."""
         snap = self._core.latest_frame_set()
         if snap is None or snap is self._shown:
             return False
         self._shown = snap
+        self.redraws += 1
         rec = snap.reconstruction
         valid = rec.valid
         pos = rec.xyz[valid]
         self._count = len(pos)
         if self._count:
             self._markers.setData(pos=pos, color=MARKER_RGBA, size=MARKER_SIZE_PX)
-        self._markers.setVisible(bool(self._count))
+        if self._markers.visible() != bool(self._count):
+            self._markers.setVisible(bool(self._count))
         segments = self._bone_segments(rec)
         self._bone_count = len(segments) // 2
         if self._bone_count:
             self._bones.setData(pos=segments)
-        self._bones.setVisible(bool(self._bone_count))
+        if self._bones.visible() != bool(self._bone_count):
+            self._bones.setVisible(bool(self._bone_count))
+        self.update()  # setData asks too; Qt merges them into one frame
         return True
 
     def _bone_segments(self, rec: Any) -> np.ndarray:

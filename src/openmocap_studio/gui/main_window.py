@@ -1,15 +1,24 @@
 """The studio's main window: an MDI area with a pane per camera, the 3D view and
 diagnostics; menus, toolbar, status bar and the parameters dock.
 
-One QTimer polls the core at display rate (``poll_hz``, 50 by default): each tick
-the camera panes and the 3D view read the latest snapshots; the diagnostics and
-the status bar refresh every few ticks. Worker threads never touch a widget.
+One QTimer polls the core at display rate (``display_hz``: 30 by default, at most
+60; the Windows menu's "Display rate" keeps a choice in QSettings). Each tick the
+camera panes and the 3D view compare the core's latest snapshots with the ones
+they show and repaint only a new one; the diagnostics and the status bar look
+every few ticks and also change only what changed. A tick that comes late (the
+GUI thread was busy) draws the latest snapshot once: frames in between are
+skipped, never queued. So an idle studio (paused, a take at its end) paints
+nothing, which matters twice here: every millisecond of Python on the GUI thread
+competes for the GIL with the capture threads, and with a GL view in the window
+every repaint of any widget is composed through (software) OpenGL.
+Worker threads never touch a widget.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -41,12 +50,20 @@ from openmocap_studio.gui.parameters_panel import ParametersPanel
 
 SETTINGS_ORG = "OpenMoCap Studio"
 SETTINGS_APP = "studio"
-DEFAULT_POLL_HZ = 50.0
-#: Seconds between refreshes of the slower parts: on llvmpipe a 3D frame costs as
-#: much as all camera panes, and the diagnostics plot is for reading, not watching.
-GL_PERIOD_S = 0.06
+#: Display rate of the window (Hz): default, the most it takes, the menu's choices.
+DEFAULT_DISPLAY_HZ = 30.0
+MAX_DISPLAY_HZ = 60.0
+DISPLAY_RATES = (15.0, 30.0, 60.0)
+DEFAULT_POLL_HZ = DEFAULT_DISPLAY_HZ  # the former name
+#: The 3D view draws at most this often (on llvmpipe a 3D frame costs as much as
+#: all camera panes); at the default display rate that is every tick.
+GL_MAX_HZ = 30.0
+#: Seconds between looks of the slower parts: the diagnostics plot is for reading,
+#: not watching.
 DIAGNOSTICS_PERIOD_S = 0.5
 STATUS_PERIOD_S = 0.25
+#: Window over which :attr:`MainWindow.display_fps` counts the frames drawn (s).
+DISPLAY_FPS_WINDOW_S = 1.0
 
 
 def next_free_path(path: Path) -> Path:
@@ -62,6 +79,23 @@ def next_free_path(path: Path) -> Path:
         k += 1
 
 
+def _float_or(value: object, default: float) -> float:
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return default
+
+
+def _set_text(label: QLabel, text: str) -> None:
+    if label.text() != text:
+        label.setText(text)
+
+
+def _set_style(widget: QWidget, sheet: str) -> None:
+    if widget.styleSheet() != sheet:
+        widget.setStyleSheet(sheet)
+
+
 def _format_duration(seconds: float) -> str:
     minutes, secs = divmod(max(0.0, seconds), 60.0)
     return f"{int(minutes):02d}:{secs:06.3f}"
@@ -71,8 +105,11 @@ class MainWindow(QMainWindow):
     """The studio on ``core`` (default ``MocapCore.instance()``).
 
     Args:
-        settings: where window geometry is kept (default the user's QSettings).
-        poll_hz: how often the panes read the core's latest results.
+        settings: where window geometry and the display rate are kept (default the
+            user's QSettings).
+        display_hz: how often the panes look at the core's latest results (Hz,
+            clamped to 1..60); None: the rate kept in ``settings``, else 30.
+        poll_hz: the former name of ``display_hz``.
     """
 
     def __init__(
@@ -81,7 +118,8 @@ class MainWindow(QMainWindow):
         core: Any = None,
         *,
         settings: QSettings | None = None,
-        poll_hz: float = DEFAULT_POLL_HZ,
+        display_hz: float | None = None,
+        poll_hz: float | None = None,
     ) -> None:
         super().__init__(parent)
         self._core = core if core is not None else default_core()
@@ -102,8 +140,13 @@ class MainWindow(QMainWindow):
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, self.parameters)
         #: file the next recording goes to (None: ask); see :meth:`start_recording`
         self.recording_file: Path | None = None
-        self._ticks = 0
-        self._last_refresh = {"gl": 0.0, "diagnostics": 0.0, "status": 0.0}
+        #: display ticks run, and those that drew something new (see :attr:`display_fps`)
+        self.ticks = 0
+        self.frames_drawn = 0
+        self._drawn_times: deque[float] = deque()
+        self._last_refresh = {"gl": -1e9, "diagnostics": -1e9, "status": -1e9}
+        self._display_hz = DEFAULT_DISPLAY_HZ
+        self._shown_position: tuple[int | None, int] | None = None
         self._arranged = False
         self._updating_position = False
         self._build_actions()
@@ -115,7 +158,11 @@ class MainWindow(QMainWindow):
         self._timer.setObjectName("pollTimer")
         self._timer.setTimerType(Qt.TimerType.PreciseTimer)
         self._timer.timeout.connect(self.poll)
-        self.set_poll_rate(poll_hz)
+        if display_hz is None:
+            display_hz = poll_hz
+        if display_hz is None:
+            display_hz = _float_or(self._settings.value("display/hz"), DEFAULT_DISPLAY_HZ)
+        self.set_display_rate(display_hz, remember=False)
         self._connect_core()
         self._on_source_changed()
         self._on_state_changed(state_name(self._core.state))
@@ -403,6 +450,18 @@ class MainWindow(QMainWindow):
             self.window_actions[sub.windowTitle()] = action
         menu.addSeparator()
         menu.addAction(self.parameters.toggleViewAction())
+        menu.addSeparator()
+        rates = menu.addMenu("&Display rate")
+        group = QActionGroup(rates)
+        group.setExclusive(True)
+        self.display_rate_actions: dict[float, QAction] = {}
+        for hz in DISPLAY_RATES:
+            action = rates.addAction(f"{hz:g} fps")
+            action.setCheckable(True)
+            action.setChecked(hz == getattr(self, "_display_hz", None))
+            group.addAction(action)
+            action.triggered.connect(lambda _=False, r=hz: self.set_display_rate(r))
+            self.display_rate_actions[hz] = action
 
     def _build_toolbar(self) -> None:
         bar = QToolBar("Capture")
@@ -442,22 +501,44 @@ class MainWindow(QMainWindow):
             status.addPermanentWidget(label)
 
     # ------------------------------------------------------------------ poll
-    def set_poll_rate(self, hz: float) -> None:
-        """Display rate of the panes (Hz)."""
-        self._timer.setInterval(max(1, round(1000.0 / hz)))
+    @property
+    def display_hz(self) -> float:
+        """Display ticks per second asked for (the most frames drawn per second)."""
+        return self._display_hz
 
-    def poll(self) -> None:
-        """One display tick: panes read the core's latest results."""
-        self._ticks += 1
+    def set_display_rate(self, hz: float, *, remember: bool = True) -> None:
+        """Look at the core ``hz`` times a second (clamped to 1..60); ``remember``
+        keeps it in the settings for the next start."""
+        hz = min(max(float(hz), 1.0), MAX_DISPLAY_HZ)
+        self._display_hz = hz
+        self._timer.setInterval(max(1, round(1000.0 / hz)))
+        for rate, action in getattr(self, "display_rate_actions", {}).items():
+            action.setChecked(rate == hz)
+        if remember:
+            self._settings.setValue("display/hz", hz)
+
+    def set_poll_rate(self, hz: float) -> None:
+        """Display rate of the panes (Hz); the former name of :meth:`set_display_rate`."""
+        self.set_display_rate(hz, remember=False)
+
+    def poll(self) -> bool:
+        """One display tick: each pane compares the core's latest snapshot with the
+        one it shows and repaints only a new one. True when anything new was drawn.
+
+        Nothing here waits or queues: a late tick (the GUI thread was busy) draws
+        only the latest snapshot, and a tick with nothing new paints nothing."""
+        self.ticks += 1
         now = time.perf_counter()
+        drew = False
         for view in self.camera_views.values():
-            if view.isVisible():
-                view.refresh()
+            if view.isVisible() and view.refresh():
+                drew = True
         gl = self.gl_view
-        if gl is not None and now - self._last_refresh["gl"] >= GL_PERIOD_S:
+        # Half a tick of slack: at GL_MAX_HZ == display rate the 3D view draws every tick.
+        gl_due = now - self._last_refresh["gl"] >= 1.0 / GL_MAX_HZ - 0.5 / self._display_hz
+        if gl is not None and gl_due and gl.isVisible() and gl.refresh():
             self._last_refresh["gl"] = now
-            if gl.isVisible() and gl.refresh():
-                gl.update()
+            drew = True
         if now - self._last_refresh["diagnostics"] >= DIAGNOSTICS_PERIOD_S:
             self._last_refresh["diagnostics"] = now
             if self.diagnostics.isVisible():
@@ -466,12 +547,24 @@ class MainWindow(QMainWindow):
             self._last_refresh["status"] = now
             self.update_status()
         self._update_position()
+        if drew:
+            self.frames_drawn += 1
+            self._drawn_times.append(now)
+            self._forget_drawn(now)
+        return drew
+
+    def _forget_drawn(self, now: float) -> None:
+        times = self._drawn_times
+        while times and now - times[0] > DISPLAY_FPS_WINDOW_S:
+            times.popleft()
 
     @property
     def display_fps(self) -> float:
-        """Measured repaint rate of the camera panes (new frames painted per second, mean)."""
-        rates = [v.display_fps for v in self.camera_views.values() if v.isVisible()]
-        return sum(rates) / len(rates) if rates else 0.0
+        """Display frames drawn per second over the last second: ticks that gave a
+        pane (camera or 3D) something new to paint. 0 when nothing new comes."""
+        now = time.perf_counter()
+        self._forget_drawn(now)
+        return len(self._drawn_times) / DISPLAY_FPS_WINDOW_S
 
     def update_status(self) -> None:
         parts, dropped = [], 0
@@ -482,18 +575,21 @@ class MainWindow(QMainWindow):
             flag = "" if snap is None or snap.status == "ok" else f" {snap.status}"
             parts.append(f"{cid} {w}x{h} {fps}{flag}")
             dropped += snap.dropped if snap is not None else 0
-        self.cameras_label.setText("  |  ".join(parts))
-        self.dropped_label.setText(f"dropped {dropped}")
+        # Only what changed: a text or style set again repaints (and, with a GL view
+        # in the window, composes the whole window through OpenGL).
+        _set_text(self.cameras_label, "  |  ".join(parts))
+        _set_text(self.dropped_label, f"dropped {dropped}")
         state = state_name(self._core.state)
         if state == "recording":
-            self.recording_label.setText(
-                f"● REC {self._core.recorded_frames} frames → {self._core.recording_path}"
+            _set_text(
+                self.recording_label,
+                f"● REC {self._core.recorded_frames} frames → {self._core.recording_path}",
             )
-            self.recording_label.setStyleSheet("color: #c62828; font-weight: bold;")
-            self.capture_time_label.setText(f" {_format_duration(self._core.capture_time_s)} ")
+            _set_style(self.recording_label, "color: #c62828; font-weight: bold;")
+            _set_text(self.capture_time_label, f" {_format_duration(self._core.capture_time_s)} ")
         else:
-            self.recording_label.setText(state)
-            self.recording_label.setStyleSheet("")
+            _set_text(self.recording_label, state)
+            _set_style(self.recording_label, "")
 
     # -------------------------------------------------------------- playback
     def toggle_play(self) -> None:
@@ -524,18 +620,22 @@ class MainWindow(QMainWindow):
         if value != self._core.position:
             self.seek(value)
 
-    def _update_position(self) -> None:
+    def _update_position(self, force: bool = False) -> None:
         count = self._core.frame_count
         position = self._core.position
+        if not force and self._shown_position == (count, position):
+            return  # the spin box repaints on every setValue/setMaximum, even unchanged
         self._updating_position = True
         try:
             if count is None:
-                if self.frame_slider.isEnabled():
+                if self.frame_slider.isEnabled() or self.frame_total.text() != " live ":
                     self.frame_slider.setEnabled(False)
                     self.frame_spin.setEnabled(False)
                     self.frame_total.setText(" live ")
-                self.frame_spin.setMaximum(max(position, self.frame_spin.maximum()))
-                self.frame_spin.setValue(position)
+                if position > self.frame_spin.maximum():
+                    self.frame_spin.setMaximum(position)
+                if self.frame_spin.value() != position:
+                    self.frame_spin.setValue(position)
             else:
                 if self.frame_slider.maximum() != count - 1 or not self.frame_slider.isEnabled():
                     self.frame_slider.setEnabled(True)
@@ -543,17 +643,24 @@ class MainWindow(QMainWindow):
                     self.frame_slider.setRange(0, max(0, count - 1))
                     self.frame_spin.setRange(0, max(0, count - 1))
                     self.frame_total.setText(f" / {count - 1} ")
-                if not self.frame_slider.isSliderDown():
+                if not self.frame_slider.isSliderDown() and self.frame_slider.value() != position:
                     self.frame_slider.setValue(position)
-                if not self.frame_spin.hasFocus():
+                if not self.frame_spin.hasFocus() and self.frame_spin.value() != position:
                     self.frame_spin.setValue(position)
+            held = self.frame_slider.isSliderDown() or self.frame_spin.hasFocus()
+            # Looked at again next tick while the user holds the slider or edits the box.
+            self._shown_position = None if held else (count, position)
         finally:
             self._updating_position = False
 
     def _on_playback_changed(self) -> None:
+        # Emitted several times a second while playing: change the action only on a
+        # real change (setIcon repaints the tool button).
         playing = self._core.is_playing
-        self.play_action.setText("&Pause" if playing else "&Play")
-        self.play_action.setIcon(icon("pause" if playing else "play"))
+        if getattr(self, "_shown_playing", None) != playing:
+            self._shown_playing = playing
+            self.play_action.setText("&Pause" if playing else "&Play")
+            self.play_action.setIcon(icon("pause" if playing else "play"))
         self._update_position()
 
     # ------------------------------------------------------------- recording
