@@ -18,9 +18,8 @@ import numpy as np
 from numba import njit
 
 # Return codes of gate_and_cost.
-NO_PAIRS = 0  # no label has an allowed point: nothing matched
-SOLVED = 1  # unambiguous: ``out`` holds the assignment
-SOLVE = 2  # ambiguous: solve the returned matrix
+SOLVED = 0  # ``out`` holds the assignment
+SOLVE = 1  # some labels compete: solve the returned matrix, then scatter()
 
 
 @njit(cache=True, nogil=True)
@@ -31,29 +30,45 @@ def gate_and_cost(
     log_terms: np.ndarray,
     points: np.ndarray,
     out: np.ndarray,
-) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Gate every label/point pair and either assign directly or build the solver's matrix.
+) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """Gate every label/point pair, assign the labels that compete with no other, and
+    build the solver's matrix for the rest.
+
+    The problem is the one :func:`associate` always solved: the R labels with an
+    allowed point (ascending) against the C points allowed to any label
+    (ascending) then one miss column per label, ``(R, C + R)``, forbidden
+    entries large. The solver (scipy's shortest augmenting path, one row after
+    the other, on the matrix shifted by its minimum) treats a label with a single
+    allowed point that no other label wants in the first step of its own row: it
+    takes the cheaper of that point and its miss column (the point on a tie),
+    moves no dual variable, and no other row can reach its columns (forbidden).
+    So such labels are assigned here; the other rows are solved on the same
+    columns (so the solver scans them in the same order and breaks ties the same
+    way) and with the same minimum (the row holding it is kept), which makes
+    their result the same, to the bit, as on the whole matrix.
 
     Args:
-        centers: ``(M, 2)`` float64 px, contiguous.
+        centers: ``(M, 2)`` float64 px, C-contiguous.
         gates: ``(M,)`` float64 px.
         sigmas: ``(M,)`` float64 px.
         log_terms: ``(M,)`` float64, ``2 ln sigma`` (numpy's log).
-        points: ``(N, 2)`` float64 px, contiguous, ``N > 0``.
-        out: ``(M,)`` int64, all -1; filled in when the result is :data:`SOLVED`.
+        points: ``(N, 2)`` float64 px, C-contiguous, ``N > 0``.
+        out: ``(M,)`` int64, all -1: receives the labels assigned here.
 
     Returns:
-        ``(code, full, allowed, rows, cols)``: the code; for :data:`SOLVE` the
-        ``(R, C + R)`` cost matrix (the match costs of the R labels with an allowed
-        point against the C points allowed to any label, then one miss column per
-        label, forbidden entries large), the ``(R, C)`` allowed mask and the label
-        and point indices of its rows and columns (ascending).
+        ``(code, full, index, forbidden)``: :data:`SOLVED`, or :data:`SOLVE` with
+        the ``(K, C + R)`` rows of the matrix still to solve, ``index`` ``(K + C,)``
+        int64: the label of each of those rows, then the point of each of the C
+        columns, and the cost of a forbidden entry.
     """
     m = centers.shape[0]
     n = points.shape[0]
+    empty = np.empty((0, 0))
+    no_index = np.empty(0, np.int64)
     d2 = np.empty((m, n))
     allowed = np.zeros((m, n), np.bool_)
     row_count = np.zeros(m, np.int64)
+    row_point = np.full(m, -1, np.int64)  # the (last) allowed point of each label
     col_count = np.zeros(n, np.int64)
     for i in range(m):
         cx = centers[i, 0]
@@ -62,107 +77,211 @@ def gate_and_cost(
         for j in range(n):
             dx = cx - points[j, 0]
             dy = cy - points[j, 1]
-            d = dx * dx + dy * dy
+            d = dx * dx + dy * dy  # as np.einsum("mnk,mnk->mn") (no fused multiply-add)
             d2[i, j] = d
             if d <= g2:
                 allowed[i, j] = True
                 row_count[i] += 1
+                row_point[i] = j
                 col_count[j] += 1
     r = 0
-    ambiguous = False
     for i in range(m):
         if row_count[i] > 0:
             r += 1
-            if row_count[i] > 1:
-                ambiguous = True
-    c = 0
-    for j in range(n):
-        if col_count[j] > 0:
-            c += 1
-            if col_count[j] > 1:
-                ambiguous = True
-    rows = np.empty(r, np.int64)
-    cols = np.empty(c, np.int64)
-    empty = np.empty((0, 0))
-    empty_ok = np.empty((0, 0), np.bool_)
     if r == 0:
-        return NO_PAIRS, empty, empty_ok, rows, cols
-    k = 0
-    for i in range(m):
-        if row_count[i] > 0:
-            rows[k] = i
-            k += 1
-    k = 0
+        return SOLVED, empty, no_index, 0.0
+    c = 0
+    col_of_point = np.full(n, -1, np.int64)
     for j in range(n):
         if col_count[j] > 0:
-            cols[k] = j
-            k += 1
+            col_of_point[j] = c
+            c += 1
 
     # Leaving a label unmatched costs the highest cost any allowed match can have.
     miss = -np.inf
-    for a in range(r):
-        i = rows[a]
-        q = gates[i] / sigmas[i]
-        v = 0.5 * (q * q) + log_terms[i]
-        if v > miss:
-            miss = v
-    # Match costs; span and the smallest entry of the matrix as the solver sees it.
-    cost = np.zeros((r, c))
+    for i in range(m):
+        if row_count[i] > 0:
+            q = gates[i] / sigmas[i]
+            v = 0.5 * (q * q) + log_terms[i]  # 0.5 * (gate / sigma) ** 2 + 2 ln sigma
+            if v > miss:
+                miss = v
+    # Match costs, their largest magnitude and the matrix's minimum (with the row
+    # holding it), and which labels compete.
+    cost = np.zeros((m, n))
     span = abs(miss)
     low = miss
-    for a in range(r):
-        i = rows[a]
+    low_row = -1
+    n_single = 0
+    single = np.zeros(m, np.bool_)
+    for i in range(m):
+        if row_count[i] == 0:
+            continue
         s2 = sigmas[i] * sigmas[i]
         lt = log_terms[i]
-        for b in range(c):
-            j = cols[b]
+        for j in range(n):
             if allowed[i, j]:
                 v = 0.5 * d2[i, j] / s2 + lt
-                cost[a, b] = v
+                cost[i, j] = v
                 if abs(v) > span:
                     span = abs(v)
                 if v < low:
                     low = v
-
-    if not ambiguous:
-        # Each label has one allowed point and no other label wants it. The
-        # solver (shortest augmenting paths from each row in turn) then finds
-        # every row's sink in its first step without moving a dual variable, so
-        # each label simply takes the cheaper of its point and its miss column,
-        # the point on a tie; the solver first shifts the matrix by its minimum,
-        # so compare the shifted values as it does.
-        for a in range(r):
-            i = rows[a]
-            for b in range(c):
-                if allowed[i, cols[b]]:
-                    if cost[a, b] - low <= miss - low:
-                        out[i] = cols[b]
-                    break
-        return SOLVED, empty, empty_ok, rows, cols
+                    low_row = i
+        if row_count[i] == 1 and col_count[row_point[i]] == 1:
+            single[i] = True
+            n_single += 1
+    for i in range(m):
+        if single[i]:
+            j = row_point[i]
+            # As the solver compares them: shifted by the matrix's minimum.
+            if cost[i, j] - low <= miss - low:
+                out[i] = j
+    if n_single == r:
+        return SOLVED, empty, no_index, 0.0
+    if low_row >= 0:
+        single[low_row] = False  # solved with the others: the solver's shift is the same
 
     # A forbidden entry costs more than any feasible total, and a feasible total
     # always exists (every row may take its own miss column).
     forbidden = (2.0 * span + 1.0) * (r + 1)
-    full = np.full((r, c + r), forbidden)
-    sub_ok = np.zeros((r, c), np.bool_)
-    for a in range(r):
-        i = rows[a]
-        for b in range(c):
-            if allowed[i, cols[b]]:
-                full[a, b] = cost[a, b]
-                sub_ok[a, b] = True
-        full[a, c + a] = miss
-    return SOLVE, full, sub_ok, rows, cols
+    k = 0
+    for i in range(m):
+        if row_count[i] > 0 and not single[i]:
+            k += 1
+    full = np.full((k, c + r), forbidden)
+    index = np.empty(k + c, np.int64)
+    a = 0  # row of the whole matrix
+    b = 0  # row of the matrix to solve
+    for i in range(m):
+        if row_count[i] == 0:
+            continue
+        if not single[i]:
+            for j in range(n):
+                if allowed[i, j]:
+                    full[b, col_of_point[j]] = cost[i, j]
+            full[b, c + a] = miss
+            index[b] = i
+            b += 1
+        a += 1
+    for j in range(n):
+        if col_of_point[j] >= 0:
+            index[k + col_of_point[j]] = j
+    return SOLVE, full, index, forbidden
 
 
 @njit(cache=True, nogil=True)
 def scatter(
-    col_of_row: np.ndarray, sub_ok: np.ndarray, rows: np.ndarray, cols: np.ndarray, out: np.ndarray
+    col_of_row: np.ndarray, full: np.ndarray, index: np.ndarray, forbidden: float, out: np.ndarray
 ) -> None:
-    """Write the solver's ``(R,)`` column per row into ``out`` ``(M,)``: real, allowed
-    columns only (a miss column, index ≥ C, leaves -1)."""
-    c = cols.shape[0]
-    for a in range(col_of_row.shape[0]):
+    """Write the solver's column ``(K,)`` of each row of ``full`` ``(K, C + R)`` into
+    ``out`` ``(M,)``: a point column with an allowed entry gives that point; a miss
+    column (or a ``forbidden`` entry, which a feasible problem never uses) leaves -1."""
+    k = full.shape[0]
+    c = index.shape[0] - k
+    for a in range(k):
         b = col_of_row[a]
-        if b < c and sub_ok[a, b]:
-            out[rows[a]] = cols[b]
+        if b < c and full[a, b] < forbidden:
+            out[index[a]] = index[k + b]
+
+
+@njit(cache=True, nogil=True)
+def split_hints(
+    rows_of_hint: np.ndarray,
+    xy: np.ndarray,
+    radius: np.ndarray,
+    hint_px: float,
+    search_px: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Split one camera's hints into those of held labels and those that may start one.
+
+    Args:
+        rows_of_hint: ``(H,)`` int64 the row of each hint's label, -1 when not held.
+        xy: ``(H, 2)`` float64 px; a hint with a non-finite coordinate is ignored.
+        radius: ``(H,)`` float64 px gate of an unsure hint, NaN for a sure one.
+        hint_px: the gate of a sure hint, px.
+        search_px: the largest gate, px.
+
+    Returns:
+        ``(rows, held_xy, gates, new)``: for the held labels with a hint, in hint
+        order, their rows ``(K,)``, hints ``(K, 2)`` px and gates ``(K,)`` px
+        (``min(max(radius, hint_px), search_px)`` with ``hint_px`` for a sure
+        hint, compared as Python's ``min``/``max`` do); and the indices ``(L,)`` of
+        the sure hints of labels not held, in hint order.
+    """
+    h = rows_of_hint.shape[0]
+    rows = np.empty(h, np.int64)
+    held_xy = np.empty((h, 2))
+    gates = np.empty(h)
+    new = np.empty(h, np.int64)
+    k = 0
+    n_new = 0
+    for i in range(h):
+        x = xy[i, 0]
+        y = xy[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        r = radius[i]
+        sure = r != r
+        row = rows_of_hint[i]
+        if row < 0:
+            if sure:  # only a sure hint starts a label
+                new[n_new] = i
+                n_new += 1
+            continue
+        g = hint_px if sure else r
+        if hint_px > g:  # max(g, hint_px)
+            g = hint_px
+        if search_px < g:  # min(g, search_px)
+            g = search_px
+        rows[k] = row
+        held_xy[k, 0] = x
+        held_xy[k, 1] = y
+        gates[k] = g
+        k += 1
+    return rows[:k], held_xy[:k], gates[:k], new[:n_new]
+
+
+@njit(cache=True, nogil=True)
+def free_points_near(
+    centers: np.ndarray, radius: float, points: np.ndarray, poi_of_row: np.ndarray
+) -> np.ndarray:
+    """The points no label holds, when one of them lies within ``radius`` px of a centre.
+
+    Args:
+        centers: ``(L, 2)`` float64 px.
+        radius: px; the gate test is :func:`gate_and_cost`'s.
+        points: ``(N, 2)`` float64 px.
+        poi_of_row: ``(M,)`` int64 the point each label holds, -1 for none.
+
+    Returns:
+        ``(F,)`` int64 ascending indices of the free points, or empty when none of
+        them is near a centre (an assignment would match nothing).
+    """
+    n = points.shape[0]
+    taken = np.zeros(n, np.bool_)
+    for i in range(poi_of_row.shape[0]):
+        if poi_of_row[i] >= 0:
+            taken[poi_of_row[i]] = True
+    r2 = radius * radius
+    near = False
+    n_free = 0
+    for j in range(n):
+        if taken[j]:
+            continue
+        n_free += 1
+        if not near:
+            for i in range(centers.shape[0]):
+                dx = centers[i, 0] - points[j, 0]
+                dy = centers[i, 1] - points[j, 1]
+                if dx * dx + dy * dy <= r2:
+                    near = True
+                    break
+    if not near:
+        return np.empty(0, np.int64)
+    free = np.empty(n_free, np.int64)
+    k = 0
+    for j in range(n):
+        if not taken[j]:
+            free[k] = j
+            k += 1
+    return free

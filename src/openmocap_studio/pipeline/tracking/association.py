@@ -68,21 +68,28 @@ def associate(
     centers = _f64(centers, (-1, 2))
     gates = _f64(gates, (-1,))
     sigmas = gates / 3.0 if sigmas is None else _f64(sigmas, (-1,))
-    points = _f64(points, (-1, 2))
-    m, n = len(centers), len(points)
+    return associate_arrays(centers, gates, _f64(points, (-1, 2)), sigmas)
+
+
+def associate_arrays(
+    centers: np.ndarray, gates: np.ndarray, points: np.ndarray, sigmas: np.ndarray
+) -> np.ndarray:
+    """:func:`associate` of arrays already C-contiguous float64 of the documented
+    shapes, ``sigmas`` given (the trackers' per-frame call: no conversions)."""
+    m = len(centers)
     out = np.full(m, -1, np.int64)
-    if m == 0 or n == 0:
+    if m == 0 or len(points) == 0:
         return out
     kernels = _kernels()
-    # Only labels and points with at least one allowed pair take part: keeps the
-    # solver's problem small. When no label has a choice and no point is wanted
-    # twice (most frames: each label has its own blob) the kernel assigns
-    # directly, exactly as the solver would; otherwise it builds the solver's
-    # matrix, the same one (to the bit) this function always solved.
-    code, full, sub_ok, rows, _cols = kernels.gate_and_cost(
+    # Only labels and points with at least one allowed pair take part. A label
+    # with one allowed point that no other label wants (most labels, most
+    # frames) is assigned by the kernel exactly as the solver would; the solver
+    # gets the rows of the labels that compete, built so that its answer for
+    # them is the one it gives on the whole problem (see gate_and_cost).
+    code, full, index, forbidden = kernels.gate_and_cost(
         centers, gates, sigmas, 2.0 * np.log(sigmas), points, out
     )
     if code == kernels.SOLVE:
         _, col_of_row = linear_sum_assignment(full)
-        kernels.scatter(col_of_row, sub_ok, rows, _cols, out)
+        kernels.scatter(col_of_row, full, index, forbidden, out)
     return out

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 from typing import ClassVar
 
 import numpy as np
@@ -24,10 +26,24 @@ import numpy as np
 from openmocap_studio.errors import InputError
 from openmocap_studio.model.pois import POIs
 from openmocap_studio.model.tracked import TrackedPoints
-from openmocap_studio.pipeline.tracking.association import associate
-from openmocap_studio.pipeline.tracking.base import AbstractTracker, Hints
+from openmocap_studio.pipeline.tracking.association import associate, associate_arrays
+from openmocap_studio.pipeline.tracking.base import AbstractTracker, HintArray, Hints
 
 _SOURCE = "tracker"
+_NO_XY = np.zeros((0, 2))
+_NO_XY.flags.writeable = False
+
+_KERNELS: ModuleType | None = None
+
+
+def _kernels() -> ModuleType:
+    """The compiled tracking kernels (numba imported on first use, not at import)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from openmocap_studio.pipeline.tracking import _kernels as kernels
+
+        _KERNELS = kernels
+    return _KERNELS
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -93,6 +109,16 @@ class LabelledTracker(AbstractTracker):
         self._frame = -1
         # correct(): where and when each label was last put by the 3D.
         self._anchors: dict[str, tuple[int, np.ndarray]] = {}
+        # search_radius_px for (params, width, height): params change live
+        # (update_params, or a new params object), so the key is checked per use.
+        self._search_key: tuple[object, int, int] | None = None
+        self._search_px = 0.0
+        # Bumped whenever the label rows change (added, renamed, dropped): the
+        # HintArray name → row lookup below is valid for one layout.
+        self._layout = 0
+        self._hint_names: tuple[str, ...] | None = None
+        self._hint_layout = -1
+        self._hint_rows = np.zeros(0, np.int64)
         self.clear_labels()
 
     # -- the motion model (subclass) ------------------------------------------------
@@ -113,9 +139,14 @@ class LabelledTracker(AbstractTracker):
         self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Gate radius and spread (both ``(M,)`` px) around each prediction of a label
-        without hint: the search radius, and a third of it."""
-        gate = np.full(len(pos), self.search_radius_px)
-        return gate, gate / 3.0
+        without hint: the search radius, and a third of it. Both are new float64
+        arrays (the caller writes the hinted labels' gates into them)."""
+        search = self.search_radius_px
+        gate = np.empty(len(pos))
+        gate.fill(search)
+        sigma = np.empty(len(pos))
+        sigma.fill(search / 3.0)  # the same float as gate / 3.0, without the division pass
+        return gate, sigma
 
     def _fresh(self, n: int) -> np.ndarray:
         """``(n, K)`` extra state of labels just (re)started on a POI."""
@@ -126,7 +157,14 @@ class LabelledTracker(AbstractTracker):
     @property
     def search_radius_px(self) -> float:
         """The search radius in px for the current image size."""
-        return self.params.search_radius / 100.0 * math.hypot(self.width, self.height)
+        params = self.params
+        key = self._search_key
+        # Recomputed when the params object or the image size changes; a cheap
+        # identity check instead of a hypot per label and frame.
+        if key is None or key[0] is not params or key[1] != self.width or key[2] != self.height:
+            self._search_px = params.search_radius / 100.0 * math.hypot(self.width, self.height)
+            self._search_key = (params, self.width, self.height)
+        return self._search_px
 
     def reset(self, width: int, height: int) -> None:
         """Forget every label; the image is ``width`` x ``height`` px."""
@@ -150,6 +188,7 @@ class LabelledTracker(AbstractTracker):
         """Drop every label."""
         self._names: list[str] = []
         self._rows: dict[str, int] = {}
+        self._layout += 1
         self._pos = np.zeros((0, 2))
         self._vel = np.zeros((0, 2))
         self._extra = np.zeros((0, self.extra_width))
@@ -199,36 +238,47 @@ class LabelledTracker(AbstractTracker):
         xy = pois.xy
         self._frame += 1
         self._pois = pois
-        hint_rows, hint_xy, hint_radius, new_hints = self._split_hints(hints)
+        hint_rows, hint_xy, hint_radius, new_labels, new_pick, new_xy = self._split_hints(hints)
 
         pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra)
-        centers = pos_p.copy()
-        gates, sigmas = (np.array(a, np.float64) for a in self._gate(pos_p, vel_p, ext_p))
-        centers[hint_rows] = hint_xy
-        gates[hint_rows] = hint_radius
-        sigmas[hint_rows] = hint_radius / 3.0
-        assign = associate(centers, gates, xy, sigmas)
-
-        meas = assign >= 0
-        pos, vel, ext = pos_p.copy(), vel_p.copy(), ext_p.copy()
-        if meas.any():
-            pos[meas], vel[meas], ext[meas] = self._measure(
-                pos_p[meas], vel_p[meas], ext_p[meas], xy[assign[meas]]
-            )
-        # A coasting label with a hint sits on the hint: the other cameras see it.
-        hinted = np.zeros(len(pos), bool)
-        hinted[hint_rows] = True
-        coast_hint = hinted & ~meas
-        pos[coast_hint] = centers[coast_hint]
+        if len(pos_p):
+            centers = pos_p.copy()
+            gates, sigmas = self._gate(pos_p, vel_p, ext_p)
+            if len(hint_rows):
+                centers[hint_rows] = hint_xy
+                gates[hint_rows] = hint_radius
+                sigmas[hint_rows] = hint_radius / 3.0
+            assign = associate_arrays(centers, gates, xy, sigmas)
+            meas = assign >= 0
+            if len(xy):
+                # Every row through the (row-wise) measurement update, then the
+                # unmeasured rows back to their prediction: fewer numpy calls than
+                # gathering and scattering the measured rows, the same numbers.
+                # An unmeasured row's index -1 reads some POI; its result is unused.
+                pos_m, vel_m, ext_m = self._measure(pos_p, vel_p, ext_p, xy[assign])
+                on = meas[:, None]
+                pos = np.where(on, pos_m, pos_p)
+                vel = np.where(on, vel_m, vel_p)
+                ext = np.where(on, ext_m, ext_p)
+            else:
+                pos, vel, ext = pos_p.copy(), vel_p.copy(), ext_p.copy()
+            if len(hint_rows):
+                # A coasting label with a hint sits on the hint: the other cameras see it.
+                coast_hint = hint_rows[~meas[hint_rows]]
+                pos[coast_hint] = centers[coast_hint]
+            coast = np.where(meas, 0, self._coast + 1)
+        else:
+            assign = self._poi
+            pos, vel, ext, coast = pos_p, vel_p, ext_p, self._coast
 
         self._prior_pos, self._prior_vel, self._prior_extra = pos_p, vel_p, ext_p
         self._prior_coast = self._coast
         self._pos, self._vel, self._extra = pos, vel, ext
-        self._coast = np.where(meas, 0, self._coast + 1)
+        self._coast = coast
         self._poi = assign
-        self._keep(self._coast <= self.params.max_coast_frames)
-        if new_hints:
-            self._acquire(new_hints, xy)
+        self._keep(coast <= self.params.max_coast_frames)
+        if len(new_xy):
+            self._acquire(new_labels, new_pick, new_xy, xy)
         return self.current()
 
     def set_label(self, name: str, x: float, y: float) -> bool:
@@ -250,6 +300,7 @@ class LabelledTracker(AbstractTracker):
             row = self._rows.pop(holder)
             self._names[row] = name
             self._rows[name] = row
+            self._layout += 1
             return True
         self._place(name, self._pois.xy[j], np.zeros(2), j)
         return True
@@ -289,17 +340,29 @@ class LabelledTracker(AbstractTracker):
 
     def _split_hints(
         self, hints: Hints | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """Rows of held labels with a hint, their hints ``(H, 2)`` and gates ``(H,)`` px,
-        and the hints of labels not held.
+    ) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray
+    ]:
+        """Rows of held labels with a hint ``(K,)``, their hints ``(K, 2)`` and gates
+        ``(K,)`` px, and the labels not held that a hint may start (in the hints'
+        order: it breaks ties in :meth:`_acquire`): ``labels`` with ``pick``
+        ``(L,)`` int64 indices into it (None: all of ``labels``), and their hints
+        ``(L, 2)`` px.
 
         A hint is ``(x, y)`` (gate ``hint_radius_px``) or ``(x, y, radius_px)`` for a
         hint less sure than usual (capped at the search radius; ``inf`` means the
-        search radius: the 3D prediction of a marker whose velocity is unknown)."""
+        search radius: the 3D prediction of a marker whose velocity is unknown).
+        A :class:`HintArray` takes a vectorised path with the same result."""
+        if type(hints) is HintArray:
+            return self._split_hint_array(hints)
         rows: list[int] = []
         held_xy: list[tuple[float, float]] = []
         radii: list[float] = []
-        new: dict[str, np.ndarray] = {}
+        new_names: list[str] = []
+        new_xy: list[tuple[float, float]] = []
+        hint_px = self.params.hint_radius_px
+        search_px = self.search_radius_px
+        held = self._rows
         for label, value in (hints or {}).items():
             try:
                 numbers = [float(v) for v in value]
@@ -312,36 +375,77 @@ class LabelledTracker(AbstractTracker):
             x, y = numbers[:2]
             if not (math.isfinite(x) and math.isfinite(y)):
                 continue
-            radius = numbers[2] if len(numbers) == 3 else self.params.hint_radius_px
-            row = self._rows.get(label)
+            radius = numbers[2] if len(numbers) == 3 else hint_px
+            row = held.get(label)
             if row is None:
                 if len(numbers) == 2:  # only a sure hint starts a label
-                    new[label] = np.array([x, y])
+                    new_names.append(label)
+                    new_xy.append((x, y))
             else:
                 rows.append(row)
                 held_xy.append((x, y))
-                radii.append(min(max(radius, self.params.hint_radius_px), self.search_radius_px))
+                radii.append(min(max(radius, hint_px), search_px))
         return (
             np.asarray(rows, np.int64),
             np.asarray(held_xy, np.float64).reshape(-1, 2),
             np.asarray(radii, np.float64),
-            new,
+            new_names,
+            None,
+            np.asarray(new_xy, np.float64).reshape(-1, 2),
         )
 
-    def _acquire(self, hints: dict[str, np.ndarray], xy: np.ndarray) -> None:
-        """Start labels not held on the unclaimed POIs within ``acquire_radius_px`` of
-        their hints (one optimal assignment, after the held labels took theirs)."""
-        free = np.ones(len(xy), bool)
-        free[self._poi[self._poi >= 0]] = False
-        free_idx = np.flatnonzero(free)
+    def _split_hint_array(
+        self, hints: HintArray
+    ) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray
+    ]:
+        """:meth:`_split_hints` of a :class:`HintArray`: one compiled pass over its
+        arrays instead of one Python tuple per label, with the same rules (a NaN
+        radius is a sure hint, as the HintArray reads as a mapping)."""
+        names = hints.names
+        # The capture stage sends the same names every frame: map them to rows
+        # once per names tuple and label layout.
+        if self._hint_layout != self._layout or not (
+            names is self._hint_names or names == self._hint_names
+        ):
+            held = self._rows
+            self._hint_rows = np.fromiter(
+                (held.get(n, -1) for n in names), np.int64, count=len(names)
+            )
+            self._hint_names = names
+            self._hint_layout = self._layout
+        rows, xy, radius, new_idx = _kernels().split_hints(
+            self._hint_rows,
+            hints.xy,
+            hints.radius,
+            float(self.params.hint_radius_px),
+            float(self.search_radius_px),
+        )
+        new_xy = hints.xy[new_idx] if len(new_idx) else _NO_XY
+        return rows, xy, radius, names, new_idx, new_xy
+
+    def _acquire(
+        self,
+        labels: Sequence[str],
+        pick: np.ndarray | None,
+        centers: np.ndarray,
+        xy: np.ndarray,
+    ) -> None:
+        """Start the labels not held (``labels``, or ``labels[pick]`` ``(L,)``) on the
+        unclaimed POIs ``xy`` ``(N, 2)`` px within ``acquire_radius_px`` of their hints
+        ``centers`` ``(L, 2)`` px (one optimal assignment, after the held labels took
+        theirs)."""
+        acquire_px = float(self.params.acquire_radius_px)
+        # Most frames no unclaimed POI is near any such hint (a marker hidden in
+        # this view): one compiled pass says so before any assignment is built.
+        free_idx = _kernels().free_points_near(centers, acquire_px, xy, self._poi)
         if not len(free_idx):
             return
-        names = list(hints)
-        centers = np.array([hints[n] for n in names])
-        got = associate(centers, np.full(len(names), self.params.acquire_radius_px), xy[free_idx])
-        for k in np.flatnonzero(got >= 0):
+        got = associate(centers, np.full(len(centers), acquire_px), xy[free_idx])
+        for k in np.flatnonzero(got >= 0).tolist():
             j = int(free_idx[got[k]])
-            self._place(names[k], xy[j], np.zeros(2), j)
+            name = labels[k] if pick is None else labels[int(pick[k])]
+            self._place(name, xy[j], np.zeros(2), j)
 
     def _holder(self, j: int) -> str | None:
         """The label fed by POI ``j`` this frame, if any."""
@@ -370,6 +474,7 @@ class LabelledTracker(AbstractTracker):
             row = len(self._names)
             self._names.append(name)
             self._rows[name] = row
+            self._layout += 1
             self._pos = np.vstack([self._pos, np.zeros((1, 2))])
             self._vel = np.vstack([self._vel, np.zeros((1, 2))])
             self._extra = np.vstack([self._extra, np.zeros((1, self.extra_width))])
@@ -407,5 +512,6 @@ class LabelledTracker(AbstractTracker):
             setattr(self, attr, getattr(self, attr)[keep])
         self._names = [n for n, k in zip(self._names, keep, strict=True) if k]
         self._rows = {n: i for i, n in enumerate(self._names)}
+        self._layout += 1
         for gone in set(self._anchors) - set(self._rows):
             del self._anchors[gone]
