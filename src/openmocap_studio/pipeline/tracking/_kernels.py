@@ -285,3 +285,144 @@ def free_points_near(
             free[k] = j
             k += 1
     return free
+
+
+@njit(cache=True, nogil=True)
+def hint_centers(
+    pos: np.ndarray,
+    gates: np.ndarray,
+    sigmas: np.ndarray,
+    hint_rows: np.ndarray,
+    hint_xy: np.ndarray,
+    hint_gates: np.ndarray,
+) -> np.ndarray:
+    """The association's centres ``(M, 2)`` px: the predictions ``pos`` with the hints
+    ``hint_xy`` ``(K, 2)`` px in rows ``hint_rows`` ``(K,)``, whose ``gates`` and
+    ``sigmas`` ``(M,)`` px become ``hint_gates`` ``(K,)`` and a third of it (in place)."""
+    centers = pos.copy()
+    for k in range(hint_rows.shape[0]):
+        i = hint_rows[k]
+        centers[i, 0] = hint_xy[k, 0]
+        centers[i, 1] = hint_xy[k, 1]
+        gates[i] = hint_gates[k]
+        sigmas[i] = hint_gates[k] / 3.0
+    return centers
+
+
+@njit(cache=True, nogil=True)
+def settle(
+    assign: np.ndarray,
+    pos_m: np.ndarray,
+    vel_m: np.ndarray,
+    ext_m: np.ndarray,
+    pos_p: np.ndarray,
+    vel_p: np.ndarray,
+    ext_p: np.ndarray,
+    hint_rows: np.ndarray,
+    centers: np.ndarray,
+    coast: np.ndarray,
+    max_coast: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Each label's state after this frame's association.
+
+    Args:
+        assign: ``(M,)`` int64 POI of each label, -1 for none.
+        pos_m, vel_m, ext_m: ``(M, 2)``, ``(M, 2)``, ``(M, K)`` the states updated with
+            their POIs (read for the measured rows only).
+        pos_p, vel_p, ext_p: the predicted states, same shapes.
+        hint_rows: ``(H,)`` int64 rows with a hint; ``centers`` ``(M, 2)`` px holds it.
+        coast: ``(M,)`` int64 frames since each label's last POI, before this frame.
+        max_coast: frames a label may coast.
+
+    Returns:
+        ``(pos, vel, ext, coast, kept)``: new arrays, a measured label's updated
+        state, a coasting one's prediction (on its hint when it has one: the other
+        cameras see it there), the new coast counts, and how many labels are within
+        ``max_coast``.
+    """
+    m = assign.shape[0]
+    width = ext_p.shape[1]
+    pos = np.empty((m, 2))
+    vel = np.empty((m, 2))
+    ext = np.empty((m, width))
+    new_coast = np.empty(m, np.int64)
+    hinted = np.zeros(m, np.bool_)
+    for k in range(hint_rows.shape[0]):
+        hinted[hint_rows[k]] = True
+    kept = 0
+    for i in range(m):
+        if assign[i] >= 0:
+            pos[i, 0] = pos_m[i, 0]
+            pos[i, 1] = pos_m[i, 1]
+            vel[i, 0] = vel_m[i, 0]
+            vel[i, 1] = vel_m[i, 1]
+            for w in range(width):
+                ext[i, w] = ext_m[i, w]
+            new_coast[i] = 0
+        else:
+            if hinted[i]:
+                pos[i, 0] = centers[i, 0]
+                pos[i, 1] = centers[i, 1]
+            else:
+                pos[i, 0] = pos_p[i, 0]
+                pos[i, 1] = pos_p[i, 1]
+            vel[i, 0] = vel_p[i, 0]
+            vel[i, 1] = vel_p[i, 1]
+            for w in range(width):
+                ext[i, w] = ext_p[i, w]
+            new_coast[i] = coast[i] + 1
+        if new_coast[i] <= max_coast:
+            kept += 1
+    return pos, vel, ext, new_coast, kept
+
+
+@njit(cache=True, nogil=True)
+def kalman_predict(
+    pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, q2: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`KalmanTracker._predict` (same operations, same order): ``(M, 2)`` px,
+    ``(M, 2)`` px/frame, ``(M, 3)`` covariance ``(P_pp, P_pv, P_vv)``, ``q2`` px²/frame⁴."""
+    m = pos.shape[0]
+    pos_p = np.empty((m, 2))
+    vel_p = np.empty((m, 2))
+    cov_p = np.empty((m, 3))
+    q2_4 = q2 / 4
+    q2_2 = q2 / 2
+    for i in range(m):
+        for k in range(2):
+            pos_p[i, k] = pos[i, k] + vel[i, k]
+            vel_p[i, k] = vel[i, k]
+        a = cov[i, 0]
+        b = cov[i, 1]
+        c = cov[i, 2]
+        cov_p[i, 0] = a + 2.0 * b + c + q2_4
+        cov_p[i, 1] = b + c + q2_2
+        cov_p[i, 2] = c + q2
+    return pos_p, vel_p, cov_p
+
+
+@njit(cache=True, nogil=True)
+def kalman_measure(
+    pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, z: np.ndarray, r2: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`KalmanTracker._measure` (same operations, same order): the states of
+    :func:`kalman_predict` updated with their POIs ``z`` ``(M, 2)`` px, ``r2`` px²."""
+    m = pos.shape[0]
+    pos_u = np.empty((m, 2))
+    vel_u = np.empty((m, 2))
+    cov_u = np.empty((m, 3))
+    for i in range(m):
+        a = cov[i, 0]
+        b = cov[i, 1]
+        c = cov[i, 2]
+        s = a + r2
+        k_pos = a / s
+        k_vel = b / s
+        for k in range(2):
+            residual = z[i, k] - pos[i, k]
+            pos_u[i, k] = pos[i, k] + k_pos * residual
+            vel_u[i, k] = vel[i, k] + k_vel * residual
+        cov_u[i, 0] = a * r2 / s
+        cov_u[i, 1] = b * r2 / s
+        cov_u[i, 2] = c - b * b / s
+    return pos_u, vel_u, cov_u

@@ -12,6 +12,7 @@ from openmocap_studio.pipeline.tracking.label_book import (
     LabelledTracker,
     TrackerParams,
     _check_positive,
+    _kernels,
 )
 
 
@@ -60,21 +61,15 @@ class KalmanTracker(LabelledTracker):
     def _predict(
         self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q2 = self.params.q**2
-        a, b, c = extra[:, 0], extra[:, 1], extra[:, 2]
-        cov = np.stack([a + 2 * b + c + q2 / 4, b + c + q2 / 2, c + q2], axis=1)
-        return pos + vel, vel.copy(), cov
+        # P' = F P F^T + Q per axis: (a + 2b + c + q²/4, b + c + q²/2, c + q²), in one
+        # compiled pass (a handful of numpy calls cost more than the arithmetic).
+        return _kernels().kalman_predict(pos, vel, extra, float(self.params.q**2))
 
     def _measure(
         self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, z: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        r2 = self.params.r**2
-        a, b, c = extra[:, 0], extra[:, 1], extra[:, 2]
-        s = a + r2
-        residual = z - pos
-        k_pos, k_vel = (a / s)[:, None], (b / s)[:, None]
-        cov = np.stack([a * r2 / s, b * r2 / s, c - b * b / s], axis=1)
-        return pos + k_pos * residual, vel + k_vel * residual, cov
+        # Gain (a, b) / s with s = a + r²; P ← (a r²/s, b r²/s, c - b²/s).
+        return _kernels().kalman_measure(pos, vel, extra, z, float(self.params.r**2))
 
     def _gate(
         self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray

@@ -241,42 +241,43 @@ class LabelledTracker(AbstractTracker):
         hint_rows, hint_xy, hint_radius, new_labels, new_pick, new_xy = self._split_hints(hints)
 
         pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra)
+        kernels = _kernels()
         if len(pos_p):
-            centers = pos_p.copy()
             gates, sigmas = self._gate(pos_p, vel_p, ext_p)
-            if len(hint_rows):
-                centers[hint_rows] = hint_xy
-                gates[hint_rows] = hint_radius
-                sigmas[hint_rows] = hint_radius / 3.0
+            centers = kernels.hint_centers(pos_p, gates, sigmas, hint_rows, hint_xy, hint_radius)
             assign = associate_arrays(centers, gates, xy, sigmas)
-            meas = assign >= 0
             if len(xy):
                 # Every row through the (row-wise) measurement update, then the
-                # unmeasured rows back to their prediction: fewer numpy calls than
+                # unmeasured rows back to their prediction: fewer calls than
                 # gathering and scattering the measured rows, the same numbers.
                 # An unmeasured row's index -1 reads some POI; its result is unused.
                 pos_m, vel_m, ext_m = self._measure(pos_p, vel_p, ext_p, xy[assign])
-                on = meas[:, None]
-                pos = np.where(on, pos_m, pos_p)
-                vel = np.where(on, vel_m, vel_p)
-                ext = np.where(on, ext_m, ext_p)
             else:
-                pos, vel, ext = pos_p.copy(), vel_p.copy(), ext_p.copy()
-            if len(hint_rows):
-                # A coasting label with a hint sits on the hint: the other cameras see it.
-                coast_hint = hint_rows[~meas[hint_rows]]
-                pos[coast_hint] = centers[coast_hint]
-            coast = np.where(meas, 0, self._coast + 1)
+                pos_m, vel_m, ext_m = pos_p, vel_p, ext_p
+            pos, vel, ext, coast, kept = kernels.settle(
+                assign,
+                pos_m,
+                vel_m,
+                ext_m,
+                pos_p,
+                vel_p,
+                ext_p,
+                hint_rows,
+                centers,
+                self._coast,
+                int(self.params.max_coast_frames),
+            )
         else:
             assign = self._poi
-            pos, vel, ext, coast = pos_p, vel_p, ext_p, self._coast
+            pos, vel, ext, coast, kept = pos_p, vel_p, ext_p, self._coast, 0
 
         self._prior_pos, self._prior_vel, self._prior_extra = pos_p, vel_p, ext_p
         self._prior_coast = self._coast
         self._pos, self._vel, self._extra = pos, vel, ext
         self._coast = coast
         self._poi = assign
-        self._keep(coast <= self.params.max_coast_frames)
+        if kept < len(coast):
+            self._keep(coast <= self.params.max_coast_frames)
         if len(new_xy):
             self._acquire(new_labels, new_pick, new_xy, xy)
         return self.current()
@@ -340,9 +341,7 @@ class LabelledTracker(AbstractTracker):
 
     def _split_hints(
         self, hints: Hints | None
-    ) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray
-    ]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray]:
         """Rows of held labels with a hint ``(K,)``, their hints ``(K, 2)`` and gates
         ``(K,)`` px, and the labels not held that a hint may start (in the hints'
         order: it breaks ties in :meth:`_acquire`): ``labels`` with ``pick``
@@ -396,9 +395,7 @@ class LabelledTracker(AbstractTracker):
 
     def _split_hint_array(
         self, hints: HintArray
-    ) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray
-    ]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray]:
         """:meth:`_split_hints` of a :class:`HintArray`: one compiled pass over its
         arrays instead of one Python tuple per label, with the same rules (a NaN
         radius is a sure hint, as the HintArray reads as a mapping)."""
