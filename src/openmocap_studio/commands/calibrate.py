@@ -9,27 +9,18 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-
-import cv2
+from typing import TYPE_CHECKING
 
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
-from openmocap_studio.io.calibration_file import read_calibration, write_calibration
-from openmocap_studio.io.labels_file import read_labels
-from openmocap_studio.io.take import TakeInfo, read_take
-from openmocap_studio.model.calibration import Calibration
-from openmocap_studio.pipeline.calibration import CALIBRATORS, CalibrationResult
-from openmocap_studio.pipeline.calibration.chessboard import parse_inner
-from openmocap_studio.pipeline.calibration.de import Correspondences
-from openmocap_studio.pipeline.calibration.ground_plane import LFRAME_MM, parse_lframe
-from openmocap_studio.pipeline.calibration.take_samples import (
-    TakePOIs,
-    calibrate_wand_take,
-    detect_take,
-    follow_labels,
-    wand_samples,
-)
-from openmocap_studio.pipeline.calibration.wand_detection import parse_spacing
+
+# The work (OpenCV, SciPy, the pipeline) is imported in the run functions, so that
+# building the command line (--help, --version) stays light.
+if TYPE_CHECKING:
+    from openmocap_studio.io.take import TakeInfo
+    from openmocap_studio.model.calibration import Calibration
+    from openmocap_studio.pipeline.calibration import CalibrationResult
+    from openmocap_studio.pipeline.calibration.take_samples import TakePOIs
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -96,6 +87,8 @@ def _bar_progress(bar: ProgressBar):
 
 def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> TakePOIs:
     """Every camera's POI centroids per frame (None for dropped frames)."""
+    from openmocap_studio.pipeline.calibration.take_samples import detect_take
+
     kwargs = {}
     if args.threshold is not None:
         if not 0 <= args.threshold <= 255:
@@ -108,12 +101,23 @@ def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> TakePOIs:
 
 
 def _save(result: CalibrationResult, calibration: Calibration, path: str) -> int:
+    from openmocap_studio.io.calibration_file import write_calibration
+
     write_calibration(calibration, path)
     print(result.quality.summary())
     return 0
 
 
 def run_wand(args: argparse.Namespace) -> int:
+    from openmocap_studio.io.calibration_file import read_calibration
+    from openmocap_studio.io.take import read_take
+    from openmocap_studio.pipeline.calibration.ground_plane import LFRAME_MM, parse_lframe
+    from openmocap_studio.pipeline.calibration.take_samples import (
+        calibrate_wand_take,
+        wand_samples,
+    )
+    from openmocap_studio.pipeline.calibration.wand_detection import parse_spacing
+
     spacing = parse_spacing(args.wand)
     layout = parse_lframe(args.lframe) if args.lframe else LFRAME_MM
     take = read_take(args.take)
@@ -144,6 +148,12 @@ def run_wand(args: argparse.Namespace) -> int:
 
 
 def run_de(args: argparse.Namespace) -> int:
+    from openmocap_studio.io.labels_file import read_labels
+    from openmocap_studio.io.take import read_take
+    from openmocap_studio.pipeline.calibration import CALIBRATORS
+    from openmocap_studio.pipeline.calibration.de import Correspondences
+    from openmocap_studio.pipeline.calibration.take_samples import follow_labels
+
     take = read_take(args.take)
     pois = _detect(take, args, "markers")
     points, names = follow_labels(take, pois, read_labels(args.labels), args.labels, args.frames)
@@ -182,6 +192,11 @@ def run_de(args: argparse.Namespace) -> int:
 
 
 def run_chessboard(args: argparse.Namespace) -> int:
+    import cv2
+
+    from openmocap_studio.pipeline.calibration import CALIBRATORS
+    from openmocap_studio.pipeline.calibration.chessboard import parse_inner
+
     inner = parse_inner(args.inner)
     images = []
     for path in args.images:

@@ -12,20 +12,15 @@ import math
 import sys
 from os import PathLike
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from openmocap_studio.errors import InputError
-from openmocap_studio.io.writers import writer_for_path
-from openmocap_studio.model.reconstruction import Reconstruction
-from openmocap_studio.model.trajectory import MarkerTrajectories
-from openmocap_studio.pipeline.postprocessing import (
-    ChangeReport,
-    fill_gaps_rigid,
-    fill_gaps_spline,
-    lowpass,
-    remove_spikes,
-)
+
+# numpy, the readers / writers and the post-processing are imported where used, so
+# that building the command line (--help, --version) stays light.
+if TYPE_CHECKING:
+    from openmocap_studio.model.trajectory import MarkerTrajectories
+    from openmocap_studio.pipeline.postprocessing import ChangeReport
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -59,6 +54,8 @@ def read_trajectories(
     path: str | PathLike[str], *, zeros_as_missing: bool = False
 ) -> MarkerTrajectories:
     """Read a .trc, .c3d or .csv trajectory file; InputError for another extension."""
+    import numpy as np
+
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".trc":
@@ -82,6 +79,11 @@ def read_trajectories(
 def write_trajectories(trajectories: MarkerTrajectories, path: str | PathLike[str]) -> None:
     """Write whole trajectories with the writer for ``path``'s extension (frames
     renumbered from 1)."""
+    import numpy as np
+
+    from openmocap_studio.io.writers import writer_for_path
+    from openmocap_studio.model.reconstruction import Reconstruction
+
     writer = writer_for_path(path)
     names = tuple(trajectories.names)
     nan = np.full(len(names), math.nan)
@@ -100,6 +102,13 @@ def clean(
     lowpass_hz: float | None = None,
 ) -> tuple[MarkerTrajectories, list[ChangeReport]]:
     """The ``clean`` steps on ``trajectories`` (in the order of the module docstring)."""
+    from openmocap_studio.pipeline.postprocessing import (
+        fill_gaps_rigid,
+        fill_gaps_spline,
+        lowpass,
+        remove_spikes,
+    )
+
     reports: list[ChangeReport] = []
     if despike:
         trajectories, report = remove_spikes(trajectories)
@@ -117,6 +126,10 @@ def clean(
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from openmocap_studio.io.writers import writer_for_path
+
     if args.fill_gaps is None and not (args.rigid_fill or args.despike or args.lowpass):
         raise InputError("nothing to do (give --fill-gaps, --rigid-fill, --despike or --lowpass)")
     if args.fill_gaps is not None and args.fill_gaps < 1:

@@ -16,16 +16,16 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from openmocap_studio.commands.clean import read_trajectories, write_trajectories
 from openmocap_studio.errors import InputError
-from openmocap_studio.io.bvh import BvhFile, read_bvh, write_bvh
-from openmocap_studio.io.writers import writer_for_path
-from openmocap_studio.pipeline.skeleton_solve import (
-    SkeletonSolve,
-    skeleton_from_bones,
-    solve_skeleton,
-)
+
+# The BVH reader / writer, the writers and the solve are imported where used, so that
+# building the command line (--help, --version) stays light.
+if TYPE_CHECKING:
+    from openmocap_studio.io.bvh import BvhFile
+    from openmocap_studio.pipeline.skeleton_solve import SkeletonSolve
 
 EXPORT_TYPES = (".trc", ".c3d", ".csv", ".bvh")
 
@@ -64,6 +64,10 @@ def export_take(
     A .bvh needs ``skeleton`` (a BvhFile or its path) or ``bones`` (``(parent, child)``
     marker names; the rest pose is the first complete frame). ``progress`` gets 0..1.
     """
+    from openmocap_studio.io.bvh import BvhFile, read_bvh, write_bvh
+    from openmocap_studio.io.writers import writer_for_path
+    from openmocap_studio.pipeline.skeleton_solve import skeleton_from_bones, solve_skeleton
+
     output = Path(output)
     suffix = output.suffix.lower()
     if suffix not in EXPORT_TYPES:

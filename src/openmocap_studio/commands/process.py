@@ -5,21 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
-from openmocap_studio.io.calibration_file import read_calibration
-from openmocap_studio.io.labels_file import read_labels
-from openmocap_studio.io.output_writer import AbstractOutputWriter
-from openmocap_studio.io.take import TakeInfo, read_take
-from openmocap_studio.io.writers import writer_for_path
-from openmocap_studio.pipeline.detection.threshold_cc import ThresholdCCParams
-from openmocap_studio.pipeline.runner import (
-    PipelineSettings,
-    run_take,
-    session_names,
-    validate_inputs,
-)
+
+# The readers, writers and the pipeline are imported in the functions that use them,
+# so that building the command line (--help, --version) stays light.
+if TYPE_CHECKING:
+    from openmocap_studio.io.output_writer import AbstractOutputWriter
+    from openmocap_studio.io.take import TakeInfo
+    from openmocap_studio.pipeline.runner import PipelineSettings
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -63,6 +59,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSettings:
     """Pipeline settings from the flags; ``--min-area`` / ``--max-area`` are px, and a
     bound not given keeps the detector's default (percent of the image) in px."""
+    from openmocap_studio.pipeline.detection.threshold_cc import ThresholdCCParams
+    from openmocap_studio.pipeline.runner import PipelineSettings
+
     detector: dict[str, object] = {}
     if args.threshold is not None:
         if not 0 <= args.threshold <= 255:
@@ -96,6 +95,12 @@ def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSett
 
 
 def run(args: argparse.Namespace) -> int:
+    from openmocap_studio.io.calibration_file import read_calibration
+    from openmocap_studio.io.labels_file import read_labels
+    from openmocap_studio.io.take import read_take
+    from openmocap_studio.io.writers import writer_for_path
+    from openmocap_studio.pipeline.runner import run_take, session_names, validate_inputs
+
     take = read_take(args.take)
     calibration = read_calibration(args.calibration)
     labels = read_labels(args.labels)
