@@ -1,20 +1,23 @@
-"""The capture thread: frame sets → 3D → feedback → recording → latest result.
+"""The capture thread: frame sets → tracking → 3D → feedback → recording → latest.
 
 A plain :class:`threading.Thread` (see video_controller.py for why not QThread).
-It owns the :class:`CaptureStage` (reconstructor + 3D→2D feedback) and the
-recording writers; everything else reaches it as a command on its inbox, the
-same queue the VideoControllers put their :class:`CameraReport` s on.
+It runs the :class:`FrameSetEngine` (every camera's tracker with the hints of
+the frame set's own index, the :class:`CaptureStage`, the repairs) — the same
+code the offline ``process`` command runs — and the recording writers;
+everything else reaches it as a command on its inbox, the same queue the
+VideoControllers put their detected :class:`CameraReport` s on.
 
 - Free-running: reports are grouped by :class:`FrameSetAssembler` (by index,
   or by timestamp), a frame set goes out when complete or after the latency
-  budget; the latest hints are published in a slot the cameras read.
-- Lockstep: this thread is the clock. For frame i it takes the hints of the
-  CaptureStage, sends ``process(i, hints, clicks)`` to every live camera, waits
-  for their reports (a camera that does not answer within the budget is left
-  out), reconstructs, and queues the repairs to the cameras before frame i+1:
-  the order of ``MocapPipeline.process``, so the result equals the offline
-  ``process`` command byte for byte. Playback (play, pause, step, seek, loop,
-  pacing at the take's rate) lives here.
+  budget. When frame sets come faster than they are processed, the oldest are
+  left out (their camera frames counted as skipped, the status says
+  "overloaded"): the 3D prediction is by frame index, so labels carry across.
+- Lockstep: this thread is the clock. For frame i it sends ``process(i)`` to
+  every live camera, waits for their POIs (a camera that does not answer within
+  the budget is left out) and runs the engine: the order of
+  ``MocapPipeline.process``, so the result equals the offline ``process``
+  command byte for byte. Playback (play, pause, step, seek, loop, pacing at the
+  take's rate) lives here.
 """
 
 from __future__ import annotations
@@ -30,9 +33,7 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
-from openmocap_studio.pipeline.feedback import Points2D, Prediction
-from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
-from openmocap_studio.pipeline.runner import CaptureStage, Repairs, apply_repairs, hints_from
+from openmocap_studio.pipeline.runner import CaptureStage, FrameSetEngine
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController
@@ -41,6 +42,16 @@ _log = logging.getLogger(__name__)
 
 #: Frame sets kept for the diagnostics plot.
 HISTORY_LENGTH = 6000
+#: Free-running: frame sets ready at once beyond which the oldest are left out
+#: (the capture fell behind by that many frame periods).
+MAX_BACKLOG = 4
+#: The status says "overloaded" for this long after a frame set was left out, s.
+OVERLOAD_HOLD_S = 2.0
+#: The engine is overloaded when a frame set costs more than this share of a period.
+OVERLOAD_DUTY = 0.9
+#: At most this much work (s, at the measured cost per frame set) is caught up at once.
+MAX_CATCH_UP_S = 0.25
+COST_SMOOTHING = 0.05
 
 
 @dataclasses.dataclass
@@ -134,7 +145,9 @@ class CaptureController:
         playing: bool = True,
         position: int = 0,
     ) -> None:
-        self.stage = stage
+        self.engine = FrameSetEngine(stage)
+        if lockstep is not None and lockstep.initial_clicks is not None:
+            self.engine.schedule_clicks(*lockstep.initial_clicks)
         self.cameras = dict(cameras)
         self.budget_s = float(budget_s)
         self.source = lockstep
@@ -153,11 +166,10 @@ class CaptureController:
         self._history: collections.deque[FrameSetSnapshot] = collections.deque(
             maxlen=HISTORY_LENGTH
         )
-        # Free-running: the latest 3D prediction (immutable) and the names it is of;
-        # camera threads turn it into hints for the frame each holds (hints_for).
-        self._prediction: tuple[Prediction, tuple[str, ...]] | None = None
-        self._arrays = CameraArrays(self.stage.calibration.cameras)
-        self._camera_slot = {cid: c for c, cid in enumerate(self.stage.calibration.ids)}
+        #: Frame sets left out because the capture fell behind, and when it last did.
+        self.overload_skipped = 0
+        self._overloaded_at = -float("inf")
+        self._cost_s = 0.0  # smoothed processing time of one frame set, s
         self._recording: Recording | None = None
         self._stream: Any = None  # a live stream sink (OSC), fed every frame set
         self._take: Any = None  # the raw TakeRecorder
@@ -170,7 +182,6 @@ class CaptureController:
         self.position = -1  # the last frame set processed
         self._steps = 0
         self._seek_to: int | None = position if lockstep is not None else None
-        self._clicks = lockstep.initial_clicks if lockstep is not None else None
         self._pace_origin: tuple[float, int] | None = None
         self._thread = threading.Thread(target=self._run, name="CaptureController", daemon=True)
 
@@ -218,17 +229,19 @@ class CaptureController:
         end = items[-1].time_s
         return [s for s in items if 0.0 <= end - s.time_s <= seconds]
 
-    def hints_for(self, camera_id: str, index: int | None = None) -> Points2D | None:
-        """Hints of one camera for its frame ``index`` (free-running; called by camera
-        threads): the latest 3D prediction carried to that frame, so a camera that
-        dropped frames still gets hints where the markers are now."""
-        with self._lock:
-            latest = self._prediction
-        c = self._camera_slot.get(camera_id)
-        if latest is None or c is None:
-            return None
-        prediction, names = latest
-        return hints_from(prediction, self._arrays, names, index, camera=c).get(camera_id)
+    @property
+    def stage(self) -> CaptureStage:
+        """The capture stage (reconstruction and its rules) of the engine."""
+        return self.engine.capture
+
+    def schedule_clicks(self, frame: int, clicks: Mapping[str, Sequence[tuple[str, float, float]]]):
+        """Name POIs at each camera's first frame ``>= frame`` (capture thread)."""
+        self.engine.schedule_clicks(frame, clicks)
+
+    @property
+    def overloaded(self) -> bool:
+        """A frame set was left out lately because the capture fell behind."""
+        return time.perf_counter() - self._overloaded_at < OVERLOAD_HOLD_S
 
     def skipped(self, camera_id: str) -> int:
         return self.assembler.skipped.get(camera_id, 0)
@@ -269,8 +282,7 @@ class CaptureController:
         take = self._take
         if take is None or report.image is None:
             return
-        pois = getattr(report.result, "pois", None)
-        take.add(report.camera_id, slot, report.image, report.time_s, pois)
+        take.add(report.camera_id, slot, report.image, report.time_s, report.pois)
         if take.done:
             self._take = None
             if self._on_take_done is not None:
@@ -368,10 +380,45 @@ class CaptureController:
                 item = self.inbox.get(timeout=timeout)
             except queue.Empty:
                 item = None
-            if item is not None:
+            while item is not None:  # everything that arrived, before deciding
                 self._handle(item)
-            for fs in self.assembler.pop_ready(time.perf_counter()):
+                try:
+                    item = self.inbox.get_nowait()
+                except queue.Empty:
+                    item = None
+            ready = self.assembler.pop_ready(time.perf_counter())
+            keep = self._affordable(len(ready))
+            if keep < len(ready):
+                # Behind: the newest frame sets are what the cameras show now; the
+                # older ones are left out, and counted.
+                for fs in ready[: len(ready) - keep]:
+                    self._leave_out(fs)
+                ready = ready[len(ready) - keep :]
+            for fs in ready:
+                t0 = time.perf_counter()
                 self._finish(fs, fs.time_s)
+                cost = time.perf_counter() - t0
+                self._cost_s += COST_SMOOTHING * (cost - self._cost_s)
+
+    def _affordable(self, ready: int) -> int:
+        """How many of ``ready`` frame sets to process: all, unless the engine is
+        slower than the frame rate (then the last MAX_BACKLOG), and never more than
+        MAX_CATCH_UP_S of work (frame sets that piled up behind a late camera are
+        processed, not left out, when the engine is fast enough)."""
+        cost = max(self._cost_s, 1e-6)
+        keep = min(ready, max(1, int(MAX_CATCH_UP_S / cost)))
+        period = self.assembler.period_s
+        if period and cost > OVERLOAD_DUTY * period:
+            keep = min(keep, MAX_BACKLOG)
+        return keep
+
+    def _leave_out(self, fs: FrameSet) -> None:
+        self.overload_skipped += 1
+        self._overloaded_at = time.perf_counter()
+        for cam in fs.reports:
+            vc = self.cameras.get(cam)
+            if vc is not None:
+                vc.skipped += 1
 
     # --------------------------------------------------------------- lockstep
     def _next_index(self) -> int | None:
@@ -386,8 +433,8 @@ class CaptureController:
                 and src.rewind is not None
                 and index <= src.initial_clicks[0]
             ):
-                self.stage = src.rewind()
-                self._clicks = src.initial_clicks
+                self.engine = FrameSetEngine(src.rewind())
+                self.engine.schedule_clicks(*src.initial_clicks)
             return index
         if not (self.playing or self._steps > 0):
             return None
@@ -459,14 +506,9 @@ class CaptureController:
     def _lockstep_frame(self, index: int) -> None:
         src = self.source
         assert src is not None
-        hints = self.stage.hints()
-        clicks: Mapping[str, Sequence[tuple[str, float, float]]] = {}
-        if self._clicks is not None and index >= self._clicks[0]:
-            clicks = self._clicks[1]
-            self._clicks = None
         live = [c for c, vc in self.cameras.items() if c not in self._gone and vc.is_alive()]
         for cam in live:
-            self.cameras[cam].process(index, hints.get(cam), clicks.get(cam))
+            self.cameras[cam].process(index)
         fs = FrameSet(index)
         waiting = set(live)
         deadline = time.perf_counter() + self.budget_s
@@ -495,42 +537,41 @@ class CaptureController:
             self.assembler.skipped[cam] = self.assembler.skipped.get(cam, 0) + 1
         if self._stop.is_set():
             return
-        self.position = index
         self._finish(fs, src.time_of(index), lockstep=True)
+        self.position = index  # after: the cameras' snapshots show it already
 
     # ------------------------------------------------------------ both modes
     def _finish(self, fs: FrameSet, time_s: float, *, lockstep: bool = False) -> None:
-        results = {c: r.result for c, r in fs.reports.items() if r.result is not None}
+        reports = fs.reports
+        detected = {c: r.pois for c, r in reports.items() if r.pois is not None}
+        stages = {c: vc.stage for c, vc in self.cameras.items()}
+        recon_before = self.stage.timings.total_s.get("reconstruct", 0.0)
         t0 = time.perf_counter()
-        rec, repairs = self.stage.reconstruct(results, fs.index, time_s)
+        results, rec, _ = self.engine.process(detected, fs.index, time_s, stages, self._guard)
+        for cam, result in results.items():
+            vc = self.cameras[cam]
+            with vc.tracker_lock:
+                vc.publish_tracked(result, reports[cam])
         t1 = time.perf_counter()
-        for cam, fixes in repairs.items():
-            vc = self.cameras.get(cam)
-            if vc is None or not fixes:
-                continue
-            vc.submit(_repair(dict(fixes), fs.index, None if lockstep else 1))
-        if not lockstep and self.stage.feedback:
-            prediction = (self.stage.prediction(), self.stage.names)
-            with self._lock:
-                self._prediction = prediction
+        recon_s = self.stage.timings.total_s.get("reconstruct", 0.0) - recon_before
         self._write(rec)
         t2 = time.perf_counter()
         if not lockstep:
             self.position = fs.index
-        reports = fs.reports.values()
         snap = FrameSetSnapshot(
             index=fs.index,
             time_s=time_s,
             reconstruction=rec,
             latency_ms=1e3 * (t2 - fs.first_arrival) if reports else 0.0,
             stage_ms={
-                "detect": 1e3 * max((r.detect_s for r in reports), default=0.0),
-                "track": 1e3 * max((r.track_s for r in reports), default=0.0),
-                "reconstruct": 1e3 * (t1 - t0),
+                "detect": 1e3 * max((r.detect_s for r in reports.values()), default=0.0),
+                # The trackers of every camera run one after the other in the engine.
+                "track": 1e3 * max(0.0, (t1 - t0) - recon_s),
+                "reconstruct": 1e3 * recon_s,
                 "write": 1e3 * (t2 - t1),
             },
             cameras=tuple(c for c in self.cameras if c in results),
-            skew_ms=_skew_ms([r.time_s for r in reports if r.result is not None]),
+            skew_ms=_skew_ms([r.time_s for r in reports.values() if r.pois is not None]),
         )
         with self._lock:
             self._latest = snap
@@ -538,6 +579,9 @@ class CaptureController:
         self.frame_sets += 1
         if self._on_frame_set is not None:
             self._on_frame_set(snap)
+
+    def _guard(self, camera_id: str) -> threading.RLock:
+        return self.cameras[camera_id].tracker_lock
 
     def set_stream(self, stream: Any) -> Any:
         """Feed ``stream`` (``write_frame(rec)``) every frame set from now on (None
@@ -576,18 +620,6 @@ class CaptureController:
 def _skew_ms(times: Sequence[float]) -> float:
     """Latest - earliest frame time of one frame set, ms (0 for fewer than two)."""
     return 1e3 * (max(times) - min(times)) if len(times) > 1 else 0.0
-
-
-def _repair(fixes: Repairs, index: int, max_age: int | None) -> Callable[[VideoController], None]:
-    """A command moving labels to where the 3D says they are (frame ``index``);
-    free-running cameras skip it when they are more than ``max_age`` frames on."""
-
-    def apply(vc: VideoController) -> None:
-        if max_age is not None and vc.last_index - index > max_age:
-            return
-        apply_repairs(vc.stage.tracker, fixes)
-
-    return apply
 
 
 def recording_paths(

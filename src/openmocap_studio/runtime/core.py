@@ -73,6 +73,9 @@ LOCKSTEP_BUDGET_S = 1.0
 #: Generous, because a first-time numba compile holds the GIL for ~100 ms.
 BUDGET_PERIODS = 10.0
 MIN_BUDGET_S = 0.25
+#: Free-running: a camera waits before its next read while the capture thread has
+#: more than this many reports per camera queued.
+MAX_QUEUED_PER_CAMERA = 4
 #: GIL switch interval while the studio runs, s (Python's default is 5 ms).
 SWITCH_INTERVAL_S = 0.001
 #: playbackChanged is emitted at most this often while playing, Hz.
@@ -464,11 +467,14 @@ class MocapCore(QObject):
 
         def rewind() -> CaptureStage:
             fresh = self._pipeline_settings()
+            # On the capture thread, which runs the trackers; the lock keeps a click
+            # from the GUI off the stage being replaced.
             for cam in src.cameras:
                 vc = self._vcs.get(cam.camera_id)
                 if vc is not None:
                     stage = self._camera_stage(cam, fresh)
-                    vc.submit(lambda v, st=stage: setattr(v, "stage", st))
+                    with vc.tracker_lock:
+                        vc.stage = stage
             return self._capture_stage(fresh)
 
         lockstep = None
@@ -492,21 +498,21 @@ class MocapCore(QObject):
         def status(cam: str, st: str, msg: str) -> None:
             capture_holder[0].camera_status(cam, st, msg)
 
+        backlog = MAX_QUEUED_PER_CAMERA * len(src.cameras)
+
+        def busy() -> bool:
+            return capture_holder[0].inbox.qsize() > backlog
+
         for cam in src.cameras:
             cid = cam.camera_id
             vcs[cid] = VideoController(
                 cam,
                 self._camera_stage(cam, ps),
                 report=report,
-                hints=(lambda index, c=cid: capture_holder[0].hints_for(c, index)),
+                busy=None if src.lockstep else busy,
                 on_status=status,
                 lockstep=src.lockstep,
                 playing=play,
-                initial_clicks=(
-                    None
-                    if src.lockstep or clicks is None or cid not in clicks[1]
-                    else (clicks[0], clicks[1][cid])
-                ),
                 start_barrier=barrier,
                 catch_up=src.catch_up and not src.lockstep,
             )
@@ -527,6 +533,8 @@ class MocapCore(QObject):
             position=self._start_position,
         )
         capture.loop = self._loop
+        if clicks is not None and not src.lockstep:
+            capture.schedule_clicks(*clicks)
         capture_holder.append(capture)
         self._vcs, self._capture = vcs, capture
         if getattr(self, "_stream", None) is not None:
@@ -778,10 +786,8 @@ class MocapCore(QObject):
                     frame = min(frame, src.frame_count - 1)
                 cap.call(lambda c: c.seek(frame))
             else:
-                for cid, vc in self._vcs.items():
-                    if cid in clicks[1]:
-                        pending = (0, clicks[1][cid])  # the next frame: the clicks are now
-                        vc.submit(lambda v, p=pending: setattr(v, "_pending_clicks", p))
+                # Every camera's next frame set: the clicks are now.
+                self._call(lambda c: c.schedule_clicks(0, clicks[1]))
         for cid in labels.cameras:
             self.labelsChanged.emit(cid)
 

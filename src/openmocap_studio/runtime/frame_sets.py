@@ -23,24 +23,25 @@ from typing import Any
 
 @dataclass(frozen=True)
 class CameraReport:
-    """One camera's processed frame, on its way to the capture thread.
+    """One camera's detected frame, on its way to the capture thread (which tracks
+    it in the frame-set engine).
 
     Attributes:
         camera_id, index, time_s: the frame (index: the camera's frame number).
         arrival: ``time.perf_counter()`` when the frame was read, s.
-        result: the CameraStage output (a ``CameraResult``), None when the camera
-            has no such frame (a dropped frame of a replayed take).
-        detect_s, track_s: time spent in each stage on this frame, s.
+        pois: the frame's POIs, None when the camera has no such frame (a dropped
+            frame of a replayed take).
+        detect_s: time spent detecting, s.
+        image: the ``(H, W)`` uint8 frame (the panes, the raw take recorder).
     """
 
     camera_id: str
     index: int
     time_s: float
     arrival: float
-    result: Any
+    pois: Any
     detect_s: float = 0.0
-    track_s: float = 0.0
-    image: Any = None  # the (H, W) uint8 frame, for the raw take recorder
+    image: Any = None
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""One worker thread per camera: read → detect → track → publish → report.
+"""One worker thread per camera: read → detect → report (tracking: the frame-set engine).
 
 Threads are plain :class:`threading.Thread` s, not QThreads: the runtime then
 runs with no Qt event loop at all (the headless capture, the tests, scripts),
@@ -7,20 +7,24 @@ through lock-protected latest-value slots it polls on a QTimer (plus a few
 small signals that Qt queues to the GUI thread). Every thread is joined by
 ``MocapCore.stop()``.
 
-A :class:`VideoController` owns its camera and its :class:`CameraStage`; every
-change to them (label clicks, clears, 3D repairs, stage switches, parameter
-updates, seeks) is a *command* queued to the thread and run between frames,
-because trackers are not thread-safe.
+A :class:`VideoController` owns its camera and its :class:`CameraStage`. The
+thread reads and detects (the detector is compiled ``nogil``, so cameras detect
+in parallel); the camera's *tracker* is advanced by the capture thread's
+frame-set engine (pipeline/runner.py ``FrameSetEngine``), with the hints of the
+frame set's own index and the repairs of the previous one: the order of the
+offline ``process``, and one thread of per-marker Python instead of one per
+camera competing for the interpreter lock. Changes to the camera or the stage
+(label clicks, clears, stage switches, parameter updates, seeks) are *commands*
+queued to this thread and run between frames, under :attr:`tracker_lock`, which
+the engine also holds while it tracks this camera (trackers are not
+thread-safe).
 
 Two modes:
 
 - **free-running** (live cameras: synthetic realtime, real devices): the thread
-  reads its camera as fast as frames come, using the latest 3D hints the
-  capture thread published; pause / step are credits it waits for.
+  reads its camera as fast as frames come; pause / step are credits it waits for.
 - **lockstep** (takes, non-realtime synthetic rigs): the capture thread sends
-  ``process(index, hints, clicks)`` jobs through the same FIFO as the
-  commands, so repairs queued after frame set i-1 are applied before frame i
-  is tracked: exactly the order of ``MocapPipeline.process``.
+  ``process(index)`` jobs; the thread reads that frame, detects and reports.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ import dataclasses
 import queue
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
@@ -39,26 +43,23 @@ import numpy as np
 
 from openmocap_studio.cameras.base import AbstractCamera, CameraError
 from openmocap_studio.model.frame import Frame
-from openmocap_studio.pipeline.runner import CameraStage
+from openmocap_studio.pipeline.runner import CameraResult, CameraStage
 from openmocap_studio.runtime.frame_sets import CameraReport
 from openmocap_studio.runtime.snapshots import CameraSnapshot
-
-Hints = Mapping[str, tuple[float, float]]
-Clicks = Sequence[tuple[str, float, float]]
 
 #: How often an idle thread looks at its stop flag, s.
 POLL_S = 0.05
 #: A lost live camera is tried again this often, s.
 RECONNECT_S = 0.5
+#: A camera waiting for the capture thread to catch up looks again this often, s.
+BUSY_WAIT_S = 0.001
 
 
 @dataclasses.dataclass
 class _Job:
-    """Lockstep: process frame ``index`` with these hints, then apply ``clicks``."""
+    """Lockstep: read and detect frame ``index``."""
 
     index: int
-    hints: Hints | None
-    clicks: Clicks | None
 
 
 @dataclasses.dataclass
@@ -89,16 +90,17 @@ class VideoController:
         camera: the source (opened and closed on this thread).
         stage: detector + tracker of this camera.
         report: called on this thread with every :class:`CameraReport`.
-        hints: free-running: ``hints(index)`` returns this camera's hints for its
-            frame ``index`` (or None).
         on_status: called with ``(camera_id, status, message)`` when the camera is
             lost ("lost", CameraError), back after a loss ("ok": a free-running
             camera is reopened every RECONNECT_S), ends ("ended"), or first
             delivers a frame of the wrong size ("bad-frame": such frames are
             dropped and counted).
         lockstep: see the module docstring.
-        initial_clicks: ``(frame, clicks)`` applied after the first processed frame
-            whose index is >= frame (free-running; in lockstep the jobs carry them).
+        busy: free-running: True while the capture thread has more reports queued
+            than it should (then this camera waits before its next read, so a
+            source that is not paced, or an engine that fell behind, never grows
+            the queue without bound; a paced camera that waited drops frames,
+            counted, as a real camera's driver does).
     """
 
     def __init__(
@@ -107,11 +109,10 @@ class VideoController:
         stage: CameraStage,
         *,
         report: Callable[[CameraReport], None],
-        hints: Callable[[int], Hints | None] | None = None,
+        busy: Callable[[], bool] | None = None,
         on_status: Callable[[str, str, str], None] | None = None,
         lockstep: bool = False,
         playing: bool = True,
-        initial_clicks: tuple[int, Clicks] | None = None,
         start_barrier: threading.Barrier | None = None,
         catch_up: bool = False,
     ) -> None:
@@ -120,18 +121,20 @@ class VideoController:
         self.stage = stage
         self.lockstep = lockstep
         self._report = report
-        self._hints = hints
+        self._busy = busy
         self._on_status = on_status
         self._queue: queue.Queue[Any] = queue.Queue()
         self._stop = threading.Event()
         self._playing = playing
         self._credits = 0
         self._clock = None
-        self._pending_clicks = initial_clicks
         self._barrier = start_barrier
         self._catch_up = catch_up
         self._clock: tuple[float, int] | None = None
         self._lock = threading.Lock()
+        #: Held by whoever uses the stage's tracker: this thread's commands and the
+        #: capture thread's frame-set engine.
+        self.tracker_lock = threading.RLock()
         self._snapshot: CameraSnapshot | None = None
         self._arrivals: collections.deque[float] = collections.deque(maxlen=1000)
         self.status = "ok"
@@ -140,8 +143,11 @@ class VideoController:
         self._first_frame: Frame | None = None  # read by a reconnect before the loop
         self.frames = 0
         self.last_index = -1
-        self._image: np.ndarray | None = None
-        self._time_s = 0.0
+        #: Frames of this camera the capture left out (overloaded, or late).
+        self.skipped = 0
+        self._fps_now = 0.0
+        # The last tracked frame (what the pane shows): index, image, time.
+        self._shown: tuple[int, np.ndarray, float] | None = None
         self._latency_ms = 0.0
         self._thread = threading.Thread(
             target=self._run, name=f"VideoController-{self.camera_id}", daemon=True
@@ -178,9 +184,9 @@ class VideoController:
         self._queue.put(_Command(fn, future))
         return future
 
-    def process(self, index: int, hints: Hints | None, clicks: Clicks | None) -> None:
+    def process(self, index: int) -> None:
         """Lockstep: queue frame ``index`` (its report comes through ``report``)."""
-        self._queue.put(_Job(index, hints, clicks))
+        self._queue.put(_Job(index))
 
     def set_playing(self, playing: bool) -> None:
         """Free-running: read frames (True) or wait (False)."""
@@ -261,7 +267,8 @@ class VideoController:
 
     def _run_command(self, cmd: _Command) -> None:
         try:
-            result = cmd.fn(self)
+            with self.tracker_lock:
+                result = cmd.fn(self)
         except BaseException as exc:
             if not cmd.future.done():
                 cmd.future.set_exception(exc)
@@ -303,7 +310,7 @@ class VideoController:
             self.gaps += 1
             self._report(CameraReport(self.camera_id, job.index, 0.0, arrival, None))
             return
-        self._process_frame(frame, arrival, job.hints, job.clicks)
+        self._process_frame(frame, arrival)
 
     def _run_free(self) -> None:
         while not self._stop.is_set():
@@ -318,6 +325,14 @@ class VideoController:
             if not (self._playing or self._credits > 0):
                 try:
                     item = self._queue.get(timeout=POLL_S)
+                except queue.Empty:
+                    continue
+                if not self._handle(item):
+                    return
+                continue
+            if self._busy is not None and self._busy():
+                try:
+                    item = self._queue.get(timeout=BUSY_WAIT_S)
                 except queue.Empty:
                     continue
                 if not self._handle(item):
@@ -346,13 +361,7 @@ class VideoController:
                 self._skip_ahead(frame.index, arrival)
             if self.last_index >= 0 and frame.index > self.last_index + 1:
                 self.gaps += frame.index - self.last_index - 1
-            hints = self._hints(frame.index) if self._hints is not None else None
-            clicks = None
-            pending = self._pending_clicks
-            if pending is not None and frame.index >= pending[0]:
-                clicks = pending[1]
-                self._pending_clicks = None
-            self._process_frame(frame, arrival, hints, clicks)
+            self._process_frame(frame, arrival)
 
     def _right_size(self, frame: Frame) -> bool:
         """False (the frame is dropped and counted) for a frame of the wrong size:
@@ -410,42 +419,39 @@ class VideoController:
             except (NotImplementedError, ValueError, IndexError):
                 self._catch_up = False
 
-    def _process_frame(
-        self, frame: Frame, arrival: float, hints: Hints | None, clicks: Clicks | None
-    ) -> None:
-        timings = self.stage.timings.total_s
-        d0, t0 = timings.get("detect", 0.0), timings.get("track", 0.0)
-        result = self.stage.process(frame.image, frame.index, dict(hints) if hints else None)
-        if clicks:
-            self.stage.apply_clicks(list(clicks))
-            result = self.stage.current(frame.index)
-        done = time.perf_counter()
-        detect_s = timings.get("detect", 0.0) - d0
-        track_s = timings.get("track", 0.0) - t0
+    def _process_frame(self, frame: Frame, arrival: float) -> None:
+        """Detect one frame and hand it to the capture thread."""
+        t0 = time.perf_counter()
+        pois = self.stage.detect(frame.image, frame.index)
+        detect_s = time.perf_counter() - t0
         self.frames += 1
         self.last_index = frame.index
         self._arrivals.append(arrival)
-        self._image, self._time_s = frame.image, frame.time_s
-        self._latency_ms = 1e3 * (done - arrival)
-        self._publish(result)
+        self._fps_now = self._fps()
         self._report(
             CameraReport(
                 self.camera_id,
                 frame.index,
                 frame.time_s,
                 arrival,
-                result,
+                pois,
                 detect_s,
-                track_s,
                 image=frame.image,
             )
         )
 
+    def publish_tracked(self, result: CameraResult, report: CameraReport) -> None:
+        """The frame-set engine tracked ``report``'s frame: publish it for the pane
+        (capture thread, under :attr:`tracker_lock`)."""
+        self._shown = (report.index, report.image, report.time_s)
+        self._latency_ms = 1e3 * (time.perf_counter() - report.arrival)
+        self._publish(result)
+
     def publish_current(self) -> None:
-        """Republish the latest frame with the tracker's labels as they stand now
-        (after a click or a clear); camera thread only."""
-        if self._image is not None:
-            self._publish(self.stage.current(self.last_index))
+        """Republish the latest tracked frame with the tracker's labels as they stand
+        now (after a click or a clear); under :attr:`tracker_lock`."""
+        if self._shown is not None:
+            self._publish(self.stage.current(self._shown[0]))
 
     def _fps(self) -> float:
         arrivals = self._arrivals
@@ -460,17 +466,19 @@ class VideoController:
         return (n - 1) / (last - first) if n > 1 and last > first else 0.0
 
     def _publish(self, result: Any) -> None:
-        if self._image is None:
+        shown = self._shown
+        if shown is None:
             return
+        index, image, time_s = shown
         snap = CameraSnapshot(
             camera_id=self.camera_id,
-            index=self.last_index,
-            time_s=self._time_s,
-            image=self._image,
+            index=index,
+            time_s=time_s,
+            image=image,
             pois=result.pois,
             tracked=result.tracked,
-            fps=self._fps(),
-            dropped=self.gaps,
+            fps=self._fps_now,
+            dropped=self.gaps + self.skipped,
             latency_ms=self._latency_ms,
             status=self.status,
         )
