@@ -189,6 +189,7 @@ def split_hints(
     rows_of_hint: np.ndarray,
     xy: np.ndarray,
     radius: np.ndarray,
+    sure: np.ndarray,
     hint_px: float,
     search_px: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -197,7 +198,9 @@ def split_hints(
     Args:
         rows_of_hint: ``(H,)`` int64 the row of each hint's label, -1 when not held.
         xy: ``(H, 2)`` float64 px; a hint with a non-finite coordinate is ignored.
-        radius: ``(H,)`` float64 px gate of an unsure hint, NaN for a sure one.
+        radius: ``(H,)`` float64 px gate of an unsure hint.
+        sure: ``(H,)`` bool the hint is sure (gate ``hint_px``), or empty: the NaN
+            radii are the sure hints (a :class:`HintArray`).
         hint_px: the gate of a sure hint, px.
         search_px: the largest gate, px.
 
@@ -205,10 +208,11 @@ def split_hints(
         ``(rows, held_xy, gates, new)``: for the held labels with a hint, in hint
         order, their rows ``(K,)``, hints ``(K, 2)`` px and gates ``(K,)`` px
         (``min(max(radius, hint_px), search_px)`` with ``hint_px`` for a sure
-        hint, compared as Python's ``min``/``max`` do); and the indices ``(L,)`` of
-        the sure hints of labels not held, in hint order.
+        hint, compared as Python's ``min``/``max`` do: an unsure NaN stays NaN);
+        and the indices ``(L,)`` of the sure hints of labels not held, in hint order.
     """
     h = rows_of_hint.shape[0]
+    nan_is_sure = sure.shape[0] == 0
     rows = np.empty(h, np.int64)
     held_xy = np.empty((h, 2))
     gates = np.empty(h)
@@ -221,14 +225,14 @@ def split_hints(
         if not (np.isfinite(x) and np.isfinite(y)):
             continue
         r = radius[i]
-        sure = r != r
+        is_sure = (r != r) if nan_is_sure else sure[i]
         row = rows_of_hint[i]
         if row < 0:
-            if sure:  # only a sure hint starts a label
+            if is_sure:  # only a sure hint starts a label
                 new[n_new] = i
                 n_new += 1
             continue
-        g = hint_px if sure else r
+        g = hint_px if is_sure else r
         if hint_px > g:  # max(g, hint_px)
             g = hint_px
         if search_px < g:  # min(g, search_px)

@@ -30,8 +30,8 @@ from openmocap_studio.pipeline.tracking.association import associate, associate_
 from openmocap_studio.pipeline.tracking.base import AbstractTracker, HintArray, Hints
 
 _SOURCE = "tracker"
-_NO_XY = np.zeros((0, 2))
-_NO_XY.flags.writeable = False
+# split_hints' ``sure`` for a HintArray: its NaN radii are the sure hints.
+_NAN_IS_SURE = np.zeros(0, np.bool_)
 
 _KERNELS: ModuleType | None = None
 
@@ -88,6 +88,46 @@ class TrackerParams:
         _check_positive("hint_radius_px", self.hint_radius_px)
         _check_positive("acquire_radius_px", self.acquire_radius_px)
         _check_positive("click_radius_px", self.click_radius_px)
+
+
+def _parse_hints(
+    hints: Hints,
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray] | None:
+    """A mapping of ``(x, y)`` / ``(x, y, radius)`` sequences as arrays: names ``(H,)``,
+    ``xy`` ``(H, 2)`` px, ``radius`` ``(H,)`` px (NaN for a sure hint) and ``sure``
+    ``(H,)`` bool (an ``(x, y, nan)`` hint is not sure: its gate is NaN, as it always
+    was). None for anything else, which the reference loop then reads or rejects
+    with its own message."""
+    names: list[str] = []
+    flat: list[float] = []
+    radius: list[float] = []
+    sure: list[bool] = []
+    try:
+        for label, value in hints.items():
+            n = len(value)
+            if n == 2:
+                x, y = value
+                flat.append(float(x))
+                flat.append(float(y))
+                radius.append(math.nan)
+                sure.append(True)
+            elif n == 3:
+                x, y, r = value
+                flat.append(float(x))
+                flat.append(float(y))
+                radius.append(float(r))
+                sure.append(False)
+            else:
+                return None
+            names.append(label)
+    except (TypeError, ValueError):
+        return None
+    return (
+        tuple(names),
+        np.array(flat, np.float64).reshape(-1, 2),
+        np.array(radius, np.float64),
+        np.array(sure, np.bool_),
+    )
 
 
 class LabelledTracker(AbstractTracker):
@@ -341,19 +381,61 @@ class LabelledTracker(AbstractTracker):
 
     def _split_hints(
         self, hints: Hints | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray, np.ndarray]:
         """Rows of held labels with a hint ``(K,)``, their hints ``(K, 2)`` and gates
         ``(K,)`` px, and the labels not held that a hint may start (in the hints'
         order: it breaks ties in :meth:`_acquire`): ``labels`` with ``pick``
-        ``(L,)`` int64 indices into it (None: all of ``labels``), and their hints
-        ``(L, 2)`` px.
+        ``(L,)`` int64 indices into it, and their hints ``(L, 2)`` px.
 
         A hint is ``(x, y)`` (gate ``hint_radius_px``) or ``(x, y, radius_px)`` for a
         hint less sure than usual (capped at the search radius; ``inf`` means the
         search radius: the 3D prediction of a marker whose velocity is unknown).
-        A :class:`HintArray` takes a vectorised path with the same result."""
+        A :class:`HintArray` (NaN radius: a sure hint, as it reads as a mapping)
+        goes to the compiled split directly; a plain mapping is read into arrays
+        first, in one lean loop."""
+        if not hints:
+            empty = np.zeros(0, np.int64)
+            return empty, np.zeros((0, 2)), np.zeros(0), (), empty, np.zeros((0, 2))
         if type(hints) is HintArray:
-            return self._split_hint_array(hints)
+            return self._split_arrays(hints.names, hints.xy, hints.radius, _NAN_IS_SURE)
+        parsed = _parse_hints(hints)
+        if parsed is None:  # not plain sequences: the reference loop (and its errors)
+            return self._split_hints_reference(hints)
+        return self._split_arrays(*parsed)
+
+    def _split_arrays(
+        self, names: tuple[str, ...], xy: np.ndarray, radius: np.ndarray, sure: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray, np.ndarray]:
+        """:meth:`_split_hints` of hints as arrays: ``names`` ``(H,)``, ``xy`` ``(H, 2)``
+        px, ``radius`` ``(H,)`` px and ``sure`` ``(H,)`` bool (empty: NaN radius is
+        sure), in one compiled pass."""
+        # The capture stage sends the same names every frame: map them to rows
+        # once per names tuple and label layout.
+        if self._hint_layout != self._layout or not (
+            names is self._hint_names or names == self._hint_names
+        ):
+            held = self._rows
+            self._hint_rows = np.fromiter(
+                (held.get(n, -1) for n in names), np.int64, count=len(names)
+            )
+            self._hint_names = names
+            self._hint_layout = self._layout
+        rows, held_xy, gates, new_idx = _kernels().split_hints(
+            self._hint_rows,
+            xy,
+            radius,
+            sure,
+            float(self.params.hint_radius_px),
+            float(self.search_radius_px),
+        )
+        new_xy = xy[new_idx] if len(new_idx) else np.zeros((0, 2))
+        return rows, held_xy, gates, names, new_idx, new_xy
+
+    def _split_hints_reference(
+        self, hints: Hints
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray, np.ndarray]:
+        """:meth:`_split_hints` one label at a time: the rules as first written, for
+        any mapping of any sequences (and the error for a malformed hint)."""
         rows: list[int] = []
         held_xy: list[tuple[float, float]] = []
         radii: list[float] = []
@@ -362,7 +444,7 @@ class LabelledTracker(AbstractTracker):
         hint_px = self.params.hint_radius_px
         search_px = self.search_radius_px
         held = self._rows
-        for label, value in (hints or {}).items():
+        for label, value in hints.items():
             try:
                 numbers = [float(v) for v in value]
                 if len(numbers) not in (2, 3):
@@ -389,46 +471,18 @@ class LabelledTracker(AbstractTracker):
             np.asarray(held_xy, np.float64).reshape(-1, 2),
             np.asarray(radii, np.float64),
             new_names,
-            None,
+            np.arange(len(new_names)),
             np.asarray(new_xy, np.float64).reshape(-1, 2),
         )
-
-    def _split_hint_array(
-        self, hints: HintArray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray | None, np.ndarray]:
-        """:meth:`_split_hints` of a :class:`HintArray`: one compiled pass over its
-        arrays instead of one Python tuple per label, with the same rules (a NaN
-        radius is a sure hint, as the HintArray reads as a mapping)."""
-        names = hints.names
-        # The capture stage sends the same names every frame: map them to rows
-        # once per names tuple and label layout.
-        if self._hint_layout != self._layout or not (
-            names is self._hint_names or names == self._hint_names
-        ):
-            held = self._rows
-            self._hint_rows = np.fromiter(
-                (held.get(n, -1) for n in names), np.int64, count=len(names)
-            )
-            self._hint_names = names
-            self._hint_layout = self._layout
-        rows, xy, radius, new_idx = _kernels().split_hints(
-            self._hint_rows,
-            hints.xy,
-            hints.radius,
-            float(self.params.hint_radius_px),
-            float(self.search_radius_px),
-        )
-        new_xy = hints.xy[new_idx] if len(new_idx) else _NO_XY
-        return rows, xy, radius, names, new_idx, new_xy
 
     def _acquire(
         self,
         labels: Sequence[str],
-        pick: np.ndarray | None,
+        pick: np.ndarray,
         centers: np.ndarray,
         xy: np.ndarray,
     ) -> None:
-        """Start the labels not held (``labels``, or ``labels[pick]`` ``(L,)``) on the
+        """Start the labels not held, ``labels[pick]`` (``pick`` ``(L,)`` int64), on the
         unclaimed POIs ``xy`` ``(N, 2)`` px within ``acquire_radius_px`` of their hints
         ``centers`` ``(L, 2)`` px (one optimal assignment, after the held labels took
         theirs)."""
@@ -441,8 +495,7 @@ class LabelledTracker(AbstractTracker):
         got = associate(centers, np.full(len(centers), acquire_px), xy[free_idx])
         for k in np.flatnonzero(got >= 0).tolist():
             j = int(free_idx[got[k]])
-            name = labels[k] if pick is None else labels[int(pick[k])]
-            self._place(name, xy[j], np.zeros(2), j)
+            self._place(labels[int(pick[k])], xy[j], np.zeros(2), j)
 
     def _holder(self, j: int) -> str | None:
         """The label fed by POI ``j`` this frame, if any."""
