@@ -40,24 +40,26 @@ def merged_views(
     inside it (within its radius plus a margin) and m' is not measured on a POI
     nearer to its prediction.
     """
-    n_cams = points.shape[0]
     with np.errstate(invalid="ignore"):
         out = area > MERGE_AREA_RATIO * area_ref
-    radius = blob_radius(area)
-    for c in range(n_cams):
-        have = np.all(np.isfinite(points[c]), axis=1)
-        pred_ok = np.all(np.isfinite(predicted[c]), axis=1)
-        if not np.any(have) or not np.any(pred_ok):
-            continue
-        # d[m, k]: distance from m's blob centre to k's predicted position.
-        d = np.linalg.norm(points[c][:, None, :] - predicted[c][None, :, :], axis=2)
-        own = np.linalg.norm(points[c] - predicted[c], axis=1)  # k's blob to k's prediction
-        np.fill_diagonal(d, np.inf)
-        with np.errstate(invalid="ignore"):
-            inside = d < (radius[c] + MERGE_MARGIN_PX)[:, None]
-            elsewhere = have[None, :] & (own[None, :] <= d)
-        inside &= pred_ok[None, :] & ~elsewhere
-        out[c] |= have & np.any(inside, axis=1)
+    have = np.all(np.isfinite(points), axis=2)  # (C, M)
+    pred_ok = np.all(np.isfinite(predicted), axis=2)  # (C, M)
+    cams = np.flatnonzero(np.any(have, axis=1) & np.any(pred_ok, axis=1))
+    if not len(cams):
+        return out
+    # All cameras at once: d[c, m, k], from m's blob centre to k's predicted position.
+    pts, pred = points[cams], predicted[cams]
+    d = np.linalg.norm(pts[:, :, None, :] - pred[:, None, :, :], axis=3)
+    own = np.linalg.norm(pts - pred, axis=2)  # (c, k): k's blob to k's prediction
+    m = d.shape[1]
+    d[:, np.arange(m), np.arange(m)] = np.inf
+    radius = blob_radius(area[cams])
+    hv, po = have[cams], pred_ok[cams]
+    with np.errstate(invalid="ignore"):
+        inside = d < (radius + MERGE_MARGIN_PX)[:, :, None]
+        elsewhere = hv[:, None, :] & (own[:, None, :] <= d)
+    inside &= po[:, None, :] & ~elsewhere
+    out[cams] |= hv & np.any(inside, axis=2)
     return out
 
 
@@ -86,13 +88,13 @@ def split_merged_blobs(
     """
     n_cams, n_markers = wanted.shape
     out = np.full((n_cams, n_markers, 2), np.nan)
-    for c in range(n_cams):
-        if not np.any(wanted[c]) or len(poi_xy[c]) == 0:
+    pred_ok = np.all(np.isfinite(predicted), axis=2)  # (C, M)
+    # Only a marker predicted in a view can be found in one of its blobs.
+    for c in np.flatnonzero(np.any(wanted & pred_ok, axis=1)):
+        if len(poi_xy[c]) == 0:
             continue
         pred = predicted[c]
-        ok = np.all(np.isfinite(pred), axis=1)
-        if not np.any(ok):
-            continue
+        ok = pred_ok[c]
         # Which blob holds each predicted marker (nearest blob whose disk contains it).
         d = np.linalg.norm(pred[ok][:, None, :] - poi_xy[c][None, :, :], axis=2)
         inside = d < (blob_radius(poi_area[c]) + MERGE_MARGIN_PX)[None, :]

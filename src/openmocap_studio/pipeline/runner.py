@@ -191,6 +191,7 @@ class CaptureStage:
         old = getattr(self, "names", ())
         self.names: tuple[str, ...] = tuple(dict.fromkeys(names))
         self._slot = {n: i for i, n in enumerate(self.names)}
+        self._slot_cache: dict[tuple[str, ...], np.ndarray] = {}
         if self.names == old and hasattr(self, "_predictor"):
             return
         n_cams, n_markers = len(self.calibration), len(self.names)
@@ -217,6 +218,17 @@ class CaptureStage:
         self._prediction: tuple[int | None, np.ndarray, np.ndarray] | None = None
         self._frame_index: int | None = None
         self._leaning = np.zeros(n_markers, np.int64)
+
+    def _slots_of(self, labels: tuple[str, ...]) -> np.ndarray:
+        """``(L,)`` int64: the marker slot of each label, -1 for a name not in the
+        session (a tracker's label tuple is mostly the same frame after frame)."""
+        cached = self._slot_cache.get(labels)
+        if cached is None:
+            if len(self._slot_cache) > 64:
+                self._slot_cache.clear()
+            cached = np.array([self._slot.get(n, -1) for n in labels], np.int64)
+            self._slot_cache[labels] = cached
+        return cached
 
     def hints(self, index: int | None = None) -> dict[str, HintArray]:
         """Where each marker should be at frame ``index`` (default: the next frame),
@@ -264,14 +276,12 @@ class CaptureStage:
                 free_area.append(np.zeros(0))
                 continue
             tracked = result.tracked
-            for name, xy, poi in zip(tracked.names, tracked.xy, tracked.poi_index, strict=True):
-                m = self._slot.get(name)
-                if m is None:
-                    continue
-                held[c, m] = True
-                if poi >= 0:
-                    points[c, m] = xy
-                    area[c, m] = tracked.pois.area[poi]
+            slots = self._slots_of(tracked.names)  # (L,) marker of each label, -1 none
+            mine = slots >= 0
+            held[c, slots[mine]] = True
+            on_poi = mine & (tracked.poi_index >= 0)
+            points[c, slots[on_poi]] = tracked.xy[on_poi]
+            area[c, slots[on_poi]] = tracked.pois.area[tracked.poi_index[on_poi]]
             poi_xy.append(tracked.pois.xy)
             poi_area.append(tracked.pois.area)
             free.append(tracked.pois.xy[tracked.unlabelled])
@@ -534,11 +544,13 @@ def hints_from(
     ids = [c.id for c in cameras.cameras]
     radius = np.where(prediction.moving, np.nan, UNSURE_HINT_RADIUS_PX)
     out: dict[str, HintArray] = {}
-    for c in range(len(ids)) if camera is None else [camera]:
-        model = cameras.cameras[c]
-        px = model.project(xyz)  # (M, 2) px, the camera's own lens model
-        with np.errstate(invalid="ignore"):
-            ok = np.flatnonzero(np.all(np.isfinite(px), axis=1) & model.in_image(px))
+    if camera is None:
+        projected = project_markers(cameras, xyz)  # (C, M, 2), NaN outside the image
+    else:
+        projected = project_markers(cameras, xyz)[camera : camera + 1]
+    for k, c in enumerate(range(len(ids)) if camera is None else [camera]):
+        px = projected[k]
+        ok = np.flatnonzero(np.all(np.isfinite(px), axis=1))
         out[ids[c]] = HintArray(tuple(names[m] for m in ok), px[ok], radius[ok])
     return out
 
