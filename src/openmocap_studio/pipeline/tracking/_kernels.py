@@ -19,7 +19,13 @@ from numba import njit
 
 # Return codes of gate_and_cost.
 SOLVED = 0  # ``out`` holds the assignment
-SOLVE = 1  # some labels compete: solve the returned matrix, then scatter()
+SOLVE = 1  # labels compete: solve the returned matrix, then scatter()
+
+# A match decided without the solver must beat (or lose to) the miss cost by more
+# than this, relative to the forbidden cost (the largest number in the problem):
+# far beyond any rounding a solver can make, so its unique optimum is certain.
+# Closer calls (a point on the gate circle of the widest label) go to the solver.
+_MARGIN = 1e-9
 
 
 @njit(cache=True, nogil=True)
@@ -31,21 +37,19 @@ def gate_and_cost(
     points: np.ndarray,
     out: np.ndarray,
 ) -> tuple[int, np.ndarray, np.ndarray, float]:
-    """Gate every label/point pair, assign the labels that compete with no other, and
-    build the solver's matrix for the rest.
+    """Gate every label/point pair; assign directly when no label competes, else build
+    the solver's matrix.
 
     The problem is the one :func:`associate` always solved: the R labels with an
     allowed point (ascending) against the C points allowed to any label
     (ascending) then one miss column per label, ``(R, C + R)``, forbidden
-    entries large. The solver (scipy's shortest augmenting path, one row after
-    the other, on the matrix shifted by its minimum) treats a label with a single
-    allowed point that no other label wants in the first step of its own row: it
-    takes the cheaper of that point and its miss column (the point on a tie),
-    moves no dual variable, and no other row can reach its columns (forbidden).
-    So such labels are assigned here; the other rows are solved on the same
-    columns (so the solver scans them in the same order and breaks ties the same
-    way) and with the same minimum (the row holding it is kept), which makes
-    their result the same, to the bit, as on the whole matrix.
+    entries large. When each label has at most one allowed point and no point is
+    allowed to two labels, the rows are independent: each label takes its point
+    when that costs less than the miss, which is the unique optimum, the answer
+    of any exact solver (when a match and the miss are too close to call, the
+    matrix goes to the solver after all). Otherwise the whole matrix is returned,
+    entry for entry the one built with numpy before (same operations, same
+    order), so the solver answers as it always did, ties included.
 
     Args:
         centers: ``(M, 2)`` float64 px, C-contiguous.
@@ -53,19 +57,18 @@ def gate_and_cost(
         sigmas: ``(M,)`` float64 px.
         log_terms: ``(M,)`` float64, ``2 ln sigma`` (numpy's log).
         points: ``(N, 2)`` float64 px, C-contiguous, ``N > 0``.
-        out: ``(M,)`` int64, all -1: receives the labels assigned here.
+        out: ``(M,)`` int64, all -1: receives the assignment when :data:`SOLVED`.
 
     Returns:
         ``(code, full, index, forbidden)``: :data:`SOLVED`, or :data:`SOLVE` with
-        the ``(K, C + R)`` rows of the matrix still to solve, ``index`` ``(K + C,)``
-        int64: the label of each of those rows, then the point of each of the C
-        columns, and the cost of a forbidden entry.
+        the ``(R, C + R)`` matrix, ``index`` ``(R + C,)`` int64: the label of each
+        row, then the point of each of the C columns, and the forbidden cost.
     """
     m = centers.shape[0]
     n = points.shape[0]
     empty = np.empty((0, 0))
     no_index = np.empty(0, np.int64)
-    d2 = np.empty((m, n))
+    cost = np.empty((m, n))
     allowed = np.zeros((m, n), np.bool_)
     row_count = np.zeros(m, np.int64)
     row_point = np.full(m, -1, np.int64)  # the (last) allowed point of each label
@@ -74,20 +77,25 @@ def gate_and_cost(
         cx = centers[i, 0]
         cy = centers[i, 1]
         g2 = gates[i] * gates[i]
+        s2 = sigmas[i] * sigmas[i]
+        lt = log_terms[i]
         for j in range(n):
             dx = cx - points[j, 0]
             dy = cy - points[j, 1]
-            d = dx * dx + dy * dy  # as np.einsum("mnk,mnk->mn") (no fused multiply-add)
-            d2[i, j] = d
-            if d <= g2:
+            d2 = dx * dx + dy * dy  # as np.einsum("mnk,mnk->mn") (no fused multiply-add)
+            if d2 <= g2:
                 allowed[i, j] = True
+                cost[i, j] = 0.5 * d2 / s2 + lt
                 row_count[i] += 1
                 row_point[i] = j
                 col_count[j] += 1
     r = 0
+    ambiguous = False
     for i in range(m):
         if row_count[i] > 0:
             r += 1
+            if row_count[i] > 1:
+                ambiguous = True
     if r == 0:
         return SOLVED, empty, no_index, 0.0
     c = 0
@@ -96,6 +104,8 @@ def gate_and_cost(
         if col_count[j] > 0:
             col_of_point[j] = c
             c += 1
+            if col_count[j] > 1:
+                ambiguous = True
 
     # Leaving a label unmatched costs the highest cost any allowed match can have.
     miss = -np.inf
@@ -105,67 +115,45 @@ def gate_and_cost(
             v = 0.5 * (q * q) + log_terms[i]  # 0.5 * (gate / sigma) ** 2 + 2 ln sigma
             if v > miss:
                 miss = v
-    # Match costs, their largest magnitude and the matrix's minimum (with the row
-    # holding it), and which labels compete.
-    cost = np.zeros((m, n))
     span = abs(miss)
-    low = miss
-    low_row = -1
-    n_single = 0
-    single = np.zeros(m, np.bool_)
     for i in range(m):
-        if row_count[i] == 0:
-            continue
-        s2 = sigmas[i] * sigmas[i]
-        lt = log_terms[i]
-        for j in range(n):
-            if allowed[i, j]:
-                v = 0.5 * d2[i, j] / s2 + lt
-                cost[i, j] = v
-                if abs(v) > span:
-                    span = abs(v)
-                if v < low:
-                    low = v
-                    low_row = i
-        if row_count[i] == 1 and col_count[row_point[i]] == 1:
-            single[i] = True
-            n_single += 1
-    for i in range(m):
-        if single[i]:
-            j = row_point[i]
-            # As the solver compares them: shifted by the matrix's minimum.
-            if cost[i, j] - low <= miss - low:
-                out[i] = j
-    if n_single == r:
-        return SOLVED, empty, no_index, 0.0
-    if low_row >= 0:
-        single[low_row] = False  # solved with the others: the solver's shift is the same
-
+        if row_count[i] > 0:
+            for j in range(n):
+                if allowed[i, j] and abs(cost[i, j]) > span:
+                    span = abs(cost[i, j])
     # A forbidden entry costs more than any feasible total, and a feasible total
     # always exists (every row may take its own miss column).
     forbidden = (2.0 * span + 1.0) * (r + 1)
-    k = 0
-    for i in range(m):
-        if row_count[i] > 0 and not single[i]:
-            k += 1
-    full = np.full((k, c + r), forbidden)
-    index = np.empty(k + c, np.int64)
-    a = 0  # row of the whole matrix
-    b = 0  # row of the matrix to solve
+
+    if not ambiguous:
+        margin = _MARGIN * forbidden
+        close = False
+        for i in range(m):
+            if row_count[i] > 0:
+                j = row_point[i]
+                if cost[i, j] < miss - margin:
+                    out[i] = j
+                elif cost[i, j] <= miss + margin:
+                    close = True
+        if not close:
+            return SOLVED, empty, no_index, 0.0
+        out[:] = -1
+
+    full = np.full((r, c + r), forbidden)
+    index = np.empty(r + c, np.int64)
+    a = 0
     for i in range(m):
         if row_count[i] == 0:
             continue
-        if not single[i]:
-            for j in range(n):
-                if allowed[i, j]:
-                    full[b, col_of_point[j]] = cost[i, j]
-            full[b, c + a] = miss
-            index[b] = i
-            b += 1
+        for j in range(n):
+            if allowed[i, j]:
+                full[a, col_of_point[j]] = cost[i, j]
+        full[a, c + a] = miss
+        index[a] = i
         a += 1
     for j in range(n):
         if col_of_point[j] >= 0:
-            index[k + col_of_point[j]] = j
+            index[r + col_of_point[j]] = j
     return SOLVE, full, index, forbidden
 
 

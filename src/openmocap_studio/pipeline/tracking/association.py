@@ -81,11 +81,11 @@ def associate_arrays(
     if m == 0 or len(points) == 0:
         return out
     kernels = _kernels()
-    # Only labels and points with at least one allowed pair take part. A label
-    # with one allowed point that no other label wants (most labels, most
-    # frames) is assigned by the kernel exactly as the solver would; the solver
-    # gets the rows of the labels that compete, built so that its answer for
-    # them is the one it gives on the whole problem (see gate_and_cost).
+    # Only labels and points with at least one allowed pair take part. When no
+    # label has a choice and no point is wanted twice (each label on its own
+    # blob, most labels of most frames) every allowed pair is the optimum (a
+    # match never costs more than the miss) and the kernel assigns it; otherwise
+    # it builds the matrix this function always solved, to the bit.
     code, full, index, forbidden = kernels.gate_and_cost(
         centers, gates, sigmas, 2.0 * np.log(sigmas), points, out
     )
