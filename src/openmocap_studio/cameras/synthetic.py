@@ -14,11 +14,14 @@ for a 1 px linear ramp).
 
 from __future__ import annotations
 
+import collections
 import functools
 import math
 import threading
 import time
+import weakref
 import zlib
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.special import erfc
@@ -340,6 +343,40 @@ def project_markers(
     return centers, radii, visible
 
 
+class _SharedPositions:
+    """The last few frames of one scene's marker positions, shared by the cameras
+    filming it (thread-safe; values are copied out, never shared)."""
+
+    _by_scene: ClassVar[weakref.WeakKeyDictionary[Any, _SharedPositions]] = (
+        weakref.WeakKeyDictionary()
+    )
+    _registry_lock: ClassVar[threading.Lock] = threading.Lock()
+    SIZE = 16
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._items: collections.OrderedDict[Any, np.ndarray] = collections.OrderedDict()
+
+    @classmethod
+    def of(cls, scene: Any) -> _SharedPositions:
+        with cls._registry_lock:
+            shared = cls._by_scene.get(scene)
+            if shared is None:
+                shared = cls._by_scene[scene] = cls()
+            return shared
+
+    def get(self, key: Any, compute: Any) -> np.ndarray:
+        with self._lock:
+            value = self._items.get(key)
+        if value is None:
+            value = compute(key)
+            with self._lock:
+                self._items[key] = value
+                while len(self._items) > self.SIZE:
+                    self._items.popitem(last=False)
+        return value.copy()
+
+
 def _camera_key(camera_id: str) -> int:
     """A stable number per camera id, so cameras with one seed get different noise."""
     return zlib.crc32(camera_id.encode("utf-8"))
@@ -466,7 +503,15 @@ class SyntheticCamera(AbstractCamera):
     # ------------------------------------------------------------ rendering
     def positions(self, index: int) -> np.ndarray:
         """``(M, 3)`` float64 mm world positions of the scene's markers at camera
-        frame ``index`` (NaN = absent), looping a finite scene if ``loop``."""
+        frame ``index`` (NaN = absent), looping a finite scene if ``loop``.
+
+        The cameras of a rig film one scene at one rate: the first camera to reach a
+        frame computes it (a procedural scene is ~0.1 ms of Python), the others
+        take a copy (:class:`_SharedPositions`)."""
+        return _SharedPositions.of(self.scene).get((index, self._fps, self.loop), self._positions)
+
+    def _positions(self, key: tuple[int, float, bool]) -> np.ndarray:
+        index = key[0]
         n = self.scene.n_frames
         if self._same_rate:
             if n is not None:

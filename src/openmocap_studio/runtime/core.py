@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
+import gc
 import sys
 import threading
 import time
@@ -543,6 +544,13 @@ class MocapCore(QObject):
             capture._recording, self._pending_recording = self._pending_recording, None
         if self._take_active:
             capture.set_take_recorder(self._take_recorder)
+        # Everything allocated so far (modules, the rig, the window) lives as long as
+        # the studio: keep it out of every later garbage collection. A full
+        # collection of that heap holds the interpreter for ~40-60 ms, which stalls
+        # every camera several frame periods; what the capture allocates from now on
+        # is young and cheap to scan.
+        gc.collect()
+        gc.freeze()
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             # The default 5 ms GIL slice would hold a camera's frame behind another
             # thread's work for several frame periods.
