@@ -24,8 +24,132 @@ SOLVE = 1  # labels compete: solve the returned matrix, then scatter()
 # A match decided without the solver must beat (or lose to) the miss cost by more
 # than this, relative to the forbidden cost (the largest number in the problem):
 # far beyond any rounding a solver can make, so its unique optimum is certain.
-# Closer calls (a point on the gate circle of the widest label) go to the solver.
+# Closer calls (a point on the gate circle of the widest label, two labels with
+# the same cost for a blob) go to the solver.
 _MARGIN = 1e-9
+# Competing labels are settled without the solver by trying every assignment of
+# their group when it has at most this many.
+_MAX_TRIALS = 4096
+
+
+@njit(cache=True, nogil=True)
+def _root(parent: np.ndarray, k: int) -> int:
+    while parent[k] != k:
+        parent[k] = parent[parent[k]]  # path halving
+        k = parent[k]
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _solve_components(
+    cost: np.ndarray,
+    allowed: np.ndarray,
+    row_count: np.ndarray,
+    miss: float,
+    margin: float,
+    out: np.ndarray,
+) -> bool:
+    """The optimal assignment, group by group, when it is certain.
+
+    Labels and points joined by allowed pairs form independent groups: the
+    optimum of the whole problem is each group's optimum. A group's optimum is
+    found by trying every one-to-one choice of its labels (an allowed point each,
+    or the miss); it is certain when it beats the next best choice by more than
+    ``margin`` (then every exact solver finds it, whatever its order of work or
+    its rounding). Writes the certain optimum into ``out`` ``(M,)`` and returns
+    True, or returns False (``out`` partly written) when some group is too close
+    to call or too large to try: the caller then asks the solver.
+
+    Args:
+        cost: ``(M, N)`` match costs, read where ``allowed``.
+        allowed: ``(M, N)`` bool.
+        row_count: ``(M,)`` allowed points per label.
+        miss: the cost of leaving a label unmatched.
+        margin: the smallest gap to the next best total that counts as certain.
+        out: ``(M,)`` int64, -1 on entry.
+    """
+    m, n = allowed.shape
+    parent = np.arange(m + n)
+    for i in range(m):
+        for j in range(n):
+            if allowed[i, j]:
+                a = _root(parent, i)
+                b = _root(parent, m + j)
+                if a != b:
+                    parent[b] = a
+    root = np.empty(m, np.int64)
+    for i in range(m):
+        root[i] = _root(parent, i)
+    done = np.zeros(m, np.bool_)
+    members = np.empty(m, np.int64)
+    options = np.empty((m, n + 1), np.int64)  # allowed points of each member, then -1
+    n_options = np.empty(m, np.int64)
+    pick = np.empty(m, np.int64)
+    best_pick = np.empty(m, np.int64)
+    used = np.zeros(n, np.bool_)
+    for first in range(m):
+        if row_count[first] == 0 or done[first]:
+            continue
+        k = 0
+        trials = 1
+        for i in range(first, m):
+            if row_count[i] > 0 and root[i] == root[first]:
+                done[i] = True
+                members[k] = i
+                w = 0
+                for j in range(n):
+                    if allowed[i, j]:
+                        options[k, w] = j
+                        w += 1
+                options[k, w] = -1
+                n_options[k] = w + 1
+                trials *= w + 1
+                k += 1
+                if trials > _MAX_TRIALS:
+                    return False
+        # Every choice, odometer order; a point taken twice is no choice.
+        best = np.inf
+        second = np.inf
+        for t in range(k):
+            pick[t] = 0
+        while True:
+            total = 0.0
+            ok = True
+            for t in range(k):
+                j = options[t, pick[t]]
+                if j < 0:
+                    total += miss
+                elif used[j]:
+                    ok = False
+                else:
+                    used[j] = True
+                    total += cost[members[t], j]
+            for t in range(k):
+                j = options[t, pick[t]]
+                if j >= 0:
+                    used[j] = False
+            if ok:
+                if total < best:
+                    second = best
+                    best = total
+                    for t in range(k):
+                        best_pick[t] = pick[t]
+                elif total < second:
+                    second = total
+            t = 0
+            while t < k:
+                pick[t] += 1
+                if pick[t] < n_options[t]:
+                    break
+                pick[t] = 0
+                t += 1
+            if t == k:
+                break
+        if not (second - best > margin):
+            return False
+        for t in range(k):
+            out[members[t]] = options[t, best_pick[t]]
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -125,19 +249,21 @@ def gate_and_cost(
     # always exists (every row may take its own miss column).
     forbidden = (2.0 * span + 1.0) * (r + 1)
 
+    margin = _MARGIN * forbidden
     if not ambiguous:
-        margin = _MARGIN * forbidden
-        close = False
+        certain = True
         for i in range(m):
             if row_count[i] > 0:
                 j = row_point[i]
                 if cost[i, j] < miss - margin:
                     out[i] = j
                 elif cost[i, j] <= miss + margin:
-                    close = True
-        if not close:
-            return SOLVED, empty, no_index, 0.0
-        out[:] = -1
+                    certain = False
+    else:
+        certain = _solve_components(cost, allowed, row_count, miss, margin, out)
+    if certain:
+        return SOLVED, empty, no_index, 0.0
+    out[:] = -1
 
     full = np.full((r, c + r), forbidden)
     index = np.empty(r + c, np.int64)
