@@ -544,3 +544,25 @@ def kalman_measure(
         cov_u[i, 1] = b * r2 / s
         cov_u[i, 2] = c - b * b / s
     return pos_u, vel_u, cov_u
+
+
+@njit(cache=True, nogil=True)
+def unpack_hints(
+    flat: np.ndarray, lengths: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hints given as ``(x, y)`` or ``(x, y, radius)``, concatenated in ``flat``
+    ``(S,)`` with their ``lengths`` ``(H,)`` (2 or 3), as ``xy`` ``(H, 2)`` px,
+    ``radius`` ``(H,)`` px (NaN for a sure hint) and ``sure`` ``(H,)`` bool."""
+    h = lengths.shape[0]
+    xy = np.empty((h, 2))
+    radius = np.full(h, np.nan)
+    sure = np.empty(h, np.bool_)
+    k = 0
+    for i in range(h):
+        xy[i, 0] = flat[k]
+        xy[i, 1] = flat[k + 1]
+        sure[i] = lengths[i] == 2
+        if lengths[i] == 3:
+            radius[i] = flat[k + 2]
+        k += lengths[i]
+    return xy, radius, sure

@@ -18,6 +18,7 @@ import math
 from abc import abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 from types import ModuleType
 from typing import ClassVar
 
@@ -96,38 +97,21 @@ def _parse_hints(
     """A mapping of ``(x, y)`` / ``(x, y, radius)`` sequences as arrays: names ``(H,)``,
     ``xy`` ``(H, 2)`` px, ``radius`` ``(H,)`` px (NaN for a sure hint) and ``sure``
     ``(H,)`` bool (an ``(x, y, nan)`` hint is not sure: its gate is NaN, as it always
-    was). None for anything else, which the reference loop then reads or rejects
-    with its own message."""
-    names: list[str] = []
-    flat: list[float] = []
-    radius: list[float] = []
-    sure: list[bool] = []
+    was). Every number goes through ``float`` as in the reference loop, in one
+    C-level pass. None for anything that is not 2 or 3 numbers, which the
+    reference loop then rejects with its own message."""
+    values = list(hints.values())
     try:
-        for label, value in hints.items():
-            n = len(value)
-            if n == 2:
-                x, y = value
-                flat.append(float(x))
-                flat.append(float(y))
-                radius.append(math.nan)
-                sure.append(True)
-            elif n == 3:
-                x, y, r = value
-                flat.append(float(x))
-                flat.append(float(y))
-                radius.append(float(r))
-                sure.append(False)
-            else:
-                return None
-            names.append(label)
+        lengths = list(map(len, values))
+        flat = list(map(float, chain.from_iterable(values)))
     except (TypeError, ValueError):
         return None
-    return (
-        tuple(names),
-        np.array(flat, np.float64).reshape(-1, 2),
-        np.array(radius, np.float64),
-        np.array(sure, np.bool_),
+    if not set(lengths) <= {2, 3} or len(flat) != sum(lengths):
+        return None
+    xy, radius, sure = _kernels().unpack_hints(
+        np.array(flat, np.float64), np.array(lengths, np.int64)
     )
+    return tuple(hints), xy, radius, sure
 
 
 class LabelledTracker(AbstractTracker):
