@@ -137,6 +137,34 @@ def test_unambiguous_frames_skip_the_solver(monkeypatch: pytest.MonkeyPatch) -> 
             assert calls == [], "the solver ran on an unambiguous problem"
 
 
+def test_competing_labels_skip_the_solver_unless_too_close_or_too_many(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    calls = []
+
+    def counting_solver(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(cost.shape)
+        return linear_sum_assignment(cost)
+
+    monkeypatch.setattr(association, "linear_sum_assignment", counting_solver)
+
+    def check(centers: list, gates: list, points: list, solver: bool) -> None:
+        problem = (np.array(centers, float), np.array(gates, float), np.array(points, float))
+        calls.clear()
+        assert associate(*problem).tolist() == _reference_associate(*problem).tolist()
+        assert bool(calls) == solver
+
+    # Two labels want one blob (the nearer wins), a third label is on its own.
+    check([[0, 0], [2, 0], [50, 50]], [6, 6, 6], [[0.5, 0], [50, 50.5]], solver=False)
+    # A label with two blobs in its gate next to one with one of them.
+    check([[0, 0], [3, 0]], [6, 6], [[1, 0], [4, 0], [9, 9]], solver=False)
+    # Two labels on the same spot with the same gate: a tie only the solver breaks.
+    check([[0, 0], [0, 0], [50, 50]], [6, 6, 6], [[0.5, 0], [50, 50.5]], solver=True)
+    # Seven labels in one crowd of seven blobs: 8^7 choices, too many to try.
+    crowd = [[float(k), 0.0] for k in range(7)]
+    check([[k + 0.1, 0.2] for k in range(7)], [20] * 7, crowd, solver=True)
+
+
 def _hint_array(hints: dict[str, tuple[float, ...]]) -> HintArray:
     xy = np.array([v[:2] for v in hints.values()], np.float64).reshape(-1, 2)
     radius = np.array([v[2] if len(v) == 3 else np.nan for v in hints.values()], np.float64)

@@ -1,16 +1,16 @@
-"""Compiled gating for :func:`~openmocap_studio.pipeline.tracking.association.associate`.
+"""Compiled inner loops of the trackers: gating and association, hint splitting,
+the per-label state after association, the Kalman filter's equations.
 
-Imported lazily by :mod:`association` (importing numba costs about half a second).
-The kernels are ``nogil`` (one tracker per camera thread) and ``cache=True``
-(compiled once per machine).
+Imported lazily (importing numba costs about half a second). The kernels are
+``nogil`` (one tracker per camera thread) and ``cache=True`` (compiled once per
+machine).
 
 Every float is computed with the same IEEE operations in the same order as the
-numpy expressions the association was first written with (``dx * dx + dy * dy``
-is what ``np.einsum`` gives for two terms; ``x ** 2`` is ``x * x``; no fastmath,
-so no fused multiply-add), so the cost matrix handed to the solver, and hence
-the assignment, is bit for bit the same. Logarithms are taken by numpy outside
-(numba's ``log`` may differ from numpy's in the last bit).
-"""
+numpy expressions these loops replace (``dx * dx + dy * dy`` is what
+``np.einsum`` gives for two terms; ``x ** 2`` is ``x * x``; no fastmath, so no
+fused multiply-add), so the trackers' outputs, and the cost matrix handed to the
+solver, are bit for bit the same. Logarithms are taken by numpy outside
+(numba's ``log`` may differ from numpy's in the last bit)."""
 
 from __future__ import annotations
 

@@ -15,6 +15,14 @@ explain, even when the POI happens to sit closer to the wide one's centre.
 Leaving a label unmatched costs the same for every label: the highest cost
 any allowed match can have, so a label takes a POI inside its gate unless
 another label needs it more.
+
+Most of the work is not the solver's: the gating and costs are compiled
+(:mod:`._kernels`, same floats as the numpy expressions they replace), and a
+frame whose optimum is certain without it (labels that compete with no other,
+small groups of competing labels whose best choice beats the next by more than
+rounding) is assigned directly. Only a close call or a large tangle goes to the
+solver, on the very matrix it always got, so the answer is always the one the
+solver gives.
 """
 
 from __future__ import annotations
@@ -81,11 +89,11 @@ def associate_arrays(
     if m == 0 or len(points) == 0:
         return out
     kernels = _kernels()
-    # Only labels and points with at least one allowed pair take part. When no
-    # label has a choice and no point is wanted twice (each label on its own
-    # blob, most labels of most frames) every allowed pair is the optimum (a
-    # match never costs more than the miss) and the kernel assigns it; otherwise
-    # it builds the matrix this function always solved, to the bit.
+    # Only labels and points with at least one allowed pair take part. When the
+    # optimum is certain (no label with a choice and no point wanted twice: every
+    # allowed pair is the optimum, as a match never costs more than the miss; or
+    # each group of competing labels has a clear best choice) the kernel assigns
+    # it; otherwise it builds the matrix this function always solved, to the bit.
     code, full, index, forbidden = kernels.gate_and_cost(
         centers, gates, sigmas, 2.0 * np.log(sigmas), points, out
     )

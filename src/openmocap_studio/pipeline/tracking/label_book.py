@@ -376,7 +376,7 @@ class LabelledTracker(AbstractTracker):
         search radius: the 3D prediction of a marker whose velocity is unknown).
         A :class:`HintArray` (NaN radius: a sure hint, as it reads as a mapping)
         goes to the compiled split directly; a plain mapping is read into arrays
-        first, in one lean loop."""
+        first (:func:`_parse_hints`)."""
         if not hints:
             empty = np.zeros(0, np.int64)
             return empty, np.zeros((0, 2)), np.zeros(0), (), empty, np.zeros((0, 2))
