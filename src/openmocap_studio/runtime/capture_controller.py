@@ -9,9 +9,10 @@ VideoControllers put their detected :class:`CameraReport` s on.
 
 - Free-running: reports are grouped by :class:`FrameSetAssembler` (by index,
   or by timestamp), a frame set goes out when complete or after the latency
-  budget. When frame sets come faster than they are processed, the oldest are
-  left out (their camera frames counted as skipped, the status says
-  "overloaded"): the 3D prediction is by frame index, so labels carry across.
+  budget. The cameras wait while this thread's queue is full, so an engine
+  slower than the cameras costs camera frames (dropped and counted by the
+  cameras, as a real driver does; the status says "overloaded"), never a queue
+  that grows: the 3D prediction is by frame index, so labels carry across.
 - Lockstep: this thread is the clock. For frame i it sends ``process(i)`` to
   every live camera, waits for their POIs (a camera that does not answer within
   the budget is left out) and runs the engine: the order of
@@ -42,16 +43,6 @@ _log = logging.getLogger(__name__)
 
 #: Frame sets kept for the diagnostics plot.
 HISTORY_LENGTH = 6000
-#: Free-running: frame sets ready at once beyond which the oldest are left out
-#: (the capture fell behind by that many frame periods).
-MAX_BACKLOG = 4
-#: The status says "overloaded" for this long after a frame set was left out, s.
-OVERLOAD_HOLD_S = 2.0
-#: The engine is overloaded when a frame set costs more than this share of a period.
-OVERLOAD_DUTY = 0.9
-#: At most this much work (s, at the measured cost per frame set) is caught up at once.
-MAX_CATCH_UP_S = 0.25
-COST_SMOOTHING = 0.05
 
 
 @dataclasses.dataclass
@@ -166,10 +157,6 @@ class CaptureController:
         self._history: collections.deque[FrameSetSnapshot] = collections.deque(
             maxlen=HISTORY_LENGTH
         )
-        #: Frame sets left out because the capture fell behind, and when it last did.
-        self.overload_skipped = 0
-        self._overloaded_at = -float("inf")
-        self._cost_s = 0.0  # smoothed processing time of one frame set, s
         self._recording: Recording | None = None
         self._stream: Any = None  # a live stream sink (OSC), fed every frame set
         self._take: Any = None  # the raw TakeRecorder
@@ -237,11 +224,6 @@ class CaptureController:
     def schedule_clicks(self, frame: int, clicks: Mapping[str, Sequence[tuple[str, float, float]]]):
         """Name POIs at each camera's first frame ``>= frame`` (capture thread)."""
         self.engine.schedule_clicks(frame, clicks)
-
-    @property
-    def overloaded(self) -> bool:
-        """A frame set was left out lately because the capture fell behind."""
-        return time.perf_counter() - self._overloaded_at < OVERLOAD_HOLD_S
 
     def skipped(self, camera_id: str) -> int:
         return self.assembler.skipped.get(camera_id, 0)
@@ -386,39 +368,8 @@ class CaptureController:
                     item = self.inbox.get_nowait()
                 except queue.Empty:
                     item = None
-            ready = self.assembler.pop_ready(time.perf_counter())
-            keep = self._affordable(len(ready))
-            if keep < len(ready):
-                # Behind: the newest frame sets are what the cameras show now; the
-                # older ones are left out, and counted.
-                for fs in ready[: len(ready) - keep]:
-                    self._leave_out(fs)
-                ready = ready[len(ready) - keep :]
-            for fs in ready:
-                t0 = time.perf_counter()
+            for fs in self.assembler.pop_ready(time.perf_counter()):
                 self._finish(fs, fs.time_s)
-                cost = time.perf_counter() - t0
-                self._cost_s += COST_SMOOTHING * (cost - self._cost_s)
-
-    def _affordable(self, ready: int) -> int:
-        """How many of ``ready`` frame sets to process: all, unless the engine is
-        slower than the frame rate (then the last MAX_BACKLOG), and never more than
-        MAX_CATCH_UP_S of work (frame sets that piled up behind a late camera are
-        processed, not left out, when the engine is fast enough)."""
-        cost = max(self._cost_s, 1e-6)
-        keep = min(ready, max(1, int(MAX_CATCH_UP_S / cost)))
-        period = self.assembler.period_s
-        if period and cost > OVERLOAD_DUTY * period:
-            keep = min(keep, MAX_BACKLOG)
-        return keep
-
-    def _leave_out(self, fs: FrameSet) -> None:
-        self.overload_skipped += 1
-        self._overloaded_at = time.perf_counter()
-        for cam in fs.reports:
-            vc = self.cameras.get(cam)
-            if vc is not None:
-                vc.skipped += 1
 
     # --------------------------------------------------------------- lockstep
     def _next_index(self) -> int | None:

@@ -1080,6 +1080,18 @@ class MocapCore(QObject):
         return capture.history(seconds) if capture is not None else []
 
     @property
+    def overloaded(self) -> bool:
+        """The capture did not keep up with the cameras in the last seconds (they
+        waited for it, dropping frames): the status bar and the summary say so."""
+        return any(vc.overloaded() for vc in self._vcs.values()) and self._capture is not None
+
+    @property
+    def dropped_frames(self) -> int:
+        """Camera frames lost so far, all cameras (gaps in their frame numbers and
+        frames that came too late for their frame set)."""
+        return sum(vc.gaps + vc.skipped for vc in self._vcs.values())
+
+    @property
     def frame_sets_processed(self) -> int:
         capture = self._capture
         return capture.frame_sets if capture is not None else 0

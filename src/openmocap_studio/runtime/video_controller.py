@@ -143,8 +143,10 @@ class VideoController:
         self._first_frame: Frame | None = None  # read by a reconnect before the loop
         self.frames = 0
         self.last_index = -1
-        #: Frames of this camera the capture left out (overloaded, or late).
+        #: Frames of this camera the capture left out (late for their frame set).
         self.skipped = 0
+        #: perf_counter time this camera last waited for the capture to catch up.
+        self.waited_at = -float("inf")
         self._fps_now = 0.0
         # The last tracked frame (what the pane shows): index, image, time.
         self._shown: tuple[int, np.ndarray, float] | None = None
@@ -195,6 +197,11 @@ class VideoController:
     def step(self, frames: int) -> None:
         """Free-running, paused: read ``frames`` more frames."""
         self._queue.put(_Command(lambda vc: vc._add_credits(frames), Future()))
+
+    def overloaded(self, within_s: float = 2.0) -> bool:
+        """This camera waited for the capture thread within the last ``within_s`` s
+        (the machine does not keep up: a paced camera drops frames meanwhile)."""
+        return time.perf_counter() - self.waited_at < within_s
 
     def snapshot(self) -> CameraSnapshot | None:
         with self._lock:
@@ -331,6 +338,7 @@ class VideoController:
                     return
                 continue
             if self._busy is not None and self._busy():
+                self.waited_at = time.perf_counter()
                 try:
                     item = self._queue.get(timeout=BUSY_WAIT_S)
                 except queue.Empty:
