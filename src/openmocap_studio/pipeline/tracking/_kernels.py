@@ -29,7 +29,7 @@ SOLVE = 1  # labels compete: solve the returned matrix, then scatter()
 _MARGIN = 1e-9
 # Competing labels are settled without the solver by trying every assignment of
 # their group when it has at most this many.
-_MAX_TRIALS = 4096
+_MAX_TRIALS = 1024
 
 
 @njit(cache=True, nogil=True)
