@@ -10,7 +10,9 @@ numpy expressions these loops replace (``dx * dx + dy * dy`` is what
 ``np.einsum`` gives for two terms; ``x ** 2`` is ``x * x``; no fastmath, so no
 fused multiply-add), so the trackers' outputs, and the cost matrix handed to the
 solver, are bit for bit the same. Logarithms are taken by numpy outside
-(numba's ``log`` may differ from numpy's in the last bit)."""
+(numba's ``log`` may differ from numpy's in the last bit). With
+``error_model="numpy"`` a division by zero gives inf/NaN as in numpy instead of
+raising (and the loops carry no zero checks)."""
 
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ _MARGIN = 1e-9
 _MAX_TRIALS = 1024
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _root(parent: np.ndarray, k: int) -> int:
     while parent[k] != k:
         parent[k] = parent[parent[k]]  # path halving
@@ -40,7 +42,7 @@ def _root(parent: np.ndarray, k: int) -> int:
     return k
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _solve_components(
     cost: np.ndarray,
     allowed: np.ndarray,
@@ -152,7 +154,7 @@ def _solve_components(
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def gate_and_cost(
     centers: np.ndarray,
     gates: np.ndarray,
@@ -283,7 +285,7 @@ def gate_and_cost(
     return SOLVE, full, index, forbidden
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def scatter(
     col_of_row: np.ndarray, full: np.ndarray, index: np.ndarray, forbidden: float, out: np.ndarray
 ) -> None:
@@ -298,7 +300,7 @@ def scatter(
             out[index[a]] = index[k + b]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def split_hints(
     rows_of_hint: np.ndarray,
     xy: np.ndarray,
@@ -359,7 +361,7 @@ def split_hints(
     return rows[:k], held_xy[:k], gates[:k], new[:n_new]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def free_points_near(
     centers: np.ndarray, radius: float, points: np.ndarray, poi_of_row: np.ndarray
 ) -> np.ndarray:
@@ -405,7 +407,7 @@ def free_points_near(
     return free
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def hint_centers(
     pos: np.ndarray,
     gates: np.ndarray,
@@ -427,7 +429,7 @@ def hint_centers(
     return centers
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def settle(
     assign: np.ndarray,
     pos_m: np.ndarray,
@@ -494,7 +496,7 @@ def settle(
     return pos, vel, ext, new_coast, kept
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def kalman_predict(
     pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, q2: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -519,7 +521,7 @@ def kalman_predict(
     return pos_p, vel_p, cov_p
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def kalman_measure(
     pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, z: np.ndarray, r2: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -546,7 +548,7 @@ def kalman_measure(
     return pos_u, vel_u, cov_u
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def unpack_hints(
     flat: np.ndarray, lengths: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -76,14 +76,18 @@ def associate(
     centers = _f64(centers, (-1, 2))
     gates = _f64(gates, (-1,))
     sigmas = gates / 3.0 if sigmas is None else _f64(sigmas, (-1,))
-    return associate_arrays(centers, gates, _f64(points, (-1, 2)), sigmas)
+    # The log of every sigma is taken, not only of the labels with an allowed
+    # point: a zero gate (a label that can match nothing) must not warn.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return associate_arrays(centers, gates, _f64(points, (-1, 2)), sigmas)
 
 
 def associate_arrays(
     centers: np.ndarray, gates: np.ndarray, points: np.ndarray, sigmas: np.ndarray
 ) -> np.ndarray:
     """:func:`associate` of arrays already C-contiguous float64 of the documented
-    shapes, ``sigmas`` given (the trackers' per-frame call: no conversions)."""
+    shapes, ``sigmas`` given and > 0 (the trackers' per-frame call: no
+    conversions)."""
     m = len(centers)
     out = np.full(m, -1, np.int64)
     if m == 0 or len(points) == 0:
