@@ -45,3 +45,19 @@ def test_headless_needs_an_output_or_a_take(tmp_path: Path) -> None:
         cwd=tmp_path, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert r.returncode == 2 and "--record-take" in r.stderr
+
+
+def test_headless_summary_line_is_last_with_a_take_too(tmp_path: Path) -> None:
+    """-o and --record-take: the recording, the take and its counts, the summary last."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "QT_QPA_PLATFORM")}
+    out, take_dir = tmp_path / "live.csv", tmp_path / "take"
+    r = subprocess.run(
+        [sys.executable, "-m", "openmocap_studio.cli", "--headless", "--synthetic",
+         "--duration", "1", "--cameras", "2", "--fps", "20", "-o", str(out),
+         "--record-take", str(take_dir), "--take-format", "pgm"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[:2] == [str(out), str(take_dir)] and lines[2].startswith("take: 20 frames")
+    assert len(lines) == 4 and lines[3].startswith("20 frames, ") and lines[3].endswith(" fps")

@@ -4,11 +4,17 @@ The core starts on the synthetic rig of the settings (4 cameras filming a walkin
 person by default) or on ``--take DIR``; algorithm choices and parameters come
 from the studio settings file and go back to it on exit; the window's geometry
 is kept in QSettings.
+
+With ``--duration S -o OUT`` (or ``--take DIR -o OUT``: the whole take once) the
+window records that much, closes and exits by itself, printing what the headless
+capture prints (commands/capture.py ``ScriptedCapture``, spec §6). With ``-o``
+alone, OUT is where the Record action writes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import sys
 from pathlib import Path
@@ -16,6 +22,7 @@ from pathlib import Path
 from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication
 
+from openmocap_studio.commands.capture import CaptureSummary, ScriptedCapture, is_scripted
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import icon, prepare_qt
 from openmocap_studio.gui.main_window import SETTINGS_APP, SETTINGS_ORG, MainWindow
@@ -72,17 +79,18 @@ def main(args: argparse.Namespace) -> int:
     app.setWindowIcon(icon("studio"))
     core = MocapCore.instance()
     settings_path = configure_core(core, args)
+    script: _Script | None = None
     try:
+        capture = ScriptedCapture.from_args(core, args) if is_scripted(args) else None
+        if capture is not None:
+            capture.start()  # before the core: recorded from the first frame
         core.start()
         window = MainWindow(core=core)
         output = getattr(args, "output", None)
         if output:
             window.recording_file = Path(output)
-            duration = getattr(args, "duration", None)
-            if duration:
-                # -o with --duration: record at once for that long, window stays open.
-                window.start_recording(Path(output))
-                QTimer.singleShot(int(duration * 1000), window.stop_recording)
+        if capture is not None:
+            script = _Script(window, capture)
         window.show()
         # Garbage is collected on this (the GUI) thread only: Python's collector,
         # run by whichever thread allocates, would otherwise destroy Qt objects left
@@ -91,13 +99,73 @@ def main(args: argparse.Namespace) -> int:
         collector = QTimer()
         collector.timeout.connect(gc.collect)
         collector.start(GC_INTERVAL_MS)
+        if script is not None:
+            script.start()  # watches the capture; closes the window at its end
         code = int(app.exec())
         collector.stop()
+        if script is not None:
+            code = script.result(code)
     finally:
         gc.enable()
+        if script is not None:
+            script.stop()
         core.stop()
         try:
             save_settings(core.settings(), settings_path)
         except InputError as exc:
             print(f"openmocap-studio: settings not saved: {exc}", file=sys.stderr)
+    if script is not None and script.summary is not None:
+        script.summary.print()  # after the settings note: the summary line is last
     return code
+
+
+# How often a scripted capture looks whether it has finished (ms).
+SCRIPT_POLL_MS = 50
+
+
+class _Script:
+    """A scripted capture in the window: record, then close the window (which ends
+    ``app.exec()``); the summary is printed once the core has stopped."""
+
+    def __init__(self, window: MainWindow, capture: ScriptedCapture) -> None:
+        self.window = window
+        self.capture = capture
+        self.summary: CaptureSummary | None = None
+        self.failure: BaseException | None = None
+        # Unattended: errors go to stderr (and the status bar), never to a dialog.
+        window.error_dialogs = False
+        window.core.error.connect(self._print_error)
+        self.timer = QTimer()
+        self.timer.setObjectName("scriptedCapture")
+        self.timer.timeout.connect(self._poll)
+
+    def start(self) -> None:
+        self.timer.start(SCRIPT_POLL_MS)
+
+    def _poll(self) -> None:
+        try:
+            if not self.capture.poll():
+                return
+            self.summary = self.capture.finish()  # counted while the core still runs
+        except Exception as exc:  # an InputError, a capture that is stuck…
+            self.failure = exc
+        self.timer.stop()
+        self.window.close()  # the last window: app.exec() returns
+        QApplication.quit()  # even if another top-level window is open
+
+    def _print_error(self, message: str) -> None:
+        print(f"openmocap-studio: {message}", file=sys.stderr, flush=True)
+
+    def result(self, code: int) -> int:
+        """The exit code: raises what failed; a window closed before the end still
+        reports what was written."""
+        if self.failure is not None:
+            raise self.failure
+        if self.summary is None:
+            self.summary = self.capture.finish()
+        return code
+
+    def stop(self) -> None:
+        self.timer.stop()
+        with contextlib.suppress(RuntimeError, TypeError):  # the core's QObject may be gone
+            self.window.core.error.disconnect(self._print_error)
