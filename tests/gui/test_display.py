@@ -6,11 +6,12 @@ from __future__ import annotations
 
 from collections import Counter
 
+import numpy as np
 import pytest
 from PySide6.QtCore import QEvent, QObject
 from PySide6.QtWidgets import QApplication
 
-from openmocap_studio.gui.diagnostics import DiagnosticsView
+from openmocap_studio.gui.diagnostics import DiagnosticsView, binned_max
 from openmocap_studio.gui.main_window import (
     DEFAULT_DISPLAY_HZ,
     MAX_DISPLAY_HZ,
@@ -147,3 +148,16 @@ def test_diagnostics_plot_redraws_only_new_frame_sets(qtbot, fake_core):
     fake_core.step()
     assert view.refresh()
     assert view.redraws == 2
+
+
+def test_plot_is_binned_to_few_points_keeping_spikes():
+    t = np.arange(1003, dtype=np.float64) - 1002.0
+    cum = np.cumsum(np.ones((3, 1003)), axis=0)
+    cum[:, 500] += 40.0  # one slow frame set
+    tb, cb = binned_max(t, cum, 250)
+    assert len(tb) <= 250 and cb.shape == (3, len(tb))
+    assert tb[-1] == 0.0  # the newest frame set ends the last bin
+    assert cb.max() == cum.max()  # the spike survives
+    assert np.all(np.diff(cb, axis=0) >= 0)  # still a stack
+    same_t, same_cum = binned_max(t[:100], cum[:, :100], 250)
+    assert same_t is not None and same_cum.shape == (3, 100)

@@ -1,6 +1,13 @@
 """Diagnostics window: per-stage processing time of the last seconds as a stacked
 area plot (the OpenMoCap paper's Figure 13: detect, track, reconstruct, write),
-the frame-to-3D latency, and each camera's measured fps, latency and drops."""
+the frame-to-3D latency, and each camera's measured fps, latency and drops.
+
+The plot is the most expensive thing the GUI thread draws (pyqtgraph paths and
+axes in Python), so it is redrawn only when a new frame set came, from at most
+:data:`MAX_PLOT_POINTS` points per stage (the slowest frame set of each bin, so
+a spike still shows), each stage one curve filled down to zero in front of the
+stages above it (opaque colours: the same picture as filling between curves,
+at a fraction of the cost)."""
 
 from __future__ import annotations
 
@@ -31,6 +38,35 @@ STAGE_COLOURS = {
 }
 EXTRA_COLOURS = [(156, 39, 176), (0, 172, 193), (255, 112, 67), (124, 179, 66)]
 HISTORY_S = 5.0
+#: Points per curve drawn at most (the history is binned down to it).
+MAX_PLOT_POINTS = 250
+PLOT_BACKGROUND = (250, 250, 250)
+FILL_ALPHA = 150 / 255
+
+
+def _opaque(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    """``rgb`` at FILL_ALPHA over the plot's background, as an opaque colour."""
+    return tuple(  # type: ignore[return-value]
+        round(FILL_ALPHA * c + (1 - FILL_ALPHA) * b)
+        for c, b in zip(rgb, PLOT_BACKGROUND, strict=True)
+    )
+
+
+def binned_max(t: np.ndarray, cum: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``points`` columns of ``(t (F,), cum (S, F))``: each bin of consecutive
+    frame sets keeps its last time and its largest value per stage (still stacked:
+    ``cum[k] >= cum[k - 1]`` holds for the maxima too)."""
+    n = len(t)
+    if n <= points:
+        return t, cum
+    k = -(-n // points)  # frame sets per bin
+    pad = (-n) % k
+    # Bins end at the newest frame set: pad at the front with the first value.
+    tt = np.concatenate([np.full(pad, t[0]), t])
+    cc = np.concatenate([np.repeat(cum[:, :1], pad, axis=1), cum], axis=1)
+    return tt.reshape(-1, k)[:, -1], cc.reshape(len(cum), -1, k).max(axis=2)
+
+
 CAMERA_COLUMNS = ("Camera", "Resolution", "fps", "Latency ms", "Dropped", "POIs", "Status")
 
 
@@ -63,7 +99,7 @@ class DiagnosticsView(QWidget):
     def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
         super().__init__(parent)
         self._core = core if core is not None else default_core()
-        self.plot = pg.PlotWidget(background=(250, 250, 250))
+        self.plot = pg.PlotWidget(background=PLOT_BACKGROUND)
         self.plot.setLabel("bottom", "time", units="s")
         self.plot.setLabel("left", "processing time per frame set (ms)")
         self.plot.showGrid(x=True, y=True, alpha=0.25)
@@ -71,8 +107,6 @@ class DiagnosticsView(QWidget):
         self.plot.setXRange(-HISTORY_S, 0.0, padding=0)
         self._legend = self.plot.addLegend(offset=(10, 10))
         self._curves: dict[str, pg.PlotDataItem] = {}
-        self._fills: dict[str, pg.FillBetweenItem] = {}
-        self._base = self.plot.plot([0.0], [0.0], pen=None)
         self._plotted: Any = None  # the last frame set plotted (identity)
         self._y_top: float | None = None
         #: times the plot was redrawn with new frame sets (tests count them)
@@ -99,16 +133,24 @@ class DiagnosticsView(QWidget):
         layout.setContentsMargins(2, 2, 2, 2)
         layout.addWidget(split)
 
-    def _curve(self, key: str, below: pg.PlotDataItem) -> pg.PlotDataItem:
-        if key not in self._curves:
+    def _curve(self, key: str, level: int) -> pg.PlotDataItem:
+        """The curve of stage ``key``, the ``level``-th of the stack (0 at the bottom):
+        filled down to zero, drawn in front of the stages above it."""
+        curve = self._curves.get(key)
+        if curve is None:
             n = len(self._curves)
             rgb = STAGE_COLOURS.get(key, EXTRA_COLOURS[n % len(EXTRA_COLOURS)])
-            curve = self.plot.plot([0.0], [0.0], pen=pg.mkPen(rgb, width=1), name=key)
-            fill = pg.FillBetweenItem(below, curve, brush=pg.mkBrush(*rgb, 150))
-            self.plot.addItem(fill)
+            curve = self.plot.plot(
+                [0.0],
+                [0.0],
+                pen=pg.mkPen(rgb, width=1),
+                fillLevel=0.0,
+                brush=pg.mkBrush(*_opaque(rgb)),
+                name=key,
+            )
             self._curves[key] = curve
-            self._fills[key] = fill
-        return self._curves[key]
+        curve.setZValue(-level)
+        return curve
 
     def refresh(self) -> bool:
         """Redraw from ``core.stage_history()`` and the cameras' latest snapshots,
@@ -127,12 +169,9 @@ class DiagnosticsView(QWidget):
     def _plot(self, history: list[Any]) -> None:
         t, keys, cum = stacked_series(history)
         if len(t):
-            self._base.setData(t, np.zeros_like(t))
-            below = self._base
+            tb, cb = binned_max(t, cum, MAX_PLOT_POINTS)
             for k, key in enumerate(keys):
-                curve = self._curve(key, below)
-                curve.setData(t, cum[k])
-                below = curve
+                self._curve(key, k).setData(tb, cb[k])
             latency = np.array([h.latency_ms for h in history], np.float64)
             total = cum[-1]
             # A few slow frame sets (a GC pause) must not flatten the plot.

@@ -60,7 +60,7 @@ DEFAULT_POLL_HZ = DEFAULT_DISPLAY_HZ  # the former name
 GL_MAX_HZ = 30.0
 #: Seconds between looks of the slower parts: the diagnostics plot is for reading,
 #: not watching.
-DIAGNOSTICS_PERIOD_S = 0.5
+DIAGNOSTICS_PERIOD_S = 1.0
 STATUS_PERIOD_S = 0.25
 #: Window over which :attr:`MainWindow.display_fps` counts the frames drawn (s).
 DISPLAY_FPS_WINDOW_S = 1.0
