@@ -94,3 +94,16 @@ def test_inputs_that_do_not_belong_together(walk4_short: SynthTakeResult) -> Non
     late = InitialLabels(99, labels.cameras)
     with pytest.raises(InputError, match="past the take's last frame"):
         validate_inputs(info, cal, late)
+
+
+def test_warm_up_runs_the_whole_engine_on_made_up_points() -> None:
+    """warm_up names and places its made-up points in every camera of a rig: every
+    compiled kernel of detection's downstream path has run once."""
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import WalkingScene
+    from openmocap_studio.pipeline.runner import warm_up
+
+    rig = SyntheticRig.around(WalkingScene(), 4, seed=2)
+    rec = warm_up(rig.calibration)
+    assert rec.valid.all() and (rec.used.sum(axis=1) >= 2).all()
+    assert np.nanmax(rec.residual_px) < 1e-6

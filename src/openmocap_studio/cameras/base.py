@@ -43,6 +43,14 @@ class AbstractCamera(ABC):
         """Nominal frames per second."""
 
     @property
+    def paced(self) -> bool:
+        """Frames come at the device's own rate and cannot wait for the studio (a
+        live camera: one it does not read in time is lost). False for a source that
+        delivers when asked (a replayed take, an unpaced synthetic camera): the
+        studio then reads it no faster than it processes."""
+        return True
+
+    @property
     def frame_count(self) -> int | None:
         """Frames in a finite source (a take), None for a live camera."""
         return None

@@ -94,6 +94,10 @@ class FaultInjectingCamera(AbstractCamera):
         return self.inner.resolution
 
     @property
+    def paced(self) -> bool:
+        return self.inner.paced
+
+    @property
     def fps(self) -> float:
         return self._fps
 

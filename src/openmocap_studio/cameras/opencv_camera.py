@@ -198,6 +198,11 @@ class OpenCVCamera(AbstractCamera):
         return self.actual.width, self.actual.height
 
     @property
+    def paced(self) -> bool:
+        """A device always; a video file only when paced at its frame rate."""
+        return not self.is_file or self.realtime
+
+    @property
     def fps(self) -> float:
         if self.actual is None:
             self._probe()

@@ -42,6 +42,10 @@ class ReplayCamera(AbstractCamera):
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------ AbstractCamera
+    @property
+    def paced(self) -> bool:
+        return False
+
     def open(self) -> None:
         with self._lock:
             self._closed = False

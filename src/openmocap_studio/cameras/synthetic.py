@@ -477,6 +477,10 @@ class SyntheticCamera(AbstractCamera):
         return math.floor((n - 1) * self._fps / self.scene.rate_hz + 1e-9) + 1
 
     @property
+    def paced(self) -> bool:
+        return self.realtime
+
+    @property
     def static_layer(self) -> np.ndarray | None:
         """``(H, W)`` uint8 reflections and hot pixels of this camera, or None."""
         return self._static

@@ -626,6 +626,11 @@ class FrameSetEngine:
     def clear_clicks(self) -> None:
         self._clicks.clear()
 
+    def clicks_due(self, index: int) -> bool:
+        """Some camera has clicks for a frame at or before ``index`` (that frame set
+        must be tracked: the clicks are where the markers are at their frame)."""
+        return any(frame <= index for frame, _ in self._clicks.values())
+
     def process(
         self,
         detected: Mapping[str, POIs | None],
@@ -737,6 +742,43 @@ class MocapPipeline:
             total.merge(stage.timings)
         total.merge(self.capture.timings)
         return total
+
+
+def warm_up(calibration: Calibration, settings: PipelineSettings | None = None) -> Reconstruction:
+    """Run the whole engine on a few frame sets of made-up POIs (a few points moving
+    in front of the cameras of ``calibration``), so that its compiled kernels are
+    compiled (or loaded from numba's cache) before a live capture depends on them:
+    a first compile would hold the capture thread for seconds. Returns the last
+    frame set's reconstruction (the made-up points, named and placed)."""
+    cams = calibration.cameras
+    centres = np.array([c.center for c in cams])
+    axes = np.array([c.R[2] for c in cams])  # viewing directions (world)
+    spread = max(float(np.linalg.norm(centres - centres.mean(axis=0), axis=1).max()), 1.0)
+    # Where the optical axes pass closest (a rig looking at one volume), else a
+    # point ahead of the first camera.
+    lines = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]  # (C, 3, 3)
+    a, b = lines.sum(axis=0), np.einsum("cij,cj->i", lines, centres)
+    if np.linalg.cond(a) < 1e6:
+        target = np.linalg.solve(a, b)
+    else:
+        target = centres[0] + axes[0] * spread
+    offsets = 0.1 * spread * np.array([[dx, dy, 0.0] for dx in (-1, 0, 1) for dy in (-1, 1)])
+    base = target + offsets
+    names = [f"warm-up {i}" for i in range(len(base))]
+    pipeline = MocapPipeline(calibration, names, settings)
+    for index in range(4):
+        xyz = base + 0.01 * spread * index
+        detected: dict[str, POIs | None] = {}
+        for c in cams:
+            px = c.project(xyz)
+            ok = np.all(np.isfinite(px), axis=1) & c.in_image(px)
+            n = int(ok.sum())
+            detected[c.id] = POIs(px[ok], np.full(n, 9.0), np.full(n, 255.0))
+            if index == 0:
+                clicks = [(names[m], float(px[m, 0]), float(px[m, 1])) for m in np.flatnonzero(ok)]
+                pipeline.engine.schedule_clicks(0, {c.id: clicks})
+        _, rec, _ = pipeline.engine.process(detected, index, index / 100.0, pipeline.cameras)
+    return rec
 
 
 # ---------------------------------------------------------------------- takes

@@ -9,10 +9,13 @@ VideoControllers put their detected :class:`CameraReport` s on.
 
 - Free-running: reports are grouped by :class:`FrameSetAssembler` (by index,
   or by timestamp), a frame set goes out when complete or after the latency
-  budget. The cameras wait while this thread's queue is full, so an engine
-  slower than the cameras costs camera frames (dropped and counted by the
-  cameras, as a real driver does; the status says "overloaded"), never a queue
-  that grows: the 3D prediction is by frame index, so labels carry across.
+  budget. An engine slower than the cameras never lets a queue grow: paced
+  (live) cameras go on, and when more than MAX_BACKLOG frame sets are ready at
+  once the oldest are left out *whole* (every camera's frame of that index,
+  counted as dropped; the status says "overloaded") — a frame set with all its
+  views costs labels far less than several with views missing; a source that can
+  wait (a replayed take read free-running) is read no faster than it is
+  processed instead. The 3D prediction is by frame index, so labels carry across.
 - Lockstep: this thread is the clock. For frame i it sends ``process(i)`` to
   every live camera, waits for their POIs (a camera that does not answer within
   the budget is left out) and runs the engine: the order of
@@ -77,6 +80,17 @@ class _Call:
 
 
 _STOP = object()
+
+#: Free-running, paced cameras: frame sets ready at once beyond which the oldest are
+#: left out (the capture fell that many frame periods behind).
+MAX_BACKLOG = 3
+#: "Overloaded" is shown for this long after frames were lost to it, s.
+OVERLOAD_HOLD_S = 2.0
+#: The engine counts as saturated when busy more than this share of a window, s.
+SATURATED = 0.85
+BUSY_WINDOW_S = 0.25
+#: After frame sets went out late (a camera stalled), nothing is left out this long, s.
+CATCH_UP_S = 1.0
 
 
 @dataclasses.dataclass
@@ -163,12 +177,25 @@ class CaptureController:
         self._on_take_done = on_take_done
         self._gone: set[str] = set()
         self.frame_sets = 0
+        #: Free-running: leave out the oldest frame sets when behind (paced cameras);
+        #: else the cameras wait (see VideoController ``busy``).
+        self.leave_out_when_behind = True
+        #: Frame sets left out because the capture fell behind, and when it last was.
+        self.left_out = 0
+        self._left_out_at = -float("inf")
+        # Share of the time the engine was busy over the last window.
+        self._busy_s, self._busy_since, self._busy_share = 0.0, time.perf_counter(), 0.0
+        self._catch_up_until = -float("inf")
         # Lockstep playback (this thread's state; the core asks through commands).
         self.playing = playing
         self.loop = False
         self.position = -1  # the last frame set processed
         self._steps = 0
         self._seek_to: int | None = position if lockstep is not None else None
+        # Futures of the seeks asked for (resolved once their frame set is shown):
+        # those not started yet, and the frame being shown for the last one started.
+        self._seek_waiters: list[Future] = []
+        self._seek_showing: tuple[int, list[Future]] | None = None
         self._pace_origin: tuple[float, int] | None = None
         self._thread = threading.Thread(target=self._run, name="CaptureController", daemon=True)
 
@@ -287,15 +314,22 @@ class CaptureController:
         else:
             self._steps += max(0, int(frames))
 
-    def seek(self, index: int) -> None:
+    def seek(self, index: int) -> Future | None:
+        """Show frame ``index`` next (steps not taken yet are dropped). Lockstep: returns
+        a Future resolved once frame set ``index`` is shown (``position == index``, every
+        camera's snapshot of that frame published), so a caller that waits for it
+        sees the seek done before it asks for anything else (a step counts from it)."""
         if self.source is None:
             for vc in self.cameras.values():
                 vc.submit(lambda v, i=index: v.camera.seek(i))
             self.assembler.reset()
-            return
+            return None
         self._seek_to = int(index)
         self._steps = 0
         self._pace_origin = None
+        shown: Future = Future()
+        self._seek_waiters.append(shown)
+        return shown
 
     def set_names(self, names: Sequence[str]) -> None:
         self.stage.set_names(names)
@@ -316,6 +350,7 @@ class CaptureController:
             self._error(f"capture stopped: {exc!r}")
         finally:
             self.finish_recording()
+            self._resolve_seeks(None)  # nobody must wait for a seek that will not be shown
             while True:  # nobody must wait for a call that will not run
                 try:
                     item = self.inbox.get_nowait()
@@ -368,8 +403,54 @@ class CaptureController:
                     item = self.inbox.get_nowait()
                 except queue.Empty:
                     item = None
-            for fs in self.assembler.pop_ready(time.perf_counter()):
+            now = time.perf_counter()
+            ready = self.assembler.pop_ready(now)
+            if any(fs.timed_out for fs in ready):
+                # These waited for a late camera: catching up is not falling behind.
+                self._catch_up_until = now + CATCH_UP_S
+            if (
+                self.leave_out_when_behind
+                and len(ready) > MAX_BACKLOG
+                and now > self._catch_up_until
+                and self._saturated()
+            ):
+                # (A frame set with clicks due is never left out: they are where the
+                # markers are at that frame.)
+                old, ready = ready[:-MAX_BACKLOG], ready[-MAX_BACKLOG:]
+                clicked = [fs for fs in old if self.engine.clicks_due(fs.index)]
+                for fs in old:
+                    if fs not in clicked:
+                        self._leave_out(fs)
+                ready = clicked + ready
+            t0 = time.perf_counter()
+            for fs in ready:
                 self._finish(fs, fs.time_s)
+            self._busy_s += time.perf_counter() - t0
+
+    def _saturated(self) -> bool:
+        """The engine was busy more than SATURATED of the time lately: frame sets pile
+        up because it is slow, not because they waited for a late camera (those
+        are processed, all of them)."""
+        now = time.perf_counter()
+        span = now - self._busy_since
+        if span >= BUSY_WINDOW_S:
+            self._busy_share = self._busy_s / span
+            self._busy_s, self._busy_since = 0.0, now
+        return self._busy_share > SATURATED
+
+    def _leave_out(self, fs: FrameSet) -> None:
+        """The capture is behind: frame set ``fs`` is dropped whole (counted per camera)."""
+        self.left_out += 1
+        self._left_out_at = time.perf_counter()
+        for cam in fs.reports:
+            vc = self.cameras.get(cam)
+            if vc is not None:
+                vc.skipped += 1
+
+    @property
+    def overloaded(self) -> bool:
+        """Frame sets were left out lately because the capture fell behind."""
+        return time.perf_counter() - self._left_out_at < OVERLOAD_HOLD_S
 
     # --------------------------------------------------------------- lockstep
     def _next_index(self) -> int | None:
@@ -377,6 +458,10 @@ class CaptureController:
         assert src is not None
         if self._seek_to is not None:
             index, self._seek_to = self._seek_to, None
+            waiters, self._seek_waiters = self._seek_waiters, []
+            if self._seek_showing is not None:  # superseded before it was shown
+                waiters = self._seek_showing[1] + waiters
+            self._seek_showing = (index, waiters)
             if self._recording is not None and index <= self.position:
                 self.finish_recording()  # a file's frames only go forward
             if (
@@ -490,6 +575,25 @@ class CaptureController:
             return
         self._finish(fs, src.time_of(index), lockstep=True)
         self.position = index  # after: the cameras' snapshots show it already
+        self._resolve_seeks(index)
+
+    def _resolve_seeks(self, index: int | None) -> None:
+        """Frame set ``index`` is shown: the seek to it is done (None: the thread ends,
+        every seek still waited for fails)."""
+        showing = self._seek_showing
+        if index is not None and (showing is None or showing[0] != index):
+            return
+        waiters = showing[1] if showing is not None else []
+        self._seek_showing = None
+        if index is None:
+            waiters, self._seek_waiters = waiters + self._seek_waiters, []
+        for shown in waiters:
+            if shown.done():
+                continue
+            if index is None:
+                shown.set_exception(RuntimeError("the capture thread has ended"))
+            else:
+                shown.set_result(index)
 
     # ------------------------------------------------------------ both modes
     def _finish(self, fs: FrameSet, time_s: float, *, lockstep: bool = False) -> None:

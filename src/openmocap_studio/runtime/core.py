@@ -37,7 +37,12 @@ from openmocap_studio.errors import InputError
 from openmocap_studio.io.labels_file import read_labels, write_labels
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels, LabelClick
-from openmocap_studio.pipeline.runner import CameraStage, CaptureStage, PipelineSettings
+from openmocap_studio.pipeline.runner import (
+    CameraStage,
+    CaptureStage,
+    PipelineSettings,
+    warm_up,
+)
 from openmocap_studio.runtime.capture_controller import (
     CaptureController,
     LockstepSource,
@@ -68,6 +73,9 @@ __all__ = [
 CALL_TIMEOUT_S = 3.0
 #: Lockstep: how long a frame set waits for a camera that does not answer, s.
 LOCKSTEP_BUDGET_S = 1.0
+#: How long a seek waits for its frame to be shown (a camera that does not answer
+#: is waited for LOCKSTEP_BUDGET_S), s.
+SEEK_TIMEOUT_S = CALL_TIMEOUT_S + LOCKSTEP_BUDGET_S
 #: Free-running: the latency budget is this many frame periods, at least MIN s.
 #: It only delays frame sets when a camera goes silent (once: it is then not
 #: waited for until it reports again); a healthy frame set leaves when complete.
@@ -462,6 +470,9 @@ class MocapCore(QObject):
         if src.calibration is None:
             raise InputError("the source has no calibration (calibrate it, or load one)")
         ps = self._pipeline_settings()
+        # Compiled kernels loaded (or compiled, the first time on a machine) now, not
+        # on the capture thread while the cameras run.
+        warm_up(src.calibration, ps)
         play = self._playing_default if playing is None else bool(playing)
         clicks = self._clicks()
         capture_holder: list[CaptureController] = []
@@ -489,7 +500,11 @@ class MocapCore(QObject):
                 rewind=rewind,
             )
         period = 1.0 / src.fps
-        budget = LOCKSTEP_BUDGET_S if src.lockstep else max(BUDGET_PERIODS * period, MIN_BUDGET_S)
+        paced = all(getattr(c, "paced", True) for c in src.cameras)
+        budget = max(BUDGET_PERIODS * period, MIN_BUDGET_S)
+        if src.lockstep or not paced:
+            # A source that delivers when asked is never late, only slow to read.
+            budget = LOCKSTEP_BUDGET_S
         vcs: dict[str, VideoController] = {}
         barrier = None if src.lockstep else threading.Barrier(len(src.cameras))
 
@@ -500,6 +515,8 @@ class MocapCore(QObject):
             capture_holder[0].camera_status(cam, st, msg)
 
         backlog = MAX_QUEUED_PER_CAMERA * len(src.cameras)
+        # Cameras that can wait are read no faster than the capture processes them;
+        # live ones cannot: the capture leaves out whole frame sets when behind.
 
         def busy() -> bool:
             return capture_holder[0].inbox.qsize() > backlog
@@ -510,7 +527,7 @@ class MocapCore(QObject):
                 cam,
                 self._camera_stage(cam, ps),
                 report=report,
-                busy=None if src.lockstep else busy,
+                busy=None if src.lockstep or paced else busy,
                 on_status=status,
                 lockstep=src.lockstep,
                 playing=play,
@@ -534,6 +551,7 @@ class MocapCore(QObject):
             position=self._start_position,
         )
         capture.loop = self._loop
+        capture.leave_out_when_behind = paced
         if clicks is not None and not src.lockstep:
             capture.schedule_clicks(*clicks)
         capture_holder.append(capture)
@@ -653,14 +671,21 @@ class MocapCore(QObject):
         self.playbackChanged.emit()
 
     def seek(self, index: int) -> None:
-        """Show frame ``index`` next. A take seeks at once (paused or not); seeking to
-        or before the frame of its labels restarts tracking there with them."""
+        """Show frame ``index``. A take seeks at once (paused or not) and returns once
+        the frame is shown: :attr:`position` is ``index`` and every camera's
+        snapshot is of that frame, so a :meth:`step` asked next counts from there (a
+        caller that read the position before the frame set was done used to count
+        from the frame before the seek). Seeking to or before the frame of its
+        labels restarts tracking there with them."""
         count = self.frame_count
         index = int(index)
         if index < 0 or (count is not None and index >= count):
             raise InputError(f"frame {index} is outside 0..{(count or 1) - 1}", "seek")
         if self._capture is not None:
-            self._call(lambda c: c.seek(index))
+            shown = self._call(lambda c: c.seek(index))
+            if shown is not None:  # lockstep: one frame set, at most a camera's budget
+                with contextlib.suppress(FutureTimeout):  # it still shows, later
+                    shown.result(SEEK_TIMEOUT_S)
         else:
             self._start_position = index
         self.playbackChanged.emit()
@@ -1083,7 +1108,10 @@ class MocapCore(QObject):
     def overloaded(self) -> bool:
         """The capture did not keep up with the cameras in the last seconds (they
         waited for it, dropping frames): the status bar and the summary say so."""
-        return any(vc.overloaded() for vc in self._vcs.values()) and self._capture is not None
+        capture = self._capture
+        if capture is None:
+            return False
+        return capture.overloaded or any(vc.overloaded() for vc in self._vcs.values())
 
     @property
     def dropped_frames(self) -> int:

@@ -51,6 +51,8 @@ class FrameSet:
     index: int
     reports: dict[str, CameraReport] = field(default_factory=dict)
     first_arrival: float = float("inf")
+    #: Went out at the end of its budget, without a camera that never reported.
+    timed_out: bool = False
 
     @property
     def time_s(self) -> float:
@@ -155,6 +157,7 @@ class FrameSetAssembler:
             if self._complete(key):
                 pass
             elif now - fs.first_arrival >= self.budget_s:
+                fs.timed_out = True
                 for cam in self.waiting_for:
                     if self._latest.get(cam, -1) < key:
                         self._stalled.add(cam)
