@@ -61,33 +61,20 @@ def labelled_studio(qtbot, settings) -> Iterator[tuple[MainWindow, MocapCore]]:
 
 def step(qtbot, window: MainWindow, core: MocapCore, frames: int = 1) -> int:
     """Step through the window's action and wait until every pane has the new frame.
-
-    Known issue (closing note): under full-suite load a step issued right after a
-    seek was once in a few CI runs not taken; the step is asked again (never twice
-    taken: the target is fixed) so the test checks what follows instead of hanging.
-    """
+    (A seek returns once its frame is shown, so the position read here is the frame
+    a step counts from, even right after a seek.)"""
     target = core.position + frames
-
-    def arrived() -> bool:
-        return core.position == target and all(
-            core.latest_camera(c).index == target for c in core.camera_ids
-        )
-
-    for attempt in range(3):
-        remaining = target - core.position
-        if remaining <= 0:
-            break
-        if remaining == 1:
-            window.step_action.trigger()
-        else:
-            window.step(remaining)
-        try:
-            qtbot.waitUntil(arrived, timeout=TIMEOUT_MS // 3)
-            break
-        except qtbot.TimeoutError:
-            if attempt == 2:
-                raise
-    qtbot.waitUntil(arrived, timeout=TIMEOUT_MS)
+    if frames == 1:
+        window.step_action.trigger()
+    else:
+        window.step(frames)
+    qtbot.waitUntil(
+        lambda: (
+            core.position == target
+            and all(core.latest_camera(c).index == target for c in core.camera_ids)
+        ),
+        timeout=TIMEOUT_MS,
+    )
     window.poll()
     return target
 
@@ -209,7 +196,9 @@ def test_open_take_seek_step(qtbot, studio, tmp_path):
     # Back to the frame of the take's labels.json: tracking restarts with its names.
     window.frame_spin.setValue(0)
     qtbot.waitUntil(lambda: core.latest_camera("cam1").index == 0, timeout=TIMEOUT_MS)
+    assert core.position == 0  # the seek returned with its frame shown: a step counts from it
     step(qtbot, window, core)
+    assert core.position == 1
     assert core.latest_frame_set().reconstruction.valid.sum() >= 12
 
 
