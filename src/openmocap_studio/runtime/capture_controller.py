@@ -41,6 +41,7 @@ from openmocap_studio.pipeline.runner import CaptureStage, FrameSetEngine
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController
+from openmocap_studio.runtime.writer_queue import QueuedWriter
 
 _log = logging.getLogger(__name__)
 
@@ -56,6 +57,7 @@ class Recording:
     writers: list[Any]
     max_frames: int | None = None
     frames: int = 0
+    first_index: int = 0
     first_wall: float | None = None
     last_wall: float | None = None
 
@@ -263,6 +265,12 @@ class CaptureController:
     # (called through ``call``; the core wraps them)
     def start_recording(self, recording: Recording, include_latest: bool) -> None:
         self.finish_recording()
+        path = recording.path
+
+        def behind(queued: int) -> None:
+            self._error(f"{path}: the disk is slow, {queued} frame sets wait to be written")
+
+        recording.writers = [QueuedWriter(w, on_behind=behind) for w in recording.writers]
         self._recording = recording
         latest = self._latest
         if include_latest and latest is not None:
@@ -275,9 +283,9 @@ class CaptureController:
         self._recording = None
         for writer in rec.writers:
             try:
-                writer.close()
+                writer.close()  # writes what is queued first
             except Exception as exc:
-                self._error(f"{rec.path}: cannot finish the recording: {exc}")
+                self._error(f"{rec.path}: recording stopped: {exc}")
         if self._on_recording_finished is not None:
             self._on_recording_finished(rec.path, rec.frames)
         return rec.path, rec.frames
@@ -655,19 +663,19 @@ class CaptureController:
         recording = self._recording
         if recording is None:
             return
-        try:
-            for writer in recording.writers:
-                writer.write_frame(rec)
-        except (OSError, ValueError) as exc:
-            self._error(f"{recording.path}: recording stopped: {exc}")
-            self.finish_recording()
+        if any(getattr(w, "error", None) is not None for w in recording.writers):
+            self.finish_recording()  # reports the writer's error
             return
+        for writer in recording.writers:
+            writer.write_frame(rec)  # queued: the writer's own thread writes it
         now = time.perf_counter()
         if recording.first_wall is None:
             recording.first_wall = now
+            recording.first_index = rec.index
         recording.last_wall = now
-        rows = getattr(recording.writers[0], "rows_written", None) if recording.writers else None
-        recording.frames = int(rows) if rows is not None else recording.frames + 1
+        # A file has a row for every frame index from the first (frames lost are
+        # empty rows), so the frames recorded are the span of indices.
+        recording.frames = max(recording.frames, rec.index - recording.first_index + 1)
         if recording.max_frames is not None and recording.frames >= recording.max_frames:
             self.finish_recording()
 
