@@ -1,0 +1,38 @@
+"""scripts/bench_accuracy.py --quick as a regression test: the walking capture
+through 2, 4 and 8 synthetic cameras must keep its accuracy (no marker-frame off
+by more than 30 mm, no swap, RMS and coverage as measured when the capture stage
+was tuned)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_accuracy.py"
+
+# (cameras, RMS mm at most, coverage at least): the numbers of the tuned stage
+# (RMS 0.60 / 0.21 / 0.11 mm, coverage 36.1 / 94.7 / 99.3 %) with a little room.
+LIMITS = {2: (0.8, 0.35), 4: (0.3, 0.94), 8: (0.15, 0.99)}
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_accuracy", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cameras", sorted(LIMITS))
+def test_walking_capture_accuracy_holds(cameras: int, tmp_path: Path) -> None:
+    bench = _bench()
+    (case,) = [c for c in bench.cases(quick=True) if c[2] == cameras]
+    _, trajectory, n, seed, wide = case
+    report, _ = bench.run_case(tmp_path, trajectory, n, seed, wide)
+    rms_max, coverage_min = LIMITS[cameras]
+    assert report.gross == 0 and report.swapped == 0, report.summary()
+    assert report.rms_mm <= rms_max, report.summary()
+    assert report.coverage >= coverage_min, report.summary()
