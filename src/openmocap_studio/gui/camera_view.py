@@ -22,6 +22,7 @@ from PySide6.QtGui import (
     QAction,
     QColor,
     QFont,
+    QFontMetricsF,
     QImage,
     QMouseEvent,
     QPainter,
@@ -29,6 +30,7 @@ from PySide6.QtGui import (
     QPaintEvent,
     QPen,
     QResizeEvent,
+    QStaticText,
     QWheelEvent,
 )
 from PySide6.QtWidgets import QFileDialog, QInputDialog, QMenu, QSizePolicy, QWidget
@@ -110,6 +112,11 @@ class CameraView(QWidget):
         self.setAttribute(Qt.WidgetAttribute.WA_OpaquePaintEvent)
         self._label_font = QFont(self.font())
         self._label_font.setPointSizeF(max(7.0, self._label_font.pointSizeF() * 0.85))
+        # Marker names drawn as cached static texts (laid out once, not every frame),
+        # placed by their top-left corner: baseline minus the ascent.
+        self._ascent = QFontMetricsF(self._label_font).ascent()
+        self._static_texts: dict[str, QStaticText] = {}
+        self._fit_key: tuple[int, int, int, int] | None = None
         w, h = self._resolution()
         self.setToolTip(f"{camera_id} ({w}x{h}): click a marker to name it, wheel to zoom")
         self._core.labelsChanged.connect(self._on_labels_changed)
@@ -183,7 +190,11 @@ class CameraView(QWidget):
     def scale(self) -> float:
         """Widget px per image px."""
         if self._fit:
-            self._apply_fit()
+            w, h = self._image_size()
+            key = (self.width(), self.height(), w, h)
+            if key != self._fit_key:  # the fitted transform only changes with a size
+                self._fit_key = key
+                self._apply_fit()
         return self._scale
 
     def image_to_widget(self, x: float, y: float) -> QPointF:
@@ -224,6 +235,7 @@ class CameraView(QWidget):
     def reset_view(self) -> None:
         """Fit the whole image in the pane."""
         self._fit = True
+        self._fit_key = None
         self.update()
 
     @property
@@ -293,8 +305,9 @@ class CameraView(QWidget):
         painter.setPen(QPen(LABELLED, 2.0))
         painter.drawPath(_rings(meas_w, r_meas, cross=3.0))
         names = [n for n, ok in zip(tracked.names, measured, strict=True) if ok]
+        ascent = self._ascent
         for name, (wx, wy), r in zip(names, meas_w, r_meas, strict=True):
-            painter.drawText(QPointF(wx + r + 2, wy - r), name)
+            painter.drawStaticText(QPointF(wx + r + 2, wy - r - ascent), self._static_text(name))
         if len(coast_w):
             pen = QPen(COASTING, 1.5)
             pen.setStyle(Qt.PenStyle.DashLine)
@@ -302,7 +315,19 @@ class CameraView(QWidget):
             painter.drawPath(_rings(coast_w, r_coast))
             names = [n for n, ok in zip(tracked.names, coasting, strict=True) if ok]
             for name, (wx, wy), r in zip(names, coast_w, r_coast, strict=True):
-                painter.drawText(QPointF(wx + r + 2, wy - r), f"{name} ?")
+                painter.drawStaticText(
+                    QPointF(wx + r + 2, wy - r - ascent), self._static_text(f"{name} ?")
+                )
+
+    def _static_text(self, text: str) -> QStaticText:
+        cache = self._static_texts
+        static = cache.get(text)
+        if static is None:
+            if len(cache) > 1000:  # names come and go (a new rig): keep it bounded
+                cache.clear()
+            static = cache[text] = QStaticText(text)
+            static.prepare(font=self._label_font)
+        return static
 
     def _to_widget(self, xy: np.ndarray) -> np.ndarray:
         """``(N, 2)`` image px → ``(N, 2)`` paint coordinates (vectorised image_to_widget)."""

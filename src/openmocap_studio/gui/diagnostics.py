@@ -174,18 +174,29 @@ class DiagnosticsView(QWidget):
                 self._curve(key, k).setData(tb, cb[k])
             latency = np.array([h.latency_ms for h in history], np.float64)
             total = cum[-1]
-            # A few slow frame sets (a GC pause) must not flatten the plot.
-            top = float(np.percentile(total, 98)) * 1.3 if len(total) > 10 else float(total.max())
-            top = max(top, 0.5)
-            if self._y_top is None or not 0.8 <= top / self._y_top <= 1.25:
-                self._y_top = top  # only a real change rescales (each one repaints the axis)
-                self.plot.setYRange(0.0, top, padding=0)
+            self._scale_y(total)
             self.summary.setText(
                 f"{len(history)} frame sets in {-t[0]:.1f} s · processing "
                 f"{np.median(total):.2f} ms median · camera-frame→3D latency median "
                 f"{np.median(latency):.2f} ms, p95 {np.percentile(latency, 95):.2f} ms"
                 + sync_skew_text(history)
             )
+
+    def _scale_y(self, total: np.ndarray) -> None:
+        """Y range up to 1.3 x the 98th percentile of the total (a few slow frame sets,
+        a GC pause, must not flatten the plot), changed only when that leaves
+        [0.5, 1] of the range shown: every change re-lays the axis and the curves."""
+        n = len(total)
+        if n > 10:
+            k = int(0.98 * (n - 1))
+            top = float(np.partition(total, k)[k]) * 1.3
+        else:
+            top = float(total.max())
+        top = max(top, 0.5)
+        shown = self._y_top
+        if shown is None or top > shown or top < 0.5 * shown:
+            self._y_top = top * 1.25  # headroom: the next frames rarely rescale
+            self.plot.setYRange(0.0, self._y_top, padding=0)
 
     def _refresh_table(self) -> None:
         ids = list(self._core.camera_ids)
