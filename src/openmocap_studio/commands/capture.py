@@ -55,7 +55,8 @@ def is_scripted(args: argparse.Namespace) -> bool:
     """The command line asks for a capture that ends by itself (spec §6): something to
     record (``-o`` or ``--record-take``) and ``--duration`` or a take to replay once."""
     records = bool(getattr(args, "output", None) or getattr(args, "record_take", None))
-    return records and (getattr(args, "duration", None) is not None or bool(args.take))
+    once = getattr(args, "duration", None) is not None or bool(getattr(args, "take", None))
+    return records and once
 
 
 @dataclasses.dataclass
