@@ -299,7 +299,7 @@ def test_kalman_kernels_equal_the_numpy_formulas() -> None:
     q2, r2 = 3.0**2, 0.5**2
     a, b, c = cov[:, 0], cov[:, 1], cov[:, 2]
     want_p = np.stack([a + 2 * b + c + q2 / 4, b + c + q2 / 2, c + q2], axis=1)
-    got = kernels.kalman_predict(pos, vel, cov, q2)
+    got = kernels.kalman_predict(pos, vel, cov, q2, 1)
     assert got[0].tobytes() == (pos + vel).tobytes()
     assert got[1].tobytes() == vel.tobytes()
     assert got[2].tobytes() == want_p.tobytes()

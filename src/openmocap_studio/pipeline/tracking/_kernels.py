@@ -308,6 +308,7 @@ def split_hints(
     sure: np.ndarray,
     hint_px: float,
     search_px: float,
+    unsure_scale: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Split one camera's hints into those of held labels and those that may start one.
 
@@ -319,11 +320,13 @@ def split_hints(
             radii are the sure hints (a :class:`HintArray`).
         hint_px: the gate of a sure hint, px.
         search_px: the largest gate, px.
+        unsure_scale: an unsure hint's radius is multiplied by this (1.0: as given;
+            more for a hint several frames ahead).
 
     Returns:
         ``(rows, held_xy, gates, new)``: for the held labels with a hint, in hint
         order, their rows ``(K,)``, hints ``(K, 2)`` px and gates ``(K,)`` px
-        (``min(max(radius, hint_px), search_px)`` with ``hint_px`` for a sure
+        (``min(max(radius * unsure_scale, hint_px), search_px)`` with ``hint_px`` for a sure
         hint, compared as Python's ``min``/``max`` do: an unsure NaN stays NaN);
         and the indices ``(L,)`` of the sure hints of labels not held, in hint order.
     """
@@ -348,7 +351,7 @@ def split_hints(
                 new[n_new] = i
                 n_new += 1
             continue
-        g = hint_px if is_sure else r
+        g = hint_px if is_sure else r * unsure_scale
         if hint_px > g:  # max(g, hint_px)
             g = hint_px
         if search_px < g:  # min(g, search_px)
@@ -441,6 +444,7 @@ def settle(
     hint_rows: np.ndarray,
     centers: np.ndarray,
     coast: np.ndarray,
+    steps: int,
     max_coast: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """Each label's state after this frame's association.
@@ -452,6 +456,7 @@ def settle(
         pos_p, vel_p, ext_p: the predicted states, same shapes.
         hint_rows: ``(H,)`` int64 rows with a hint; ``centers`` ``(M, 2)`` px holds it.
         coast: ``(M,)`` int64 frames since each label's last POI, before this frame.
+        steps: frames since the last update (a coasting label's count grows by it).
         max_coast: frames a label may coast.
 
     Returns:
@@ -490,7 +495,7 @@ def settle(
             vel[i, 1] = vel_p[i, 1]
             for w in range(width):
                 ext[i, w] = ext_p[i, w]
-            new_coast[i] = coast[i] + 1
+            new_coast[i] = coast[i] + steps
         if new_coast[i] <= max_coast:
             kept += 1
     return pos, vel, ext, new_coast, kept
@@ -498,26 +503,49 @@ def settle(
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def kalman_predict(
-    pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, q2: float
+    pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, q2: float, steps: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`KalmanTracker._predict` (same operations, same order): ``(M, 2)`` px,
-    ``(M, 2)`` px/frame, ``(M, 3)`` covariance ``(P_pp, P_pv, P_vv)``, ``q2`` px²/frame⁴."""
+    ``(M, 2)`` px/frame, ``(M, 3)`` covariance ``(P_pp, P_pv, P_vv)``, ``q2`` px²/frame⁴,
+    ``steps`` frames ahead (≥ 1).
+
+    One frame: ``F = [[1, 1], [0, 1]]``, ``Q = q2 [[1/4, 1/2], [1/2, 1]]``. ``T`` frames
+    (the one-frame model applied ``T`` times, in closed form): ``F = [[1, T], [0, 1]]``,
+    ``Q = q2 [[T³/3 - T/12, T²/2], [T²/2, T]]`` (the sum of the one-frame noise
+    carried over the frames after it); with ``T = 1`` that is the one-frame model,
+    which keeps its own expressions (and floats)."""
     m = pos.shape[0]
     pos_p = np.empty((m, 2))
     vel_p = np.empty((m, 2))
     cov_p = np.empty((m, 3))
-    q2_4 = q2 / 4
-    q2_2 = q2 / 2
+    if steps == 1:
+        q2_4 = q2 / 4
+        q2_2 = q2 / 2
+        for i in range(m):
+            for k in range(2):
+                pos_p[i, k] = pos[i, k] + vel[i, k]
+                vel_p[i, k] = vel[i, k]
+            a = cov[i, 0]
+            b = cov[i, 1]
+            c = cov[i, 2]
+            cov_p[i, 0] = a + 2.0 * b + c + q2_4
+            cov_p[i, 1] = b + c + q2_2
+            cov_p[i, 2] = c + q2
+        return pos_p, vel_p, cov_p
+    t = float(steps)
+    q_pp = q2 * (t * t * t / 3.0 - t / 12.0)
+    q_pv = q2 * (t * t / 2.0)
+    q_vv = q2 * t
     for i in range(m):
         for k in range(2):
-            pos_p[i, k] = pos[i, k] + vel[i, k]
+            pos_p[i, k] = pos[i, k] + vel[i, k] * t
             vel_p[i, k] = vel[i, k]
         a = cov[i, 0]
         b = cov[i, 1]
         c = cov[i, 2]
-        cov_p[i, 0] = a + 2.0 * b + c + q2_4
-        cov_p[i, 1] = b + c + q2_2
-        cov_p[i, 2] = c + q2
+        cov_p[i, 0] = a + 2.0 * t * b + t * t * c + q_pp
+        cov_p[i, 1] = b + t * c + q_pv
+        cov_p[i, 2] = c + q_vv
     return pos_p, vel_p, cov_p
 
 

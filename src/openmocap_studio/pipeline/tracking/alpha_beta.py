@@ -41,18 +41,30 @@ class AlphaBetaParams(TrackerParams):
 @TRACKERS.register("alpha-beta")
 class AlphaBetaTracker(LabelledTracker):
     """Per label: position and velocity (px/frame); predicts ``x + v`` and corrects
-    with fixed gains. A miss coasts on ``x += v``."""
+    with fixed gains. A miss coasts on ``x += v``.
+
+    Over ``steps`` frames (frames left out): predicts ``x + v * steps`` and the
+    velocity takes ``beta * residual / steps`` (the residual built up over that
+    many frames), so it stays px per frame."""
 
     Params: ClassVar[type] = AlphaBetaParams
     params: AlphaBetaParams
 
     def _predict(
-        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, steps: int = 1
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return pos + vel, vel.copy(), extra.copy()
+        if steps == 1:
+            return pos + vel, vel.copy(), extra.copy()
+        return pos + vel * float(steps), vel.copy(), extra.copy()
 
     def _measure(
-        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, z: np.ndarray
+        self,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        extra: np.ndarray,
+        z: np.ndarray,
+        steps: int = 1,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         residual = z - pos
-        return pos + self.params.alpha * residual, vel + self.params.beta * residual, extra
+        gain = self.params.beta if steps == 1 else self.params.beta / steps
+        return pos + self.params.alpha * residual, vel + gain * residual, extra

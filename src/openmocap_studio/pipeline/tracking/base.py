@@ -71,6 +71,11 @@ class AbstractTracker(Stage, ABC):
     own prediction for that label and lets it pick up a label it has lost or
     never had (a marker that came into view) when an unclaimed POI lies near
     the hint. One POI feeds at most one label.
+
+    ``update`` may be given the frame's ``index``: frames left out between two
+    updates (an overloaded capture skips whole frame sets) are then predicted
+    over, so the motion model, coast counts and ``max_coast_frames`` count
+    frames, not updates. Without an index, every update is the next frame.
     """
 
     def reset(self, width: int, height: int) -> None:
@@ -79,8 +84,11 @@ class AbstractTracker(Stage, ABC):
         self.clear_labels()
 
     @abstractmethod
-    def update(self, pois: POIs, hints: Hints | None = None) -> TrackedPoints:
-        """Advance one frame: associate labels with ``pois``."""
+    def update(
+        self, pois: POIs, hints: Hints | None = None, *, index: int | None = None
+    ) -> TrackedPoints:
+        """Advance to frame ``index`` (default: the next frame) and associate labels
+        with its ``pois``."""
 
     def current(self) -> TrackedPoints:
         """The labels as they stand now (after ``set_label`` / ``correct``) on the last

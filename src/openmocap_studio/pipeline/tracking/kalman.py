@@ -45,7 +45,9 @@ class KalmanParams(TrackerParams):
 class KalmanTracker(LabelledTracker):
     """Per label: state ``(x, y, vx, vy)`` with ``F = [[I, I], [0, I]]`` (one frame),
     ``H = [I, 0]``, white-noise acceleration ``Q = q² [[I/4, I/2], [I/2, I]]`` and
-    ``R = r² I``.
+    ``R = r² I``. Over ``T`` frames (frames left out): ``F = [[I, T I], [0, I]]`` and
+    ``Q = q² [[(T³/3 - T/12) I, T²/2 I], [T²/2 I, T I]]``, the one-frame model ``T``
+    times over.
 
     The x and y axes have the same model and start with the same covariance, so
     they keep the same covariance: it is stored once per label as
@@ -59,15 +61,23 @@ class KalmanTracker(LabelledTracker):
     extra_width: ClassVar[int] = 3
 
     def _predict(
-        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, steps: int = 1
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        # P' = F P F^T + Q per axis: (a + 2b + c + q²/4, b + c + q²/2, c + q²), in one
-        # compiled pass (a handful of numpy calls cost more than the arithmetic).
-        return _kernels().kalman_predict(pos, vel, extra, float(self.params.q**2))
+        # P' = F P F^T + Q per axis: (a + 2b + c + q²/4, b + c + q²/2, c + q²) for one
+        # frame, the same model over ``steps`` frames otherwise, in one compiled pass
+        # (a handful of numpy calls cost more than the arithmetic).
+        return _kernels().kalman_predict(pos, vel, extra, float(self.params.q**2), int(steps))
 
     def _measure(
-        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, z: np.ndarray
+        self,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        extra: np.ndarray,
+        z: np.ndarray,
+        steps: int = 1,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # The gain comes from the covariance predicted over the steps: the velocity
+        # stays px per frame without dividing by them.
         # Gain (a, b) / s with s = a + r²; P ← (a r²/s, b r²/s, c - b²/s).
         return _kernels().kalman_measure(pos, vel, extra, z, float(self.params.r**2))
 

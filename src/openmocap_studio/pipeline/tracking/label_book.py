@@ -10,6 +10,13 @@ Per-label state, one row per held label in insertion order:
 ``pos`` ``(M, 2)`` px, ``vel`` ``(M, 2)`` px/frame, ``extra`` ``(M, K)`` the
 tracker's own extra state (the Kalman covariance), ``coast`` ``(M,)`` frames
 since the last POI, ``poi`` ``(M,)`` index of this frame's POI or -1.
+
+Frames, not updates: an update given its frame ``index`` predicts over every
+frame since the last update (``steps`` of them, more than one when frame sets
+were left out), the coast counts grow by ``steps`` and ``max_coast_frames``,
+the 3D corrections' velocities and the gates count frames. Updates without an
+index are one frame apart, as they always were (with ``steps == 1`` every
+number is what it was before frames were counted).
 """
 
 from __future__ import annotations
@@ -130,7 +137,12 @@ class LabelledTracker(AbstractTracker):
         self.width = 0
         self.height = 0
         self._pois = POIs()
+        # Frames counted since reset (each update adds its steps): correct()'s anchors.
         self._frame = -1
+        # The frame index of the last update, None when not known (no update yet, or
+        # updates without an index), and the frames that update advanced.
+        self._index: int | None = None
+        self._steps = 1
         # correct(): where and when each label was last put by the 3D.
         self._anchors: dict[str, tuple[int, np.ndarray]] = {}
         # search_radius_px for (params, width, height): params change live
@@ -149,15 +161,22 @@ class LabelledTracker(AbstractTracker):
 
     @abstractmethod
     def _predict(
-        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
+        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, steps: int = 1
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One frame ahead: ``(M, 2), (M, 2), (M, K)`` → new arrays of the same shapes."""
+        """``steps`` frames ahead (≥ 1): ``(M, 2), (M, 2), (M, K)`` → new arrays of the
+        same shapes."""
 
     @abstractmethod
     def _measure(
-        self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray, z: np.ndarray
+        self,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        extra: np.ndarray,
+        z: np.ndarray,
+        steps: int = 1,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Update predicted states with their POI centroids ``z`` ``(L, 2)`` px → new arrays."""
+        """Update states predicted ``steps`` frames ahead with their POI centroids ``z``
+        ``(L, 2)`` px → new arrays (velocities stay px per frame)."""
 
     def _gate(
         self, pos: np.ndarray, vel: np.ndarray, extra: np.ndarray
@@ -197,6 +216,8 @@ class LabelledTracker(AbstractTracker):
         super().reset(width, height)
         self._pois = POIs()
         self._frame = -1
+        self._index = None
+        self._steps = 1
 
     @property
     def labels(self) -> list[str]:
@@ -236,9 +257,11 @@ class LabelledTracker(AbstractTracker):
             keep[row] = False
             self._keep(keep)
 
-    def update(self, pois: POIs, hints: Hints | None = None) -> TrackedPoints:
-        """Advance one frame: associate the held labels with ``pois``, coast or drop
-        the rest, and acquire labels not held from their ``hints``.
+    def update(
+        self, pois: POIs, hints: Hints | None = None, *, index: int | None = None
+    ) -> TrackedPoints:
+        """Advance to frame ``index``: associate the held labels with ``pois``, coast
+        or drop the rest, and acquire labels not held from their ``hints``.
 
         Args:
             pois: this frame's POIs (centroids ``(N, 2)`` px).
@@ -246,6 +269,9 @@ class LabelledTracker(AbstractTracker):
                 labels in this camera. A hint replaces the label's own prediction
                 and narrows its gate to ``hint_radius_px``; non-finite hints are
                 ignored (no 3D prediction).
+            index: this frame's index. The labels are predicted over the frames
+                since the last update's index (frames left out count); without an
+                index, or without a previous one, or going back, one frame.
 
         Returns:
             Every held label: measured ones at their POI's centroid, coasting ones
@@ -260,11 +286,20 @@ class LabelledTracker(AbstractTracker):
         if not isinstance(pois, POIs):
             pois = POIs(np.asarray(pois, np.float64))
         xy = pois.xy
-        self._frame += 1
+        steps = 1
+        if index is not None:
+            index = int(index)
+            if self._index is not None and index > self._index:
+                steps = index - self._index
+            self._index = index
+        elif self._index is not None:
+            self._index += 1
+        self._steps = steps
+        self._frame += steps
         self._pois = pois
         hint_rows, hint_xy, hint_radius, new_labels, new_pick, new_xy = self._split_hints(hints)
 
-        pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra)
+        pos_p, vel_p, ext_p = self._predict(self._pos, self._vel, self._extra, steps)
         kernels = _kernels()
         if len(pos_p):
             gates, sigmas = self._gate(pos_p, vel_p, ext_p)
@@ -275,7 +310,7 @@ class LabelledTracker(AbstractTracker):
                 # unmeasured rows back to their prediction: fewer calls than
                 # gathering and scattering the measured rows, the same numbers.
                 # An unmeasured row's index -1 reads some POI; its result is unused.
-                pos_m, vel_m, ext_m = self._measure(pos_p, vel_p, ext_p, xy[assign])
+                pos_m, vel_m, ext_m = self._measure(pos_p, vel_p, ext_p, xy[assign], steps)
             else:
                 pos_m, vel_m, ext_m = pos_p, vel_p, ext_p
             pos, vel, ext, coast, kept = kernels.settle(
@@ -289,6 +324,7 @@ class LabelledTracker(AbstractTracker):
                 hint_rows,
                 centers,
                 self._coast,
+                steps,
                 int(self.params.max_coast_frames),
             )
         else:
@@ -363,6 +399,20 @@ class LabelledTracker(AbstractTracker):
 
     # -- internals ------------------------------------------------------------------
 
+    def _hint_px(self) -> float:
+        """The gate of a sure hint this frame, px: ``hint_radius_px`` one frame after
+        the last update, ``steps`` times that over ``steps`` frames (a prediction
+        that many frames ahead is that much less sure)."""
+        if self._steps == 1:
+            return self.params.hint_radius_px
+        return self.params.hint_radius_px * self._steps
+
+    def _unsure_scale(self) -> float:
+        """What an unsure hint's own radius is multiplied by this frame: 1 one frame
+        after the last update, ``steps`` over ``steps`` frames (an unsure hint is
+        where the marker was: it may have moved that many frames since)."""
+        return 1.0 if self._steps == 1 else float(self._steps)
+
     def _split_hints(
         self, hints: Hints | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[str], np.ndarray, np.ndarray]:
@@ -374,6 +424,8 @@ class LabelledTracker(AbstractTracker):
         A hint is ``(x, y)`` (gate ``hint_radius_px``) or ``(x, y, radius_px)`` for a
         hint less sure than usual (capped at the search radius; ``inf`` means the
         search radius: the 3D prediction of a marker whose velocity is unknown).
+        Over ``steps`` frames (frames left out since the last update) both gates are
+        ``steps`` times wider (still capped at the search radius).
         A :class:`HintArray` (NaN radius: a sure hint, as it reads as a mapping)
         goes to the compiled split directly; a plain mapping is read into arrays
         first (:func:`_parse_hints`)."""
@@ -409,8 +461,9 @@ class LabelledTracker(AbstractTracker):
             xy,
             radius,
             sure,
-            float(self.params.hint_radius_px),
+            float(self._hint_px()),
             float(self.search_radius_px),
+            self._unsure_scale(),
         )
         new_xy = xy[new_idx] if len(new_idx) else np.zeros((0, 2))
         return rows, held_xy, gates, names, new_idx, new_xy
@@ -425,7 +478,7 @@ class LabelledTracker(AbstractTracker):
         radii: list[float] = []
         new_names: list[str] = []
         new_xy: list[tuple[float, float]] = []
-        hint_px = self.params.hint_radius_px
+        hint_px = self._hint_px()
         search_px = self.search_radius_px
         held = self._rows
         for label, value in hints.items():
@@ -440,7 +493,7 @@ class LabelledTracker(AbstractTracker):
             x, y = numbers[:2]
             if not (math.isfinite(x) and math.isfinite(y)):
                 continue
-            radius = numbers[2] if len(numbers) == 3 else hint_px
+            radius = numbers[2] * self._unsure_scale() if len(numbers) == 3 else hint_px
             row = held.get(label)
             if row is None:
                 if len(numbers) == 2:  # only a sure hint starts a label
@@ -491,13 +544,14 @@ class LabelledTracker(AbstractTracker):
         dropped when it began this frame or has coasted too long)."""
         row = self._rows[name]
         prior_coast = int(self._prior_coast[row])
-        if prior_coast < 0 or prior_coast + 1 > self.params.max_coast_frames:
+        coast = prior_coast + self._steps
+        if prior_coast < 0 or coast > self.params.max_coast_frames:
             self.remove_label(name)
             return
         self._pos[row] = self._prior_pos[row]
         self._vel[row] = self._prior_vel[row]
         self._extra[row] = self._prior_extra[row]
-        self._coast[row] = prior_coast + 1
+        self._coast[row] = coast
         self._poi[row] = -1
 
     def _place(self, name: str, xy: np.ndarray, vel: np.ndarray, poi: int) -> None:
