@@ -137,9 +137,10 @@ class CameraStage:
             return self.detector.detect(image)
 
     def track(self, pois: POIs, index: int, hints: Points2D | None = None) -> CameraResult:
-        """Advance the tracker one frame on detected ``pois`` (the frame-set engine)."""
+        """Advance the tracker to frame ``index`` on its detected ``pois`` (the
+        frame-set engine): frames left out since its last frame are predicted over."""
         with self.timings.measure("track"):
-            tracked = self.tracker.update(pois, hints or None)
+            tracked = self.tracker.update(pois, hints or None, index=index)
         return CameraResult(self.camera_id, index, pois, tracked)
 
     def apply_clicks(self, clicks: Sequence[tuple[str, float, float]]) -> list[str]:
