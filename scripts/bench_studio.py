@@ -361,7 +361,7 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             from openmocap_studio.gui.main_window import MainWindow
 
             settings = QSettings(str(out_dir / "studio.ini"), QSettings.Format.IniFormat)
-            window = MainWindow(core=core, settings=settings)
+            window = MainWindow(core=core, settings=settings, gl_view=args.gl)
             window.error_dialogs = False
             window.show()
             # As the studio's main(): garbage is collected on the GUI thread only.
@@ -450,6 +450,7 @@ def print_table(results: list[dict[str, Any]], args: argparse.Namespace) -> None
     print(
         f"\n{r0['cameras']} cameras x {args.fps:g} Hz, {args.seconds:g} s per mode"
         + (", one core burnt by another process" if args.burn else "")
+        + ("" if args.gl else ", window without the 3D view")
         + f"; {os.cpu_count()} cores, load average before: "
         + ", ".join(f"{r['mode']} {r['load_before']:.1f}" for r in results)
     )
@@ -485,6 +486,8 @@ def _child_command(mode: str, args: argparse.Namespace, out: Path) -> list[str]:
         cmd.append("--burn")
     if not args.offline:
         cmd.append("--no-offline")
+    if not args.gl:
+        cmd.append("--no-gl")
     return cmd
 
 
@@ -508,6 +511,7 @@ def main() -> int:
     p.add_argument(
         "--no-offline", dest="offline", action="store_false", help="skip the offline reference"
     )
+    p.add_argument("--no-gl", dest="gl", action="store_false", help="window modes: no 3D view")
     p.add_argument("--json", type=Path, help="also write the results here (JSON)")
     args = p.parse_args()
 

@@ -110,6 +110,8 @@ class MainWindow(QMainWindow):
         display_hz: how often the panes look at the core's latest results (Hz,
             clamped to 1..60); None: the rate kept in ``settings``, else 30.
         poll_hz: the former name of ``display_hz``.
+        gl_view: False: no 3D view (software GL is the costliest pane under Xvfb;
+            with a GL widget in the window every repaint is composed through GL).
     """
 
     def __init__(
@@ -120,6 +122,7 @@ class MainWindow(QMainWindow):
         settings: QSettings | None = None,
         display_hz: float | None = None,
         poll_hz: float | None = None,
+        gl_view: bool = True,
     ) -> None:
         super().__init__(parent)
         self._core = core if core is not None else default_core()
@@ -153,7 +156,8 @@ class MainWindow(QMainWindow):
         self._build_menus()
         self._build_toolbar()
         self._build_status_bar()
-        self._create_gl_view()
+        if gl_view:
+            self._create_gl_view()
         self._timer = QTimer(self)
         self._timer.setObjectName("pollTimer")
         self._timer.setTimerType(Qt.TimerType.PreciseTimer)
