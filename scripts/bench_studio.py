@@ -43,6 +43,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from pathlib import Path
 from typing import Any
 
@@ -118,8 +119,15 @@ class Measurement:
 
     def begin(self) -> None:
         self.first = {c: self.core.latest_camera(c) for c in self.ids}
+        self.recording_error: str | None = None
         if self.trc_path is not None:
-            self.core.start_recording(self.trc_path, ["trc"])
+            try:
+                self.core.start_recording(self.trc_path, ["trc"])
+            except FutureTimeout:
+                # The capture thread is so far behind that it did not take the
+                # command in time: measured without a TRC (and said so).
+                self.recording_error = "the capture thread did not take start_recording in time"
+                self.trc_path = None
         self.sets.active = True
         self.cpu0, self.t0 = _cpu_s(), time.perf_counter()
 
@@ -131,7 +139,10 @@ class Measurement:
         self.sets.active = False
         last = {c: core.latest_camera(c) for c in ids}
         if self.trc_path is not None:
-            core.stop_recording()
+            try:
+                core.stop_recording()
+            except FutureTimeout:
+                self.recording_error = "the capture thread did not take stop_recording in time"
         produced = {c: last[c].index - first[c].index for c in ids}
         dropped = sum(last[c].dropped - first[c].dropped for c in ids)
         lo = min(s.index for s in first.values())
@@ -157,6 +168,7 @@ class Measurement:
             "latency_max_ms": float(lat.max()) if len(lat) else nan,
             "cpu_cores": cpu / elapsed,
             "collected_by": "frame-set callback" if self.sets.hooked else "stage_history polls",
+            "recording_error": self.recording_error,
             **{
                 f"stage_{k}_ms": float(np.median([s.stage_ms.get(k, 0.0) for s in window]))
                 for k in stages
@@ -379,7 +391,7 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             burner.wait()
             burner = None
         window_sets = result.pop("_window")
-        if trc_path.is_file():
+        if trc_path.is_file() and not result.get("recording_error"):
             fill = trc_fill(trc_path, window_sets)
             names = fill.pop("_trc_names")
             fill.pop("_trc_filled")
@@ -472,6 +484,8 @@ def print_table(results: list[dict[str, Any]], args: argparse.Namespace) -> None
                         enumerate(zip(row, widths, strict=True))))  # fmt: skip
     print("(! = misses its target)")
     for r in results:
+        if r.get("recording_error"):
+            print(f"{r['mode']}: no TRC: {r['recording_error']}")
         if "offline_s" in r:
             print(f"{r['mode']}: offline reference took {r['offline_s']:.1f} s; "
                   f"frame sets from the {r['collected_by']}")  # fmt: skip
