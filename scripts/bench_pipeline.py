@@ -371,6 +371,8 @@ def render(
         frames = frames or WALKING_FRAMES
     rig = SyntheticRig.around(source, n_cameras, seed=0)
     name = f"{scene}{n_cameras}{'' if image_format == 'png' else '-' + image_format}"
+    if frames is not None:
+        name += f"-{frames}f"
     result = render_take(
         source, rig, out / name, frames=frames, noise_sigma=2.0, image_format=image_format
     )
@@ -600,6 +602,9 @@ class EndToEnd:
     cameras: int
     markers: int
     runs: int
+    #: The same on a one-frame take (start-up + one frame set), when measured.
+    ours_startup_s: float | None = None
+    baseline_startup_s: float | None = None
 
     @property
     def ratio(self) -> float:
@@ -607,70 +612,84 @@ class EndToEnd:
         return self.baseline_s / self.ours_s
 
 
-def end_to_end(take_dir: Path, out_dir: Path, repeats: int = 3) -> EndToEnd:
-    """Best wall time of ``repeats`` runs (taking turns) of ``openmocap-studio
-    process`` and of this script's ``--baseline-process`` on the take (start-up
-    included); each run's TRC is read back to count its frames."""
-    take = read_take(take_dir)
-    labels = read_labels(take_dir / "labels.json")
+def _commands(take_dir: Path, out_dir: Path, tag: str) -> dict[str, tuple[list[str], Path]]:
     cal, lab = take_dir / "calibration.json", take_dir / "labels.json"
-    ours_out, base_out = out_dir / "e2e_ours.trc", out_dir / "e2e_baseline.trc"
-    ours_cmd = [
-        *studio_command(),
-        "process",
-        str(take_dir),
-        "--calibration",
-        str(cal),
-        "--labels",
-        str(lab),
-        "-o",
-        str(ours_out),
-        "-q",
-    ]
-    base_cmd = [
-        sys.executable,
-        str(Path(__file__).resolve()),
-        "--baseline-process",
-        str(take_dir),
-        str(cal),
-        str(lab),
-        str(base_out),
-    ]
+    ours_out, base_out = out_dir / f"{tag}_ours.trc", out_dir / f"{tag}_baseline.trc"
+    ours = [*studio_command(), "process", str(take_dir), "--calibration", str(cal)]
+    ours += ["--labels", str(lab), "-o", str(ours_out), "-q"]
+    base = [sys.executable, str(Path(__file__).resolve()), "--baseline-process"]
+    base += [str(take_dir), str(cal), str(lab), str(base_out)]
+    return {"ours": (ours, ours_out), "baseline": (base, base_out)}
+
+
+def _best_walls(take_dir: Path, out_dir: Path, repeats: int, tag: str) -> dict[str, float]:
+    """Best wall time of each command over ``repeats`` runs, taking turns."""
     best = {"ours": float("inf"), "baseline": float("inf")}
     for _ in range(max(repeats, 1)):
-        for who, cmd in (("ours", ours_cmd), ("baseline", base_cmd)):
+        for who, (cmd, _) in _commands(take_dir, out_dir, tag).items():
             t0 = time.perf_counter()
             done = subprocess.run(cmd, capture_output=True, text=True)
             wall = time.perf_counter() - t0
             if done.returncode != 0:
                 raise RuntimeError(f"{who} failed ({done.returncode}): {done.stderr.strip()}")
             best[who] = min(best[who], wall)
+    return best
+
+
+def end_to_end(
+    take_dir: Path, out_dir: Path, repeats: int = 3, startup_take: Path | None = None
+) -> EndToEnd:
+    """Best wall time of ``repeats`` runs (taking turns) of ``openmocap-studio
+    process`` and of this script's ``--baseline-process`` on the take (start-up
+    included); each run's TRC is read back to count its frames. With
+    ``startup_take`` (a one-frame take), the same on it: what start-up costs."""
+    take = read_take(take_dir)
+    labels = read_labels(take_dir / "labels.json")
+    best = _best_walls(take_dir, out_dir, repeats, "e2e")
+    startup = None
+    if startup_take is not None:
+        startup = _best_walls(startup_take, out_dir, repeats, "e2e_one_frame")
+    outs = _commands(take_dir, out_dir, "e2e")
     return EndToEnd(
         best["ours"],
         best["baseline"],
-        read_trc(ours_out).n_frames,
-        read_trc(base_out).n_frames,
+        read_trc(outs["ours"][1]).n_frames,
+        read_trc(outs["baseline"][1]).n_frames,
         take.frame_count,
         len(take.ids),
         len(labels.names),
         max(repeats, 1),
+        None if startup is None else startup["ours"],
+        None if startup is None else startup["baseline"],
     )
 
 
 def format_end_to_end(e2e: EndToEnd) -> str:
     verdict = "met" if e2e.ratio >= TARGET_END_TO_END else "NOT met"
-    return "\n".join(
-        [
-            f"End to end, PGM take ({e2e.cameras} cameras, {e2e.markers} markers, "
-            f"{e2e.take_frames} frames), start-up included, best of {e2e.runs}; " + load_average(),
-            f"  ours:     openmocap-studio process -q       {e2e.ours_s:7.2f} s "
-            f"({e2e.ours_frames} TRC frames)",
-            f"  baseline: bench_pipeline.py --baseline-process {e2e.baseline_s:5.2f} s "
-            f"({e2e.baseline_frames} TRC frames)",
-            f"  ours is {e2e.ratio:.2f}x as fast as the baseline "
-            f"(target ≥ {TARGET_END_TO_END:.0f}x: {verdict})",
-        ]
-    )
+    lines = [
+        f"End to end, PGM take ({e2e.cameras} cameras, {e2e.markers} markers, "
+        f"{e2e.take_frames} frames), start-up included, best of {e2e.runs}; " + load_average(),
+        f"  ours:     openmocap-studio process -q       {e2e.ours_s:7.2f} s "
+        f"({e2e.ours_frames} TRC frames)",
+        f"  baseline: bench_pipeline.py --baseline-process {e2e.baseline_s:5.2f} s "
+        f"({e2e.baseline_frames} TRC frames)",
+        f"  ours is {e2e.ratio:.2f}x as fast as the baseline "
+        f"(target ≥ {TARGET_END_TO_END:.0f}x: {verdict})",
+    ]
+    if e2e.ours_startup_s is not None and e2e.baseline_startup_s is not None:
+        rest = e2e.take_frames - 1
+        lines.append(
+            f"  one-frame take (start-up + 1 frame set): ours {e2e.ours_startup_s:.2f} s, "
+            f"baseline {e2e.baseline_startup_s:.2f} s"
+        )
+        if rest > 0:
+            ours_rate = rest / max(e2e.ours_s - e2e.ours_startup_s, 1e-9)
+            base_rate = rest / max(e2e.baseline_s - e2e.baseline_startup_s, 1e-9)
+            lines.append(
+                f"  difference (the other {rest} frame sets, decoding included): "
+                f"ours {ours_rate:.0f} frame sets/s, baseline {base_rate:.0f} frame sets/s"
+            )
+    return "\n".join(lines)
 
 
 # ================================================================== accuracy
@@ -730,6 +749,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         walk = {n: render(tmp_path, n) for n in counts}
         walking4 = render(tmp_path, 4, "walking")
         pgm4 = render(tmp_path, 4, image_format="pgm")
+        pgm4_one = render(tmp_path, 4, frames=1, image_format="pgm")
 
         loaded = {n: load(d) for n, d in walk.items()}
         warm_up(loaded[4])
@@ -753,7 +773,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(rate_table([(n, *measured[n], loaded[n].decode_us) for n in counts]))
         print()
         del loaded, walking
-        e2e = end_to_end(pgm4, tmp_path, repeats)
+        e2e = end_to_end(pgm4, tmp_path, repeats, pgm4_one)
         print(format_end_to_end(e2e))
         print()
         print(

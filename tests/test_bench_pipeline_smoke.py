@@ -101,9 +101,13 @@ def test_baseline_process_writes_every_frame(tiny_take: Path, tmp_path: Path) ->
 
 @pytest.mark.slow
 def test_end_to_end_runs_both_commands(bench, tiny_take: Path, tmp_path: Path) -> None:
-    e2e = bench.end_to_end(tiny_take, tmp_path, repeats=1)
+    one_frame = bench.render(tmp_path, 2, frames=1, image_format="pgm")
+    e2e = bench.end_to_end(tiny_take, tmp_path, repeats=1, startup_take=one_frame)
     assert e2e.ours_frames == e2e.baseline_frames == e2e.take_frames == FRAMES
     assert e2e.cameras == 2
+    assert e2e.ours_startup_s is not None and e2e.baseline_startup_s is not None
+    assert read_trc(tmp_path / "e2e_one_frame_baseline.trc").n_frames == 1
     text = bench.format_end_to_end(e2e)
     assert "openmocap-studio process" in text and "--baseline-process" in text
     assert "target" in text and "load average" in text
+    assert "one-frame take" in text
