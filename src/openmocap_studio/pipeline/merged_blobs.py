@@ -24,7 +24,11 @@ def blob_radius(area: np.ndarray) -> np.ndarray:
 
 
 def merged_views(
-    points: np.ndarray, area: np.ndarray, area_ref: np.ndarray, predicted: np.ndarray
+    points: np.ndarray,
+    area: np.ndarray,
+    area_ref: np.ndarray,
+    predicted: np.ndarray,
+    area_ratio: float = MERGE_AREA_RATIO,
 ) -> np.ndarray:
     """``(C, M)`` bool: camera c's point for marker m lies on a blob that probably
     holds another marker too, so its centroid is off the marker's centre.
@@ -35,13 +39,13 @@ def merged_views(
         area_ref: ``(C, M)`` px, each marker's usual area in that camera (NaN unknown).
         predicted: ``(C, M, 2)`` px where the 3D prediction puts every marker.
 
-    A blob is merged when it is much larger than the marker's usual blob (this
+    A blob is merged when it is ``area_ratio`` times the marker's usual blob or more (this
     also catches markers nobody named), or when another marker m' is predicted
     inside it (within its radius plus a margin) and m' is not measured on a POI
     nearer to its prediction.
     """
     with np.errstate(invalid="ignore"):
-        out = area > MERGE_AREA_RATIO * area_ref
+        out = area > area_ratio * area_ref
     have = np.all(np.isfinite(points), axis=2)  # (C, M)
     pred_ok = np.all(np.isfinite(predicted), axis=2)  # (C, M)
     cams = np.flatnonzero(np.any(have, axis=1) & np.any(pred_ok, axis=1))
@@ -69,6 +73,7 @@ def split_merged_blobs(
     predicted: np.ndarray,
     area_ref: np.ndarray,
     wanted: np.ndarray,
+    area_ratio: float = MERGE_AREA_RATIO,
 ) -> np.ndarray:
     """Where each wanted marker is, from the blob that holds it (merged or not).
 
@@ -108,7 +113,7 @@ def split_merged_blobs(
             members = np.flatnonzero(blob_of == blob_of[m])
             w = weights[members]
             known = np.all(np.isfinite(area_ref[c, members]))
-            if known and poi_area[c][blob_of[m]] > MERGE_AREA_RATIO * w.sum():
+            if known and poi_area[c][blob_of[m]] > area_ratio * w.sum():
                 continue  # the blob holds a marker nobody named: it cannot be split
             mean_pred = (w[:, None] * pred[members]).sum(0) / w.sum()
             out[c, m] = pred[m] + (poi_xy[c][blob_of[m]] - mean_pred)

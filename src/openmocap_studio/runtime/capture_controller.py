@@ -37,7 +37,7 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
-from openmocap_studio.pipeline.runner import CaptureStage, FrameSetEngine
+from openmocap_studio.pipeline.capture import CaptureStage, FrameSetEngine
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController

@@ -1,0 +1,161 @@
+"""The capture stage's rules, one function each, on arrays (no state).
+
+Shapes: ``C`` cameras, ``M`` markers; px are distorted image px. The stage
+(stage.py) keeps the state across frame sets and calls these in order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from openmocap_studio.model.reconstruction import Reconstruction
+
+#: "Never confirmed": the frame-set count of a label that coasted off its marker.
+NEVER = np.iinfo(np.int64).max // 4
+
+
+def lost_markers(predicted: np.ndarray) -> np.ndarray:
+    """``(M,)`` bool: markers with a 3D prediction in no camera (new, or lost).
+    ``predicted``: ``(C, M, 2)`` px, NaN where none."""
+    return ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
+
+
+def trusted_views(
+    unconfirmed: np.ndarray, ever_valid: np.ndarray, trust_frames: int, trust_new_frames: int
+) -> np.ndarray:
+    """``(C, M)`` bool: a view whose label can be believed without other views — the
+    3D result used it within ``trust_frames`` frame sets, or (a marker never
+    placed yet) it was taken up (the click) within ``trust_new_frames`` and has not
+    coasted since. ``unconfirmed``: ``(C, M)`` frame sets since the 3D result last
+    used each label (:data:`NEVER` once it coasted); ``ever_valid``: ``(M,)``."""
+    recent = unconfirmed <= trust_frames
+    return recent | (~ever_valid[None, :] & (unconfirmed <= trust_new_frames))
+
+
+def update_unconfirmed(
+    unconfirmed: np.ndarray, held: np.ndarray, held_before: np.ndarray, measured: np.ndarray
+) -> np.ndarray:
+    """The next ``(C, M)`` counts: a label taken up afresh (a click, a hint, a spread)
+    starts trusted (0), one that coasted (held but not measured) is :data:`NEVER`
+    until the 3D result uses it again; the others age by one frame set."""
+    out = np.where(held & ~held_before, 0, unconfirmed + 1)
+    out[held & ~measured] = NEVER
+    return out
+
+
+def jumped_views(
+    points: np.ndarray,
+    predicted: np.ndarray,
+    velocity_known: np.ndarray,
+    jump_gate_px: float,
+    unsure_radius_px: float,
+) -> np.ndarray:
+    """``(C, M)`` bool: a label farther from its marker's predicted position than the
+    gate has left the marker (two views can agree on a wrong point along their
+    epipolar line). The gate is wider for a marker whose velocity is not known
+    (its prediction is where it was). ``points``, ``predicted``: ``(C, M, 2)`` px."""
+    gate = np.where(velocity_known, jump_gate_px, unsure_radius_px)
+    with np.errstate(invalid="ignore"):
+        return np.linalg.norm(points - predicted, axis=2) > gate[None, :]
+
+
+def clean_views(
+    points: np.ndarray,
+    merged: np.ndarray,
+    jumped: np.ndarray,
+    trusted: np.ndarray,
+    lost: np.ndarray,
+    ever_valid: np.ndarray,
+) -> np.ndarray:
+    """``(C, M)`` bool: the views to reconstruct from as measured — a point, not on a
+    merged blob, not jumped; a lost marker only from views whose label never left
+    it or from three untrusted views that agree (two labels that coasted off it
+    can settle on one wrong marker together); a marker lost after it was seen
+    only from three views (two wrong labels always meet along their epipolar lines)."""
+    clean = np.all(np.isfinite(points), axis=2) & ~merged & ~jumped
+    untrusted = clean & ~trusted & lost[None, :]
+    clean &= ~(untrusted & (untrusted.sum(axis=0) < 3)[None, :])
+    relost = lost & ever_valid & (clean.sum(axis=0) < 3)
+    return clean & ~relost[None, :]
+
+
+def limit_leaning(
+    clean: np.ndarray, fill: np.ndarray, leaning: np.ndarray, max_leaning_frames: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """A split position leans on the prediction: with two views an error along their
+    epipolar line feeds the next prediction and drifts. A marker seen by fewer than
+    three views (clean or split, ``(C, M)`` bool each) may lean on split views for
+    ``max_leaning_frames`` frame sets in a row. ``leaning``: ``(M,)`` frame sets it
+    has leaned so far. Returns the split views to use and the new counts."""
+    few = (clean | fill).sum(axis=0) < 3
+    now = np.any(fill, axis=0) & few
+    counts = np.where(now, leaning + 1, 0)
+    return fill & ~(now & (counts > max_leaning_frames))[None, :], counts
+
+
+def require_views_when_lost(
+    rec: Reconstruction, lost: np.ndarray, ever_valid: np.ndarray
+) -> Reconstruction:
+    """A marker lost after it was seen comes back only where three views agree (the
+    reconstructor may have kept two of the views offered)."""
+    weak = rec.valid & lost & ever_valid & (rec.used.sum(axis=1) < 3)
+    if not np.any(weak):
+        return rec
+    keep = ~weak
+    return replace(
+        rec,
+        xyz=np.where(keep[:, None], rec.xyz, np.nan),
+        residual_px=np.where(keep, rec.residual_px, np.nan),
+        used=rec.used & keep[:, None],
+    )
+
+
+def duplicate_loser(
+    a: int, b: int, projected: np.ndarray, predicted: np.ndarray, used: np.ndarray
+) -> int:
+    """Of two markers ``a``, ``b`` on one 3D point, the one whose prediction is farther
+    (px, mean over cameras; ``projected``, ``predicted`` ``(C, M, 2)``), or has none,
+    or is seen by fewer views (``used`` ``(M, C)`` bool)."""
+
+    def miss(m: int) -> float:
+        d = np.linalg.norm(projected[:, m] - predicted[:, m], axis=1)
+        d = d[np.isfinite(d)]
+        return float(d.mean()) if len(d) else np.inf
+
+    da, db = miss(a), miss(b)
+    if da != db:
+        return a if da > db else b
+    return a if used[a].sum() < used[b].sum() else b
+
+
+def depths(poses: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """``(C, M)`` depth of each point ``xyz`` ``(M, 3)`` in each camera (``poses``
+    ``(C, 3, 4)`` [R | t]); NaN for NaN points."""
+    R, t = poses[:, :, :3], poses[:, :, 3]
+    return np.einsum("cj,mj->cm", R[:, 2, :], xyz) + t[:, 2:3]
+
+
+def expected_area(marker_size: float, focal_px: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """``(C, M)`` px: the blob area of a lone marker at ``depth`` ``(C, M)`` in cameras
+    of focal ``focal_px`` ``(C,)``, from the markers' common size (``sqrt(area) *
+    depth / focal``; NaN when not learned yet)."""
+    if not np.isfinite(marker_size):
+        return np.full(depth.shape, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        side = marker_size * focal_px[:, None] / depth
+    return np.where(side > 0, side * side, np.nan)
+
+
+def measured_marker_size(
+    area: np.ndarray, depth: np.ndarray, focal_px: np.ndarray, clean: np.ndarray
+) -> float:
+    """This frame set's markers' common size from its clean views (``(C, M)`` area px,
+    depth, bool): the median of ``sqrt(area) * depth / focal`` (merged blobs do not
+    move a median); NaN without a clean view."""
+    if not np.any(clean):
+        return float("nan")
+    with np.errstate(invalid="ignore"):
+        sizes = np.sqrt(area) * depth / focal_px[:, None]
+    return float(np.median(sizes[clean]))

@@ -1,0 +1,131 @@
+"""The capture stage's rules on tiny arrays (2 cameras x 3 markers, px)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from openmocap_studio.errors import InputError
+from openmocap_studio.model.reconstruction import Reconstruction
+from openmocap_studio.pipeline.capture import rules
+from openmocap_studio.pipeline.capture.params import CaptureParams
+
+NAN = np.nan
+
+
+def test_lost_markers_have_no_prediction_in_any_camera() -> None:
+    predicted = np.array(
+        [[[1.0, 1.0], [NAN, NAN], [NAN, NAN]], [[NAN, NAN], [2.0, 2.0], [NAN, NAN]]]
+    )
+    assert rules.lost_markers(predicted).tolist() == [False, False, True]
+
+
+def test_trust_lasts_trust_frames_or_longer_for_a_fresh_click() -> None:
+    unconfirmed = np.array([[0, 3, 4, 9], [11, rules.NEVER, 2, 10]])
+    ever = np.array([True, True, True, False])
+    got = rules.trusted_views(unconfirmed, ever, trust_frames=3, trust_new_frames=10)
+    assert got.tolist() == [[True, True, False, True], [False, False, True, True]]
+
+
+def test_unconfirmed_counts_restart_on_a_new_label_and_never_after_a_coast() -> None:
+    before = np.array([[5, 2, 7]])
+    held_before = np.array([[True, False, True]])
+    held = np.array([[True, True, True]])
+    measured = np.array([[True, True, False]])
+    got = rules.update_unconfirmed(before, held, held_before, measured)
+    assert got.tolist() == [[6, 0, rules.NEVER]]
+
+
+def test_a_label_off_its_prediction_has_jumped_wider_gate_when_velocity_unknown() -> None:
+    predicted = np.zeros((1, 2, 2))
+    points = np.array([[[7.0, 0.0], [7.0, 0.0]]])  # both 7 px off
+    got = rules.jumped_views(points, predicted, np.array([True, False]), 6.0, 12.0)
+    assert got.tolist() == [[True, False]]
+
+
+def test_clean_views_need_three_untrusted_views_for_a_lost_marker() -> None:
+    points = np.zeros((3, 2, 2))
+    none = np.zeros((3, 2), bool)
+    trusted = np.array([[True, False], [False, False], [False, False]])
+    lost = np.array([True, True])
+    ever = np.array([False, False])
+    clean = rules.clean_views(points, none, none, trusted, lost, ever)
+    # marker 0: one trusted view stays; the two untrusted ones (< 3) go.
+    # marker 1: three untrusted views agree: all kept.
+    assert clean.tolist() == [[True, True], [False, True], [False, True]]
+    # Seen before and lost: three views needed, whatever their trust.
+    clean = rules.clean_views(points[:2], none[:2], none[:2], trusted[:2], lost, ~ever)
+    assert not clean.any()
+
+
+def test_leaning_on_split_views_is_limited_in_frames() -> None:
+    clean = np.array([[True], [False]])
+    fill = np.array([[False], [True]])
+    leaning = np.array([0])
+    for expected_fill in (True, True, True, False):
+        used, leaning = rules.limit_leaning(clean, fill, leaning, max_leaning_frames=3)
+        assert bool(used[1, 0]) is expected_fill
+    used, leaning = rules.limit_leaning(clean, np.zeros_like(fill), leaning, 3)
+    assert leaning.tolist() == [0]
+
+
+def _rec(xyz: np.ndarray, used: np.ndarray) -> Reconstruction:
+    n = len(xyz)
+    return Reconstruction(
+        0, 0.0, tuple("abc"[:n]), xyz, np.zeros(n), ("c0", "c1", "c2"), used, np.zeros_like(used)
+    )
+
+
+def test_a_lost_marker_back_from_two_views_is_dropped() -> None:
+    xyz = np.ones((2, 3))
+    used = np.array([[True, True, False], [True, True, True]])
+    rec = _rec(xyz, used)
+    out = rules.require_views_when_lost(rec, np.array([True, True]), np.array([True, True]))
+    assert out.valid.tolist() == [False, True] and not out.used[0].any()
+    same = rules.require_views_when_lost(rec, np.array([False, True]), np.array([True, True]))
+    assert same is rec
+
+
+def test_the_duplicate_farther_from_its_prediction_loses() -> None:
+    projected = np.zeros((2, 2, 2))
+    predicted = np.array([[[0.0, 1.0], [0.0, 4.0]], [[0.0, 1.0], [NAN, NAN]]])
+    used = np.array([[True, True], [True, True]])
+    assert rules.duplicate_loser(0, 1, projected, predicted, used) == 1
+    # No prediction at all loses; a tie goes against the marker seen by fewer views.
+    predicted[:, 1] = NAN
+    assert rules.duplicate_loser(0, 1, projected, predicted, used) == 1
+    tie = np.zeros((2, 2, 2))
+    assert rules.duplicate_loser(0, 1, projected, tie, np.array([[True, False], [True, True]])) == 0
+
+
+def test_expected_area_scales_with_focal_over_depth_squared() -> None:
+    depth = np.array([[1000.0, 2000.0]])
+    got = rules.expected_area(5.0, np.array([800.0]), depth)
+    assert got == pytest.approx(np.array([[16.0, 4.0]]))
+    assert np.isnan(rules.expected_area(np.nan, np.array([800.0]), depth)).all()
+    size = rules.measured_marker_size(got, depth, np.array([800.0]), np.ones((1, 2), bool))
+    assert size == pytest.approx(5.0)
+
+
+def test_depths_along_each_camera_axis() -> None:
+    poses = np.zeros((1, 3, 4))
+    poses[0, :, :3] = np.eye(3)
+    poses[0, 2, 3] = 100.0
+    xyz = np.array([[0.0, 0.0, 50.0], [NAN, NAN, NAN]])
+    got = rules.depths(poses, xyz)
+    assert got[0, 0] == 150.0 and np.isnan(got[0, 1])
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"trust_frames": -1},
+        {"jump_gate_px": 0.0},
+        {"merge_area_ratio": 1.0},
+        {"area_learning_rate": 0.0},
+        {"max_gap_frames": 2.5},
+    ],
+)
+def test_capture_params_reject_bad_values(bad: dict) -> None:
+    with pytest.raises(InputError, match=next(iter(bad))):
+        CaptureParams(**bad)
