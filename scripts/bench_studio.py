@@ -120,6 +120,7 @@ class Measurement:
     def begin(self) -> None:
         self.first = {c: self.core.latest_camera(c) for c in self.ids}
         self.recording_error: str | None = None
+        self.sets.active = True  # before the recording: its first rows are collected too
         if self.trc_path is not None:
             try:
                 self.core.start_recording(self.trc_path, ["trc"])
@@ -128,7 +129,6 @@ class Measurement:
                 # command in time: measured without a TRC (and said so).
                 self.recording_error = "the capture thread did not take start_recording in time"
                 self.trc_path = None
-        self.sets.active = True
         self.cpu0, self.t0 = _cpu_s(), time.perf_counter()
 
     def finish(self) -> dict[str, Any]:
@@ -174,6 +174,7 @@ class Measurement:
                 for k in stages
             },
             "_window": window,
+            "_all_sets": [sets[k] for k in sorted(sets)],
         }
 
 
@@ -253,7 +254,7 @@ def measure_window(
 # -------------------------------------------------------------------- TRC fill
 def _first_index(xyz: np.ndarray, names: list[str], window: list[Any]) -> int | None:
     """The frame index of the TRC's row 0: the frame set whose reconstruction is
-    that row (and the next rows), found by content (rows carry no absolute index)."""
+    that row (and the next 49), found by content (rows carry no absolute index)."""
     by_index = {s.index: s for s in window}
 
     def row_of(snap: Any) -> np.ndarray:
@@ -269,9 +270,9 @@ def _first_index(xyz: np.ndarray, names: list[str], window: list[Any]) -> int | 
         fa, fb = np.isfinite(a), np.isfinite(b)
         return bool(np.array_equal(fa, fb) and np.allclose(a[fa], b[fb], atol=1e-4))
 
-    # Row 0 is (about) the first frame set of the measured window.
-    for k in sorted(by_index)[:200]:
-        rows = [r for r in range(min(5, len(xyz))) if (k + r) in by_index]
+    # Row 0 is (about) the first frame set collected (collection starts just before).
+    for k in sorted(by_index)[:500]:
+        rows = [r for r in range(min(50, len(xyz))) if (k + r) in by_index]
         if rows and all(same(xyz[r], row_of(by_index[k + r])) for r in rows):
             return k
     return None
@@ -390,9 +391,10 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             burner.terminate()
             burner.wait()
             burner = None
-        window_sets = result.pop("_window")
+        result.pop("_window")
+        all_sets = result.pop("_all_sets")
         if trc_path.is_file() and not result.get("recording_error"):
-            fill = trc_fill(trc_path, window_sets)
+            fill = trc_fill(trc_path, all_sets)
             names = fill.pop("_trc_names")
             fill.pop("_trc_filled")
             result.update(fill)
