@@ -74,6 +74,11 @@ def _counts(win: MainWindow) -> dict[str, int]:
 
 
 def test_idle_ticks_paint_nothing(qtbot, window, paints):
+    # Once the last frame drawn is a second old the status bar says "display 0 fps";
+    # from then on nothing changes.
+    qtbot.waitUntil(lambda: window.display_fps == 0.0)
+    _settle(qtbot, window, ticks=30)
+    assert window.display_label.text() == "display 0 fps"
     before = _counts(window)
     drawn = window.frames_drawn
     paints.on = True
@@ -84,7 +89,6 @@ def test_idle_ticks_paint_nothing(qtbot, window, paints):
     assert _counts(window) == before
     assert window.frames_drawn == drawn
     assert sum(paints.counts.values()) == 0, dict(paints.counts)
-    assert window.display_fps == 0.0 or window.frames_drawn > 0
 
 
 def test_a_new_frame_is_drawn_once(qtbot, window, fake_core, paints):

@@ -500,8 +500,15 @@ class MainWindow(QMainWindow):
         status = self.statusBar()
         self.cameras_label = QLabel()
         self.dropped_label = QLabel()
+        self.display_label = QLabel()
+        self.display_label.setToolTip("Frames the window drew in the last second")
         self.recording_label = QLabel()
-        for label in (self.cameras_label, self.dropped_label, self.recording_label):
+        for label in (
+            self.cameras_label,
+            self.dropped_label,
+            self.display_label,
+            self.recording_label,
+        ):
             status.addPermanentWidget(label)
 
     # ------------------------------------------------------------------ poll
@@ -583,6 +590,7 @@ class MainWindow(QMainWindow):
         # in the window, composes the whole window through OpenGL).
         _set_text(self.cameras_label, "  |  ".join(parts))
         _set_text(self.dropped_label, f"dropped {dropped}")
+        _set_text(self.display_label, f"display {self.display_fps:.0f} fps")
         state = state_name(self._core.state)
         if state == "recording":
             _set_text(
