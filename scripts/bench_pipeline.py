@@ -1,9 +1,9 @@
 """Pipeline benchmark: what the speed targets need, in one run, ours beside a plain
 OpenCV baseline measured on the same frames.
 
-Run ``python scripts/bench_pipeline.py`` (``--quick`` for a short run: fewer
-repeats, 2 and 4 cameras). Prints, in one run on this machine (with its load
-average, the machine is shared):
+Run ``python scripts/bench_pipeline.py`` (``--quick`` for a short run: one
+repeat instead of 5 in memory and 3 end to end, 2 and 4 cameras). Prints, in one
+run on this machine (with its load average, the machine is shared):
 
 1. POI detection µs per 640x480 frame (20 markers): ours, the plain OpenCV way
    (threshold + findContours + moments) and a plain read of the frame (the floor),
@@ -21,7 +21,8 @@ average, the machine is shared):
 4. end to end on the 4-camera walk written as PGM frames, start-up included, as
    subprocesses: ``openmocap-studio process`` against this script's
    ``--baseline-process`` mode (the baseline as a standalone script: cv2.imread,
-   the project's TRC writer); best wall time of 3 runs each, and the ratio;
+   the project's TRC writer); best wall time of 3 runs each, and the ratio; the
+   same on a one-frame copy of the take (start-up + one frame set);
 5. accuracy and label swaps on the walk: ours against the original OpenMoCap's
    greedy nearest-neighbour tracking inside our pipeline (all cameras triangulated
    with no outlier rejection, no 3D feedback), and the plain baseline's TRC.
@@ -733,7 +734,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
     cv2.setNumThreads(1)
-    repeats = 1 if args.quick else 3
+    repeats = 1 if args.quick else 5  # in-memory runs (cheap)
+    e2e_repeats = 1 if args.quick else 3  # subprocesses
     counts = (2, 4) if args.quick else (2, 4, 8)
     print(
         f"bench_pipeline.py {'--quick ' if args.quick else ''}at "
@@ -773,7 +775,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(rate_table([(n, *measured[n], loaded[n].decode_us) for n in counts]))
         print()
         del loaded, walking
-        e2e = end_to_end(pgm4, tmp_path, repeats, pgm4_one)
+        e2e = end_to_end(pgm4, tmp_path, e2e_repeats, pgm4_one)
         print(format_end_to_end(e2e))
         print()
         print(
