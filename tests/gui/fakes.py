@@ -32,6 +32,7 @@ from openmocap_studio.model.labels import InitialLabels, LabelClick
 from openmocap_studio.model.pois import POIs
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.tracked import TrackedPoints
+from openmocap_studio.pipeline.capture import CAPTURE_STAGES
 from openmocap_studio.pipeline.detection import DETECTORS
 from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS
 from openmocap_studio.pipeline.runner import (
@@ -78,7 +79,12 @@ class FrameSetSnapshot:
     stage_ms: dict[str, float]
 
 
-_REGISTRIES = {"detector": DETECTORS, "tracker": TRACKERS, "reconstructor": RECONSTRUCTORS}
+_REGISTRIES = {
+    "detector": DETECTORS,
+    "tracker": TRACKERS,
+    "reconstructor": RECONSTRUCTORS,
+    "capture": CAPTURE_STAGES,
+}
 
 
 def read_bvh_hierarchy(path: str | Path) -> tuple[list[str], list[tuple[str, str]]]:
@@ -136,6 +142,7 @@ class FakeCore(QObject):
             "detector": self._settings.detector,
             "tracker": self._settings.tracker,
             "reconstructor": self._settings.reconstructor,
+            "capture": self._settings.capture,
         }
         self._state = CoreState.IDLE
         self._kind: SourceKind | None = None
@@ -427,6 +434,8 @@ class FakeCore(QObject):
         self._settings = PipelineSettings(**{k: v for k, v in self._stage_names.items()})
         if stage == "reconstructor":
             self._capture.reconstructor = self._settings.make_reconstructor()
+        elif stage == "capture":
+            pass  # one implementation: nothing to switch
         else:
             for st in self._stages.values():
                 if stage == "detector":
@@ -439,6 +448,8 @@ class FakeCore(QObject):
     def _stage_objects(self, stage: str) -> list:
         if stage == "reconstructor":
             return [self._capture.reconstructor]
+        if stage == "capture":
+            return [self._capture]
         return [getattr(st, stage) for st in self._stages.values()]
 
     def stage_params(self, stage: str) -> object:

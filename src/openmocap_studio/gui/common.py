@@ -9,11 +9,12 @@ from typing import Any
 from PySide6.QtCore import QCoreApplication, Qt
 from PySide6.QtGui import QIcon
 
-#: The three stages the studio can switch and tune, in pipeline order, with their menu titles.
+#: The stages the studio can switch and tune, in pipeline order, with their menu titles.
 STAGES: tuple[tuple[str, str], ...] = (
     ("detector", "Detector"),
     ("tracker", "Tracker"),
     ("reconstructor", "Reconstruction"),
+    ("capture", "3D feedback"),
 )
 
 

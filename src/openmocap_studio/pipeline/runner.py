@@ -25,6 +25,7 @@ from openmocap_studio.model.pois import POIs
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.tracked import TrackedPoints
 from openmocap_studio.pipeline.capture import (
+    CAPTURE_STAGES,
     CaptureStage,
     FrameSetEngine,
 )
@@ -59,6 +60,8 @@ class PipelineSettings:
     detector_params: Mapping[str, Any] = field(default_factory=dict)
     tracker_params: Mapping[str, Any] = field(default_factory=dict)
     reconstructor_params: Mapping[str, Any] = field(default_factory=dict)
+    capture: str = "3d-feedback"
+    capture_params: Mapping[str, Any] = field(default_factory=dict)
     feedback: bool = True
 
     def make_detector(self) -> AbstractPOIDetector:
@@ -72,6 +75,17 @@ class PipelineSettings:
     def make_reconstructor(self) -> AbstractReconstructor:
         _load_implementations()
         return _create(RECONSTRUCTORS, self.reconstructor, self.reconstructor_params)
+
+    def make_capture(self, calibration: Calibration, names: Sequence[str]) -> CaptureStage:
+        """The capture stage (with a fresh reconstructor) for this rig and names."""
+        cls = CAPTURE_STAGES.get(self.capture)
+        try:
+            params = cls.Params(**dict(self.capture_params))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"bad parameters for capture stage {self.capture!r}: {exc}") from None
+        return cls(
+            calibration, names, self.make_reconstructor(), feedback=self.feedback, params=params
+        )
 
 
 def _create(registry: Any, name: str, params: Mapping[str, Any]) -> Any:
@@ -174,14 +188,7 @@ class MocapPipeline:
             )
             for cam in calibration.cameras
         }
-        self.engine = FrameSetEngine(
-            CaptureStage(
-                calibration,
-                names,
-                self.settings.make_reconstructor(),
-                feedback=self.settings.feedback,
-            )
-        )
+        self.engine = FrameSetEngine(self.settings.make_capture(calibration, names))
 
     @property
     def capture(self) -> CaptureStage:

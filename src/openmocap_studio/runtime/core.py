@@ -432,6 +432,8 @@ class MocapCore(QObject):
             detector_params=params_dict(self._params["detector"]),
             tracker_params=params_dict(self._params["tracker"]),
             reconstructor_params=params_dict(self._params["reconstructor"]),
+            capture=s.capture.name,
+            capture_params=params_dict(self._params["capture"]),
             feedback=s.feedback,
         )
 
@@ -441,14 +443,7 @@ class MocapCore(QObject):
 
     def _capture_stage(self, ps: PipelineSettings) -> CaptureStage:
         assert self._source is not None and self._source.calibration is not None
-        names = self._session_names()
-        stage = CaptureStage(
-            self._source.calibration,
-            names,
-            ps.make_reconstructor(),
-            feedback=ps.feedback,
-        )
-        return stage
+        return ps.make_capture(self._source.calibration, self._session_names())
 
     def _clicks(self) -> tuple[int, dict[str, list[tuple[str, float, float]]]] | None:
         labels = self._initial_labels
@@ -888,6 +883,11 @@ class MocapCore(QObject):
         if self._capture is None:
             return
         ps = self._pipeline_settings()
+        if stage == "capture":
+            # One implementation so far: a switch is a parameter change.
+            params = self._params["capture"]
+            self._call(lambda c: c.stage.update_params(**params_dict(params)))
+            return
         if stage == "reconstructor":
             if replace:
                 new = ps.make_reconstructor()

@@ -33,7 +33,7 @@ from openmocap_studio.runtime.semantics import resource_path
 SETTINGS_FORMAT = "openmocap-studio-settings"
 SETTINGS_VERSION = 1
 DEFAULT_SETTINGS_FILE = "default_settings.json"
-STAGES = ("detector", "tracker", "reconstructor")
+STAGES = ("detector", "tracker", "reconstructor", "capture")
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,7 @@ class StudioSettings:
     detector: StageChoice = StageChoice("threshold-cc")
     tracker: StageChoice = StageChoice("alpha-beta")
     reconstructor: StageChoice = StageChoice("linear-eigen")
+    capture: StageChoice = StageChoice("3d-feedback")
     synthetic: SyntheticSettings = SyntheticSettings()
     outputs: tuple[str, ...] = ("trc",)
     feedback: bool = True
@@ -76,6 +77,8 @@ class StudioSettings:
             detector_params=dict(self.detector.params),
             tracker_params=dict(self.tracker.params),
             reconstructor_params=dict(self.reconstructor.params),
+            capture=self.capture.name,
+            capture_params=dict(self.capture.params),
             feedback=self.feedback,
         )
 
@@ -114,13 +117,19 @@ def _decode(value: Any, default: Any) -> Any:
 
 
 def stage_registry(stage: str) -> Any:
-    """The registry of ``stage`` ("detector" | "tracker" | "reconstructor")."""
+    """The registry of ``stage`` ("detector" | "tracker" | "reconstructor" | "capture")."""
     _load_implementations()
+    from openmocap_studio.pipeline.capture import CAPTURE_STAGES
     from openmocap_studio.pipeline.detection import DETECTORS
     from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS
     from openmocap_studio.pipeline.tracking import TRACKERS
 
-    registries = {"detector": DETECTORS, "tracker": TRACKERS, "reconstructor": RECONSTRUCTORS}
+    registries = {
+        "detector": DETECTORS,
+        "tracker": TRACKERS,
+        "reconstructor": RECONSTRUCTORS,
+        "capture": CAPTURE_STAGES,
+    }
     if stage not in registries:
         raise InputError(f"unknown stage {stage!r} (choose from {', '.join(STAGES)})")
     return registries[stage]

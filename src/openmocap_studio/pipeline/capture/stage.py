@@ -87,6 +87,9 @@ class CaptureStage(Stage):
         self._arrays = CameraArrays(calibration.cameras)
         self.set_names(names)
 
+    def on_params_changed(self) -> None:
+        self._predictor.max_gap = int(self.params.max_gap_frames)
+
     def set_names(self, names: Sequence[str]) -> None:
         """The marker names of the session (new names start with no history)."""
         old = getattr(self, "names", ())
