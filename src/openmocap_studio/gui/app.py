@@ -150,8 +150,9 @@ class _Script:
         except Exception as exc:  # an InputError, a capture that is stuck…
             self.failure = exc
         self.timer.stop()
-        self.window.close()  # the last window: app.exec() returns
-        QApplication.quit()  # even if another top-level window is open
+        # The last window: app.exec() returns. (Not QApplication.quit(), which closes
+        # every window and leaves later windows of the process unable to activate.)
+        self.window.close()
 
     def _print_error(self, message: str) -> None:
         print(f"openmocap-studio: {message}", file=sys.stderr, flush=True)
