@@ -123,8 +123,8 @@ class CaptureController:
 
     Args:
         stage: the CaptureStage.
-        cameras: the VideoControllers by camera id (this thread sends them jobs
-            and repairs; it does not start or stop them).
+        camera_ids: the rig's cameras (their VideoControllers come with
+            :meth:`attach`, so they can be built with this controller as their sink).
         budget_s: latency budget of a frame set, s.
         lockstep: a :class:`LockstepSource`, or None for free-running cameras.
         sync: "index" or "timestamp" (free-running).
@@ -137,7 +137,7 @@ class CaptureController:
     def __init__(
         self,
         stage: CaptureStage,
-        cameras: Mapping[str, VideoController],
+        camera_ids: Sequence[str],
         *,
         budget_s: float,
         lockstep: LockstepSource | None = None,
@@ -155,11 +155,11 @@ class CaptureController:
         self.engine = FrameSetEngine(stage)
         if lockstep is not None and lockstep.initial_clicks is not None:
             self.engine.schedule_clicks(*lockstep.initial_clicks)
-        self.cameras = dict(cameras)
+        self.cameras: dict[str, VideoController] = {}
         self.budget_s = float(budget_s)
         self.source = lockstep
         self.assembler = FrameSetAssembler(
-            list(self.cameras), budget_s=budget_s, sync=sync, period_s=period_s
+            list(camera_ids), budget_s=budget_s, sync=sync, period_s=period_s
         )
         self.inbox: queue.Queue[Any] = queue.Queue()
         self._on_frame_set = on_frame_set
@@ -202,6 +202,17 @@ class CaptureController:
         self._thread = threading.Thread(target=self._run, name="CaptureController", daemon=True)
 
     # ------------------------------------------------------------ any thread
+    def attach(self, cameras: Mapping[str, VideoController]) -> None:
+        """The VideoControllers of ``camera_ids`` (before :meth:`start`): this thread
+        sends them jobs and tracks their frames; it does not start or stop them."""
+        if self._thread.ident is not None:
+            raise RuntimeError("attach the cameras before the capture thread starts")
+        self.cameras = dict(cameras)
+
+    def backlog(self) -> int:
+        """Reports and commands waiting on this thread's inbox (any thread)."""
+        return self.inbox.qsize()
+
     def start(self) -> None:
         self._thread.start()
 

@@ -470,7 +470,6 @@ class MocapCore(QObject):
         warm_up(src.calibration, ps)
         play = self._playing_default if playing is None else bool(playing)
         clicks = self._clicks()
-        capture_holder: list[CaptureController] = []
 
         def rewind() -> CaptureStage:
             fresh = self._pipeline_settings()
@@ -500,38 +499,9 @@ class MocapCore(QObject):
         if src.lockstep or not paced:
             # A source that delivers when asked is never late, only slow to read.
             budget = LOCKSTEP_BUDGET_S
-        vcs: dict[str, VideoController] = {}
-        barrier = None if src.lockstep else threading.Barrier(len(src.cameras))
-
-        def report(r: Any) -> None:
-            capture_holder[0].report(r)
-
-        def status(cam: str, st: str, msg: str) -> None:
-            capture_holder[0].camera_status(cam, st, msg)
-
-        backlog = MAX_QUEUED_PER_CAMERA * len(src.cameras)
-        # Cameras that can wait are read no faster than the capture processes them;
-        # live ones cannot: the capture leaves out whole frame sets when behind.
-
-        def busy() -> bool:
-            return capture_holder[0].inbox.qsize() > backlog
-
-        for cam in src.cameras:
-            cid = cam.camera_id
-            vcs[cid] = VideoController(
-                cam,
-                self._camera_stage(cam, ps),
-                report=report,
-                busy=None if src.lockstep or paced else busy,
-                on_status=status,
-                lockstep=src.lockstep,
-                playing=play,
-                start_barrier=barrier,
-                catch_up=src.catch_up and not src.lockstep,
-            )
         capture = CaptureController(
             self._capture_stage(ps),
-            vcs,
+            [cam.camera_id for cam in src.cameras],
             budget_s=budget,
             lockstep=lockstep,
             sync=src.sync,
@@ -549,12 +519,36 @@ class MocapCore(QObject):
         capture.leave_out_when_behind = paced
         if clicks is not None and not src.lockstep:
             capture.schedule_clicks(*clicks)
-        capture_holder.append(capture)
+        backlog = MAX_QUEUED_PER_CAMERA * len(src.cameras)
+
+        def busy() -> bool:
+            return capture.backlog() > backlog
+
+        barrier = None if src.lockstep else threading.Barrier(len(src.cameras))
+        vcs = {
+            cam.camera_id: VideoController(
+                cam,
+                self._camera_stage(cam, ps),
+                report=capture.report,
+                # Cameras that can wait are read no faster than the capture processes
+                # them; live ones cannot: the capture leaves out whole frame sets.
+                busy=None if src.lockstep or paced else busy,
+                on_status=capture.camera_status,
+                lockstep=src.lockstep,
+                playing=play,
+                start_barrier=barrier,
+                catch_up=src.catch_up and not src.lockstep,
+            )
+            for cam in src.cameras
+        }
+        capture.attach(vcs)
         self._vcs, self._capture = vcs, capture
         if getattr(self, "_stream", None) is not None:
             capture.set_stream(self._stream)
         if self._pending_recording is not None:
-            capture._recording, self._pending_recording = self._pending_recording, None
+            # Before the thread starts: its first frame set is recorded.
+            pending, self._pending_recording = self._pending_recording, None
+            capture.start_recording(pending, include_latest=False)
         if self._take_active:
             capture.set_take_recorder(self._take_recorder)
         # Everything allocated so far (modules, the rig, the window) lives as long as
