@@ -37,9 +37,24 @@ def _open(qtbot, settings, *, labelled: bool) -> tuple[MainWindow, MocapCore]:
     qtbot.addWidget(window)
     window.show()
     qtbot.waitExposed(window)
+    _activate(qtbot, window)
     qtbot.waitUntil(lambda: all(core.latest_camera(c) for c in core.camera_ids), timeout=TIMEOUT_MS)
     window.poll()
     return window, core
+
+
+def _activate(qtbot, window: MainWindow) -> None:
+    """Make the window the active one (shortcuts and popups need it). Xvfb has no
+    window manager: activation is asked for again until it is given, since a
+    request right after another test's studio quit (``app.exec()`` ended by
+    ``QApplication.quit()``) is sometimes lost."""
+
+    def active() -> bool:
+        if not window.isActiveWindow():
+            window.windowHandle().requestActivate()
+        return window.isActiveWindow()
+
+    qtbot.waitUntil(active, timeout=TIMEOUT_MS)
 
 
 @pytest.fixture
@@ -139,9 +154,7 @@ def test_record_start_stop_gives_a_trc(qtbot, labelled_studio, tmp_path):
     window, core = labelled_studio
     step(qtbot, window, core)
     window.recording_file = tmp_path / "walk.trc"
-    # No window manager under Xvfb: ask for activation (shortcuts need an active window).
-    window.windowHandle().requestActivate()
-    qtbot.waitUntil(window.isActiveWindow)
+    _activate(qtbot, window)  # shortcuts need an active window
     qtbot.keyClick(window, Qt.Key.Key_R, Qt.KeyboardModifier.ControlModifier)
     assert core.state.value == "recording", getattr(window, "last_error", None)
     first = core.position
