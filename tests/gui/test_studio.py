@@ -119,8 +119,11 @@ def test_click_a_marker_name_it_and_it_follows_for_100_frames(qtbot, studio):
     menu = view.chooser
     assert menu is not None and menu.isVisible()
     assert [a.data() for a in menu.actions() if a.data()] == core.names
-    with qtbot.waitSignal(core.labelsChanged, timeout=TIMEOUT_MS):
-        view.chooser_action(name).trigger()
+    changed: list[str] = []
+    core.labelsChanged.connect(changed.append)  # the engine's signals are not Qt's
+    view.chooser_action(name).trigger()
+    qtbot.waitUntil(lambda: "cam0" in changed, timeout=TIMEOUT_MS)
+    core.labelsChanged.disconnect(changed.append)
     qtbot.waitUntil(lambda: name in core.latest_camera("cam0").tracked.names)
     camera = core.camera("cam0")
     on_marker = 0

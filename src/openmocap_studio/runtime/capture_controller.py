@@ -291,12 +291,13 @@ class CaptureController:
         rec = self._recording
         if rec is None:
             return None
-        self._recording = None
         for writer in rec.writers:
             try:
                 writer.close()  # writes what is queued first
             except Exception as exc:
                 self._error(f"{rec.path}: recording stopped: {exc}")
+        # Only now: "no recording" means the files are complete.
+        self._recording = None
         if self._on_recording_finished is not None:
             self._on_recording_finished(rec.path, rec.frames)
         return rec.path, rec.frames
@@ -495,14 +496,17 @@ class CaptureController:
             return None
         index = self.position + 1
         if src.frame_count is not None and index >= src.frame_count:
+            looping = self.loop and src.frame_count > 0
+            if not looping:
+                # Stopped before the recording says it is finished (one state at a time).
+                self.playing = False
+                self._steps = 0
             if self._recording is not None:
                 self.finish_recording()  # the take is over
-            if self.loop and src.frame_count > 0:
+            if looping:
                 self._seek_to = 0
                 self._pace_origin = None
                 return self._next_index()
-            self.playing = False
-            self._steps = 0
             if self._on_playback is not None:
                 self._on_playback()
             return None

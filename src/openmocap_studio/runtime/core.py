@@ -30,8 +30,6 @@ from os import PathLike
 from pathlib import Path
 from typing import Any, ClassVar
 
-from PySide6.QtCore import QObject, Signal
-
 from openmocap_studio.cameras.base import AbstractCamera
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.labels_file import read_labels, write_labels
@@ -49,6 +47,7 @@ from openmocap_studio.runtime.capture_controller import (
     Recording,
     recording_paths,
 )
+from openmocap_studio.runtime.events import Signal
 from openmocap_studio.runtime.semantics import default_names, read_names, read_skeleton
 from openmocap_studio.runtime.settings import (
     STAGES,
@@ -118,7 +117,7 @@ class _Source:
     catch_up: bool = False
 
 
-class MocapCore(QObject):
+class MocapCore:
     """The engine (see the module docstring and the runtime contract)."""
 
     stateChanged = Signal(str)
@@ -135,8 +134,7 @@ class MocapCore(QObject):
     _instance: ClassVar[MocapCore | None] = None
     _instance_lock: ClassVar[threading.Lock] = threading.Lock()
 
-    def __init__(self, parent: QObject | None = None) -> None:
-        super().__init__(parent)
+    def __init__(self) -> None:
         self._state = CoreState.IDLE
         self._state_lock = threading.Lock()
         self._source: _Source | None = None
