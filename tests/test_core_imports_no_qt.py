@@ -1,4 +1,4 @@
-"""The core layers (model, io, pipeline, cameras) must not import Qt or OpenGL."""
+"""The core layers (model, io, pipeline, cameras, and the runtime engine) must not import Qt or OpenGL."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 
 import openmocap_studio
 
-CORE = ("model", "io", "pipeline", "cameras")
+CORE = ("model", "io", "pipeline", "cameras", "runtime")
 FORBIDDEN = ("PySide6", "shiboken6", "pyqtgraph", "OpenGL")
 
 
