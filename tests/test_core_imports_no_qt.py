@@ -1,4 +1,4 @@
-"""The core layers (model, io, pipeline, cameras, and the runtime engine) must not import Qt or OpenGL."""
+"""The core layers (model, io, pipeline, cameras, runtime) must not import Qt or OpenGL."""
 
 from __future__ import annotations
 
