@@ -30,9 +30,16 @@ from __future__ import annotations
 from types import ModuleType
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 _KERNELS: ModuleType | None = None
+
+
+def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``scipy.optimize.linear_sum_assignment``, imported on the first call: the
+    package costs ~1 s of start-up, and most frames are settled without it."""
+    from scipy.optimize import linear_sum_assignment as solve
+
+    return solve(cost)
 
 
 def _kernels() -> ModuleType:
