@@ -206,3 +206,16 @@ def test_going_back_or_repeating_an_index_is_one_frame() -> None:
     trk.update(POIs((before + VEL)[None]), index=1)  # back to frame 1 (a seek)
     assert at(trk, "m")[1] == 0
     assert trk._steps == 1
+
+
+@pytest.mark.parametrize("name", TRACKER_NAMES)
+def test_a_jump_longer_than_any_coast_is_one_frame(name: str) -> None:
+    """A seek 50 frames ahead (max_coast_frames 10): not predicted over (the label
+    would be 300 px away and dropped), the label looks where it was, as before."""
+    trk = started(name, max_coast_frames=10)
+    here = at(trk, "m")[0].copy()
+    trk.update(POIs((here + VEL)[None]), index=52)
+    assert at(trk, "m")[1] == 0
+    assert trk._steps == 1
+    trk.update(POIs((here + VEL * 5)[None]), index=56)  # then 4 frames: predicted over
+    assert trk._steps == 4 and at(trk, "m")[1] == 0

@@ -271,7 +271,8 @@ class LabelledTracker(AbstractTracker):
                 ignored (no 3D prediction).
             index: this frame's index. The labels are predicted over the frames
                 since the last update's index (frames left out count); without an
-                index, or without a previous one, or going back, one frame.
+                index, or without a previous one, going back, or jumping ahead by
+                more than ``max_coast_frames`` (a seek), one frame.
 
         Returns:
             Every held label: measured ones at their POI's centroid, coasting ones
@@ -291,6 +292,11 @@ class LabelledTracker(AbstractTracker):
             index = int(index)
             if self._index is not None and index > self._index:
                 steps = index - self._index
+                if steps > max(int(self.params.max_coast_frames), 1):
+                    # Longer than any label may coast (a seek, a long stall): not a
+                    # gap to predict over; the labels stay where they were, as one
+                    # frame (the 3D prediction gives no hints that far either).
+                    steps = 1
             self._index = index
         elif self._index is not None:
             self._index += 1
