@@ -589,7 +589,14 @@ class MainWindow(QMainWindow):
         # Only what changed: a text or style set again repaints (and, with a GL view
         # in the window, composes the whole window through OpenGL).
         _set_text(self.cameras_label, "  |  ".join(parts))
-        _set_text(self.dropped_label, f"dropped {dropped}")
+        if getattr(self._core, "overloaded", False):
+            # The machine does not keep up: say so, with the measured share.
+            share = getattr(self._core, "dropped_share", 0.0)
+            _set_text(self.dropped_label, f"dropped {dropped} — OVERLOADED ({share:.1%})")
+            _set_style(self.dropped_label, "color: #c62828; font-weight: bold;")
+        else:
+            _set_text(self.dropped_label, f"dropped {dropped}")
+            _set_style(self.dropped_label, "")
         _set_text(self.display_label, f"display {self.display_fps:.0f} fps")
         state = state_name(self._core.state)
         if state == "recording":

@@ -1106,6 +1106,14 @@ class MocapCore:
         return capture.overloaded or any(vc.overloaded() for vc in self._vcs.values())
 
     @property
+    def dropped_share(self) -> float:
+        """Camera frames lost over camera frames due so far (0..1), all cameras."""
+        dropped = self.dropped_frames
+        delivered = sum(vc.frames for vc in self._vcs.values())
+        total = dropped + delivered
+        return dropped / total if total else 0.0
+
+    @property
     def dropped_frames(self) -> int:
         """Camera frames lost so far, all cameras (gaps in their frame numbers and
         frames that came too late for their frame set)."""
