@@ -76,6 +76,8 @@ class CaptureSummary:
     dropped: int
     fps: float
     take: Any = None
+    #: Share of camera frames dropped because the machine did not keep up, or None.
+    overloaded_share: float | None = None
 
     @property
     def line(self) -> str:
@@ -93,6 +95,11 @@ class CaptureSummary:
                 f"take: {take.frame_count} frames, {take.total_frames} files, "
                 f"{take.total_dropped} dropped by the writer",
             ]
+        if self.overloaded_share is not None:
+            out.append(
+                f"overloaded: {100 * self.overloaded_share:.1f} % of camera frames dropped "
+                "(the machine did not keep up)"
+            )
         if self.path is not None:
             out.append(self.line)
         return out
@@ -231,7 +238,8 @@ class ScriptedCapture:
             s.dropped for s in (core.latest_camera(c) for c in core.camera_ids) if s is not None
         )
         fps = (frames - 1) / elapsed if elapsed > 0 and frames > 1 else 0.0
-        return CaptureSummary(path, frames, dropped, fps, take_stats)
+        overloaded = core.dropped_share if getattr(core, "was_overloaded", False) else None
+        return CaptureSummary(path, frames, dropped, fps, take_stats, overloaded)
 
 
 def run(args: argparse.Namespace) -> int:

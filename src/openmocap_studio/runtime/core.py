@@ -1106,6 +1106,15 @@ class MocapCore:
         return capture.overloaded or any(vc.overloaded() for vc in self._vcs.values())
 
     @property
+    def was_overloaded(self) -> bool:
+        """At some point of this run the capture did not keep up (frame sets left
+        out, or cameras that had to wait for it)."""
+        capture = self._capture
+        if capture is not None and capture.left_out > 0:
+            return True
+        return any(vc.waited_at > -float("inf") for vc in self._vcs.values())
+
+    @property
     def dropped_share(self) -> float:
         """Camera frames lost over camera frames due so far (0..1), all cameras."""
         dropped = self.dropped_frames
