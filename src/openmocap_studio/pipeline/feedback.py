@@ -129,6 +129,11 @@ class MarkerPredictor:
         NaN where unknown."""
         return self.snapshot().at(index)
 
+    def frames_ahead(self, index: int) -> np.ndarray:
+        """``(M,)`` int: how many frames a prediction for frame ``index`` reaches past
+        each marker's last sighting (1 = the next frame; at least 1)."""
+        return np.maximum(int(index) - self._last_index, 1)
+
     @property
     def velocity_known(self) -> np.ndarray:
         """``(M,)`` bool: the velocity was measured (seen in two frame sets in a row

@@ -129,3 +129,14 @@ def test_depths_along_each_camera_axis() -> None:
 def test_capture_params_reject_bad_values(bad: dict) -> None:
     with pytest.raises(InputError, match=next(iter(bad))):
         CaptureParams(**bad)
+
+
+def test_the_jump_gate_widens_with_the_frames_a_prediction_reaches_over() -> None:
+    predicted = np.zeros((1, 3, 2))
+    points = np.array([[[20.0, 0.0], [20.0, 0.0], [60.0, 0.0]]])  # px off the prediction
+    known = np.ones(3, bool)
+    ahead = np.array([1, 2, 8])  # 6 px, 24 px, and capped at 3 frames: 54 px
+    got = rules.jumped_views(points, predicted, known, 6.0, 12.0, ahead)
+    assert got.tolist() == [[True, False, True]]
+    same = rules.jumped_views(points, predicted, known, 6.0, 12.0, np.ones(3, int))
+    assert same.tolist() == rules.jumped_views(points, predicted, known, 6.0, 12.0).tolist()

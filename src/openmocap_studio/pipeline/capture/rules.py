@@ -14,6 +14,8 @@ from openmocap_studio.model.reconstruction import Reconstruction
 
 #: "Never confirmed": the frame-set count of a label that coasted off its marker.
 NEVER = np.iinfo(np.int64).max // 4
+#: The jump gate widens with the frames a prediction reaches over, up to this many.
+MAX_GATE_FRAMES = 3
 
 
 def lost_markers(predicted: np.ndarray) -> np.ndarray:
@@ -51,12 +53,18 @@ def jumped_views(
     velocity_known: np.ndarray,
     jump_gate_px: float,
     unsure_radius_px: float,
+    frames_ahead: np.ndarray | None = None,
 ) -> np.ndarray:
     """``(C, M)`` bool: a label farther from its marker's predicted position than the
     gate has left the marker (two views can agree on a wrong point along their
     epipolar line). The gate is wider for a marker whose velocity is not known
-    (its prediction is where it was). ``points``, ``predicted``: ``(C, M, 2)`` px."""
+    (its prediction is where it was), and for a prediction ``frames_ahead`` ``(M,)``
+    frames past the last sighting (frames left out): a constant-velocity
+    prediction's error grows with the square of the frames it reaches over.
+    ``points``, ``predicted``: ``(C, M, 2)`` px."""
     gate = np.where(velocity_known, jump_gate_px, unsure_radius_px)
+    if frames_ahead is not None:
+        gate = gate * np.minimum(frames_ahead, MAX_GATE_FRAMES) ** 2
     with np.errstate(invalid="ignore"):
         return np.linalg.norm(points - predicted, axis=2) > gate[None, :]
 

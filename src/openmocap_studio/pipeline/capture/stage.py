@@ -249,6 +249,9 @@ class CaptureStage(Stage):
             self._predictor.velocity_known,
             p.jump_gate_px,
             p.unsure_hint_radius_px,
+            self._predictor.frames_ahead(self._frame_index)
+            if self._frame_index is not None
+            else None,
         )
         lost = rules.lost_markers(predicted)
         clean = rules.clean_views(points, merged, jumped, self._trusted(), lost, self._ever_valid)
