@@ -9,11 +9,9 @@ Only the GUI's unit tests use it; the integration tests drive the real core.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import time
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +27,6 @@ from openmocap_studio.io.take import read_take
 from openmocap_studio.io.writers import writer_for_path
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels, LabelClick
-from openmocap_studio.model.pois import POIs
-from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.tracked import TrackedPoints
 from openmocap_studio.pipeline.capture import CAPTURE_STAGES
 from openmocap_studio.pipeline.detection import DETECTORS
@@ -42,42 +38,9 @@ from openmocap_studio.pipeline.runner import (
     PipelineSettings,
 )
 from openmocap_studio.pipeline.tracking import TRACKERS
-
-
-class CoreState(enum.Enum):
-    IDLE = "idle"
-    LIVE = "live"
-    RECORDING = "recording"
-
-
-class SourceKind(enum.Enum):
-    SYNTHETIC = "synthetic"
-    TAKE = "take"
-    CAMERAS = "cameras"
-
-
-@dataclass(frozen=True)
-class CameraSnapshot:
-    camera_id: str
-    index: int
-    time_s: float
-    image: np.ndarray
-    pois: POIs
-    tracked: TrackedPoints
-    fps: float
-    dropped: int
-    latency_ms: float
-    status: str
-
-
-@dataclass(frozen=True)
-class FrameSetSnapshot:
-    index: int
-    time_s: float
-    reconstruction: Reconstruction
-    latency_ms: float
-    stage_ms: dict[str, float]
-
+from openmocap_studio.runtime.core import CoreState, SourceKind
+from openmocap_studio.runtime.semantics import read_skeleton
+from openmocap_studio.runtime.snapshots import CameraSnapshot, FrameSetSnapshot
 
 _REGISTRIES = {
     "detector": DETECTORS,
@@ -85,38 +48,6 @@ _REGISTRIES = {
     "reconstructor": RECONSTRUCTORS,
     "capture": CAPTURE_STAGES,
 }
-
-
-def read_bvh_hierarchy(path: str | Path) -> tuple[list[str], list[tuple[str, str]]]:
-    """Joint names and (parent, child) bones of a BVH HIERARCHY (MOTION ignored)."""
-    names: list[str] = []
-    bones: list[tuple[str, str]] = []
-    stack: list[str | None] = []
-    pending: str | None = None
-    for line in Path(path).read_text().splitlines():
-        words = line.split()
-        if not words:
-            continue
-        if words[0] == "MOTION":
-            break
-        if words[0] in ("ROOT", "JOINT") and len(words) > 1:
-            pending = words[1]
-        elif words[0] == "End":
-            pending = None
-            stack.append(None)
-            continue
-        elif words[0] == "{" and pending is not None:
-            parent = next((s for s in reversed(stack) if s is not None), None)
-            if parent is not None and stack and stack[-1] is not None:
-                bones.append((parent, pending))
-            names.append(pending)
-            stack.append(pending)
-            pending = None
-        elif words[0] == "}" and stack:
-            stack.pop()
-    if not names:
-        raise InputError("no ROOT/JOINT in the HIERARCHY", path)
-    return names, bones
 
 
 class FakeCore(QObject):
@@ -377,9 +308,9 @@ class FakeCore(QObject):
         self._set_names(names)
 
     def load_skeleton(self, path: str | Path) -> None:
-        names, bones = read_bvh_hierarchy(path)
-        self._bones = bones
-        self._set_names(names)
+        skeleton = read_skeleton(path)  # the core's reader, not a copy
+        self._bones = list(skeleton.bones)
+        self._set_names(list(skeleton.names))
 
     @property
     def bones(self) -> list[tuple[str, str]]:
