@@ -82,10 +82,6 @@ def test_free_running_cameras_record_what_process_writes(
     assert got.replace(b"live.trc", b"process.trc") == expected
 
 
-@pytest.mark.xfail(
-    reason="trackers still predict one frame per update: labels across left-out frame sets",
-    strict=False,
-)
 def test_an_overloaded_engine_costs_camera_frames_not_labels(monkeypatch, wait_until) -> None:
     """The engine made slower than the cameras (every frame set costs 25 ms at
     100 Hz): the paced cameras wait for it and drop frames, counted; the core says

@@ -91,8 +91,13 @@ OVERLOAD_HOLD_S = 2.0
 #: The engine counts as saturated when busy more than this share of a window, s.
 SATURATED = 0.85
 BUSY_WINDOW_S = 0.25
-#: After frame sets went out late (a camera stalled), nothing is left out this long, s.
+#: After frame sets went out late (a camera stalled), nothing is left out until the
+#: backlog is worked off, or for this long at most, s.
 CATCH_UP_S = 1.0
+#: Ready frame sets older than this many frame periods (at least MIN_LAG_S) mean the
+#: engine is behind.
+LAG_PERIODS = 5.0
+MIN_LAG_S = 0.03
 
 
 @dataclasses.dataclass
@@ -188,6 +193,8 @@ class CaptureController:
         # Share of the time the engine was busy over the last window.
         self._busy_s, self._busy_since, self._busy_share = 0.0, time.perf_counter(), 0.0
         self._catch_up_until = -float("inf")
+        # A frame set this late (its first frame's age when it is ready) means behind.
+        self._lag_limit_s = max(LAG_PERIODS * (period_s or 0.0), MIN_LAG_S)
         # Lockstep playback (this thread's state; the core asks through commands).
         self.playing = playing
         self.loop = False
@@ -408,13 +415,16 @@ class CaptureController:
 
     # ----------------------------------------------------------- free-running
     def _run_free(self) -> None:
+        ready: collections.deque[FrameSet] = collections.deque()
         while not self._stop.is_set():
             deadline = self.assembler.next_deadline()
             timeout = POLL_S
-            if deadline is not None:
+            if ready:
+                timeout = 0.0  # frame sets to process: only take what has arrived
+            elif deadline is not None:
                 timeout = min(POLL_S, max(0.0, deadline - time.perf_counter()))
             try:
-                item = self.inbox.get(timeout=timeout)
+                item = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
             except queue.Empty:
                 item = None
             while item is not None:  # everything that arrived, before deciding
@@ -424,39 +434,35 @@ class CaptureController:
                 except queue.Empty:
                     item = None
             now = time.perf_counter()
-            ready = self.assembler.pop_ready(now)
-            if any(fs.timed_out for fs in ready):
-                # These waited for a late camera: catching up is not falling behind.
+            new = self.assembler.pop_ready(now)
+            if any(fs.timed_out for fs in new):
+                # These waited for a late camera: catching up is not falling behind
+                # (until the backlog is worked off, for CATCH_UP_S at most).
                 self._catch_up_until = now + CATCH_UP_S
-            if (
+            ready.extend(new)
+            if len(ready) <= MAX_BACKLOG:
+                self._catch_up_until = min(self._catch_up_until, now)
+            elif (
                 self.leave_out_when_behind
-                and len(ready) > MAX_BACKLOG
-                and now > self._catch_up_until
-                and self._saturated()
+                and now >= self._catch_up_until
+                and (now - ready[0].first_arrival > self._lag_limit_s or self._saturated())
             ):
-                # (A frame set with clicks due is never left out: they are where the
-                # markers are at that frame.)
-                old, ready = ready[:-MAX_BACKLOG], ready[-MAX_BACKLOG:]
-                clicked = [fs for fs in old if self.engine.clicks_due(fs.index)]
-                for fs in old:
-                    if fs not in clicked:
-                        self._leave_out(fs)
-                ready = clicked + ready
+                # Behind: keep the newest few. Decided before every frame set, so a
+                # gap stays short (a short gap costs far fewer labels than a long one).
+                # A frame set with clicks due is never left out: they are where the
+                # markers are at that frame.
+                while len(ready) > MAX_BACKLOG:
+                    fs = ready.popleft()
+                    if self.engine.clicks_due(fs.index):
+                        ready.appendleft(fs)
+                        break
+                    self._leave_out(fs)
+            if not ready:
+                continue
             t0 = time.perf_counter()
-            for fs in ready:
-                self._finish(fs, fs.time_s)
+            fs = ready.popleft()
+            self._finish(fs, fs.time_s)
             self._busy_s += time.perf_counter() - t0
-
-    def _saturated(self) -> bool:
-        """The engine was busy more than SATURATED of the time lately: frame sets pile
-        up because it is slow, not because they waited for a late camera (those
-        are processed, all of them)."""
-        now = time.perf_counter()
-        span = now - self._busy_since
-        if span >= BUSY_WINDOW_S:
-            self._busy_share = self._busy_s / span
-            self._busy_s, self._busy_since = 0.0, now
-        return self._busy_share > SATURATED
 
     def _leave_out(self, fs: FrameSet) -> None:
         """The capture is behind: frame set ``fs`` is dropped whole (counted per camera)."""
@@ -471,6 +477,17 @@ class CaptureController:
     def overloaded(self) -> bool:
         """Frame sets were left out lately because the capture fell behind."""
         return time.perf_counter() - self._left_out_at < OVERLOAD_HOLD_S
+
+    def _saturated(self) -> bool:
+        """The engine was busy more than SATURATED of the time lately: frame sets pile
+        up because it is slow, not because they waited for a late camera (those
+        are processed, all of them)."""
+        now = time.perf_counter()
+        span = now - self._busy_since
+        if span >= BUSY_WINDOW_S:
+            self._busy_share = self._busy_s / span
+            self._busy_s, self._busy_since = 0.0, now
+        return self._busy_share > SATURATED
 
     # --------------------------------------------------------------- lockstep
     def _next_index(self) -> int | None:
