@@ -96,6 +96,10 @@ def main(args: argparse.Namespace) -> int:
         # run by whichever thread allocates, would otherwise destroy Qt objects left
         # in reference cycles on a camera thread, which deadlocks Qt.
         gc.disable()
+        # The window lives as long as the studio: out of every later collection too
+        # (the core froze what existed when it started), so each one stays short.
+        gc.collect()
+        gc.freeze()
         collector = QTimer()
         collector.timeout.connect(gc.collect)
         collector.start(GC_INTERVAL_MS)
