@@ -57,6 +57,8 @@ def test_synthetic_duration_records_then_exits_by_itself(qapp, studio_config, tm
     assert read_trc(out).xyz.shape[0] == frames
     assert _no_window_left()
     assert MocapCore.instance().state.value == "idle"
+    # A one-off run: its --cameras / --fps are not the next studio's defaults.
+    assert not list(studio_config.rglob("settings.json"))
 
 
 def test_take_is_recorded_once_then_exits(qapp, studio_config, tmp_path, capsys):

@@ -114,10 +114,13 @@ def main(args: argparse.Namespace) -> int:
         if script is not None:
             script.stop()
         core.stop()
-        try:
-            save_settings(core.settings(), settings_path)
-        except InputError as exc:
-            print(f"openmocap-studio: settings not saved: {exc}", file=sys.stderr)
+        # A scripted capture (--duration / -o) is a one-off: its options (--cameras,
+        # --fps...) must not become the next studio's defaults.
+        if script is None:
+            try:
+                save_settings(core.settings(), settings_path)
+            except InputError as exc:
+                print(f"openmocap-studio: settings not saved: {exc}", file=sys.stderr)
     if script is not None and script.summary is not None:
         script.summary.print()  # after the settings note: the summary line is last
     return code

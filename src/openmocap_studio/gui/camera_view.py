@@ -263,7 +263,10 @@ class CameraView(QWidget):
         if self._image is not None:
             w, h = self._image_size()
             target = QRectF(self._offset.x(), self._offset.y(), w * s, h * s)
-            painter.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, s < 1.0)
+            # Smooth downscaling costs a software-rendered pass per pane: only for a
+            # still picture (paused, zoomed, resized), not for every live frame.
+            smooth = s < 1.0 and not self._pending_new_frame
+            painter.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, smooth)
             painter.drawImage(target, self._image)
             painter.setPen(QPen(QColor(70, 75, 85), 1.0))
             painter.drawRect(target.adjusted(-1, -1, 0, 0))
