@@ -58,6 +58,8 @@ DEFAULT_POLL_HZ = DEFAULT_DISPLAY_HZ  # the former name
 #: The 3D view draws at most this often (on llvmpipe a 3D frame costs as much as
 #: all camera panes); at the default display rate that is every tick.
 GL_MAX_HZ = 30.0
+#: While the capture is overloaded, the panes and the 3D view are drawn this often, Hz.
+OVERLOADED_DISPLAY_HZ = 5.0
 #: Seconds between looks of the slower parts: the diagnostics plot is for reading,
 #: not watching.
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -147,7 +149,7 @@ class MainWindow(QMainWindow):
         self.ticks = 0
         self.frames_drawn = 0
         self._drawn_times: deque[float] = deque()
-        self._last_refresh = {"gl": -1e9, "diagnostics": -1e9, "status": -1e9}
+        self._last_refresh = {"gl": -1e9, "diagnostics": -1e9, "status": -1e9, "panes": -1e9}
         self._display_hz = DEFAULT_DISPLAY_HZ
         self._shown_position: tuple[int | None, int] | None = None
         self._arranged = False
@@ -541,13 +543,20 @@ class MainWindow(QMainWindow):
         self.ticks += 1
         now = time.perf_counter()
         drew = False
-        for view in self.camera_views.values():
-            if view.isVisible() and view.refresh():
-                drew = True
+        # The capture first: while it does not keep up (frames are being lost), the
+        # panes are drawn at OVERLOADED_DISPLAY_HZ only, and the time goes to it.
+        yielding = bool(getattr(self._core, "overloaded", False)) and (
+            now - self._last_refresh["panes"] < 1.0 / OVERLOADED_DISPLAY_HZ
+        )
+        if not yielding:
+            self._last_refresh["panes"] = now
+            for view in self.camera_views.values():
+                if view.isVisible() and view.refresh():
+                    drew = True
         gl = self.gl_view
         # Half a tick of slack: at GL_MAX_HZ == display rate the 3D view draws every tick.
         gl_due = now - self._last_refresh["gl"] >= 1.0 / GL_MAX_HZ - 0.5 / self._display_hz
-        if gl is not None and gl_due and gl.isVisible() and gl.refresh():
+        if not yielding and gl is not None and gl_due and gl.isVisible() and gl.refresh():
             self._last_refresh["gl"] = now
             drew = True
         if now - self._last_refresh["diagnostics"] >= DIAGNOSTICS_PERIOD_S:
