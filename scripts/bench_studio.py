@@ -160,7 +160,10 @@ class Measurement:
             "expected_per_camera": elapsed * float(core.fps or 0.0),
             "frame_sets": len(window),
             "dropped": int(dropped),
-            "dropped_share": dropped / total_frames if total_frames else 0.0,
+            # Of the frames due in the run (a camera that fell behind its clock
+            # delivered fewer: its index span is not the frames it owed).
+            "dropped_share": dropped
+            / max(total_frames, elapsed * float(core.fps or 0.0) * len(ids), 1),
             "camera_fps": float(np.mean([produced[c] / elapsed for c in ids])),
             "camera_fps_reported": float(np.mean([last[c].fps for c in ids])),
             "latency_median_ms": float(np.median(lat)) if len(lat) else nan,
