@@ -88,9 +88,10 @@ _STOP = object()
 MAX_BACKLOG = 3
 #: "Overloaded" is shown for this long after frames were lost to it, s.
 OVERLOAD_HOLD_S = 2.0
-#: The engine counts as saturated when busy more than this share of a window, s.
-SATURATED = 0.85
-BUSY_WINDOW_S = 0.25
+#: The start of a run counts as catching up for this long at most, s.
+START_GRACE_S = 0.5
+#: Decisions in a row without the backlog shrinking that mean the engine is behind.
+LAG_EVIDENCE = 4
 #: After frame sets went out late (a camera stalled), nothing is left out until the
 #: backlog is worked off, or for this long at most, s.
 CATCH_UP_S = 1.0
@@ -190,8 +191,6 @@ class CaptureController:
         #: Frame sets left out because the capture fell behind, and when it last was.
         self.left_out = 0
         self._left_out_at = -float("inf")
-        # Share of the time the engine was busy over the last window.
-        self._busy_s, self._busy_since, self._busy_share = 0.0, time.perf_counter(), 0.0
         self._catch_up_until = -float("inf")
         # A frame set this late (its first frame's age when it is ready) means behind.
         self._lag_limit_s = max(LAG_PERIODS * (period_s or 0.0), MIN_LAG_S)
@@ -416,6 +415,11 @@ class CaptureController:
     # ----------------------------------------------------------- free-running
     def _run_free(self) -> None:
         ready: collections.deque[FrameSet] = collections.deque()
+        # The oldest ready frame set's age at the last decisions with a backlog.
+        lags: collections.deque[float] = collections.deque(maxlen=LAG_EVIDENCE)
+        # The first frame sets of a run are slow (every thread starts at once): a
+        # catch-up too, over as soon as its backlog is worked off.
+        self._catch_up_until = time.perf_counter() + START_GRACE_S
         while not self._stop.is_set():
             deadline = self.assembler.next_deadline()
             timeout = POLL_S
@@ -442,10 +446,9 @@ class CaptureController:
             ready.extend(new)
             if len(ready) <= MAX_BACKLOG:
                 self._catch_up_until = min(self._catch_up_until, now)
-            elif (
-                self.leave_out_when_behind
-                and now >= self._catch_up_until
-                and (now - ready[0].first_arrival > self._lag_limit_s or self._saturated())
+                lags.clear()
+            elif self._falling_behind(now - ready[0].first_arrival, lags) and (
+                self.leave_out_when_behind and now >= self._catch_up_until
             ):
                 # Behind: keep the newest few. Decided before every frame set, so a
                 # gap stays short (a short gap costs far fewer labels than a long one).
@@ -459,10 +462,8 @@ class CaptureController:
                     self._leave_out(fs)
             if not ready:
                 continue
-            t0 = time.perf_counter()
             fs = ready.popleft()
             self._finish(fs, fs.time_s)
-            self._busy_s += time.perf_counter() - t0
 
     def _leave_out(self, fs: FrameSet) -> None:
         """The capture is behind: frame set ``fs`` is dropped whole (counted per camera)."""
@@ -478,16 +479,13 @@ class CaptureController:
         """Frame sets were left out lately because the capture fell behind."""
         return time.perf_counter() - self._left_out_at < OVERLOAD_HOLD_S
 
-    def _saturated(self) -> bool:
-        """The engine was busy more than SATURATED of the time lately: frame sets pile
-        up because it is slow, not because they waited for a late camera (those
-        are processed, all of them)."""
-        now = time.perf_counter()
-        span = now - self._busy_since
-        if span >= BUSY_WINDOW_S:
-            self._busy_share = self._busy_s / span
-            self._busy_s, self._busy_since = 0.0, now
-        return self._busy_share > SATURATED
+    def _falling_behind(self, lag: float, lags: collections.deque[float]) -> bool:
+        """The oldest ready frame set is older than the lag limit and the backlog has
+        not shrunk over the last LAG_EVIDENCE decisions: the engine is slower than
+        the cameras. A backlog that is being worked off (the first frame sets of a
+        run, a burst of work) is processed, all of it."""
+        lags.append(lag)
+        return lag > self._lag_limit_s and len(lags) == lags.maxlen and lag >= lags[0]
 
     # --------------------------------------------------------------- lockstep
     def _next_index(self) -> int | None:
