@@ -89,7 +89,7 @@ MAX_BACKLOG = 3
 #: "Overloaded" is shown for this long after frames were lost to it, s.
 OVERLOAD_HOLD_S = 2.0
 #: The start of a run counts as catching up for this long at most, s.
-START_GRACE_S = 0.5
+START_GRACE_S = 0.2
 #: Decisions in a row without the backlog shrinking that mean the engine is behind.
 LAG_EVIDENCE = 4
 #: After frame sets went out late (a camera stalled), nothing is left out until the
@@ -417,9 +417,9 @@ class CaptureController:
         ready: collections.deque[FrameSet] = collections.deque()
         # The oldest ready frame set's age at the last decisions with a backlog.
         lags: collections.deque[float] = collections.deque(maxlen=LAG_EVIDENCE)
-        # The first frame sets of a run are slow (every thread starts at once): a
-        # catch-up too, over as soon as its backlog is worked off.
-        self._catch_up_until = time.perf_counter() + START_GRACE_S
+        # The first frame sets of a run are slow (every thread starts at once): nothing
+        # is left out for START_GRACE_S.
+        grace_until = time.perf_counter() + START_GRACE_S
         while not self._stop.is_set():
             deadline = self.assembler.next_deadline()
             timeout = POLL_S
@@ -448,7 +448,7 @@ class CaptureController:
                 self._catch_up_until = min(self._catch_up_until, now)
                 lags.clear()
             elif self._falling_behind(now - ready[0].first_arrival, lags) and (
-                self.leave_out_when_behind and now >= self._catch_up_until
+                self.leave_out_when_behind and now >= max(self._catch_up_until, grace_until)
             ):
                 # Behind: keep the newest few. Decided before every frame set, so a
                 # gap stays short (a short gap costs far fewer labels than a long one).
