@@ -6,38 +6,30 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from openmocap_studio.pipeline.feedback import Prediction, project_markers
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
 from openmocap_studio.pipeline.tracking.base import HintArray
 
 
 def hints_from(
-    prediction: Prediction,
+    projected: np.ndarray,
+    moving: np.ndarray,
     cameras: CameraArrays,
     names: Sequence[str],
-    index: int | None = None,
-    camera: int | None = None,
     *,
-    unsure_radius_px: float = 12.0,
+    unsure_radius_px: float,
 ) -> dict[str, HintArray]:
-    """Hints ``{camera_id: HintArray}`` at frame ``index`` from a :class:`Prediction`
-    (all cameras, or camera number ``camera`` only): every marker with a prediction
-    that falls inside the image, in marker order.
+    """Hints ``{camera_id: HintArray}`` from the 3D prediction of one frame projected
+    into every camera (``projected`` ``(C, M, 2)`` px, NaN outside the image, as
+    :func:`~openmocap_studio.pipeline.feedback.project_markers` gives): every marker
+    with a prediction in a camera's image, in marker order.
 
-    A marker whose velocity is not known yet (seen in one frame) gets an unsure hint
-    (radius ``unsure_radius_px``): it is where the marker was, and a fast marker
-    is out of a sure hint's narrow gate."""
-    xyz = prediction.at(index)
+    A marker whose velocity is not known yet (``moving`` ``(M,)`` False: seen in one
+    frame) gets an unsure hint (radius ``unsure_radius_px``): it is where the marker
+    was, and a fast marker is out of a sure hint's narrow gate."""
     names = tuple(names)
-    ids = [c.id for c in cameras.cameras]
-    radius = np.where(prediction.moving, np.nan, float(unsure_radius_px))
+    radius = np.where(moving, np.nan, float(unsure_radius_px))
     out: dict[str, HintArray] = {}
-    if camera is None:
-        projected = project_markers(cameras, xyz)  # (C, M, 2), NaN outside the image
-    else:
-        projected = project_markers(cameras, xyz)[camera : camera + 1]
-    for k, c in enumerate(range(len(ids)) if camera is None else [camera]):
-        px = projected[k]
+    for cam, px in zip(cameras.cameras, projected, strict=True):
         ok = np.flatnonzero(np.all(np.isfinite(px), axis=1))
-        out[ids[c]] = HintArray(tuple(names[m] for m in ok), px[ok], radius[ok])
+        out[cam.id] = HintArray(tuple(names[m] for m in ok), px[ok], radius[ok])
     return out

@@ -17,7 +17,6 @@ from openmocap_studio.pipeline.capture.hints import hints_from
 from openmocap_studio.pipeline.capture.params import CaptureParams
 from openmocap_studio.pipeline.feedback import (
     MarkerPredictor,
-    Prediction,
     project_markers,
     repairs_by_camera,
 )
@@ -139,18 +138,15 @@ class CaptureStage(Stage):
         per camera (empty without feedback)."""
         if not self.feedback:
             return {}
+        # The same projection the reconstruction of this frame set uses (cached).
+        _, projected = self._predicted_px(index)
         return hints_from(
-            self.prediction(),
+            projected,
+            self._predictor.velocity_known,
             self._arrays,
             self.names,
-            index,
             unsure_radius_px=self.params.unsure_hint_radius_px,
         )
-
-    def prediction(self) -> Prediction:
-        """The 3D prediction's state, immutable: camera threads may turn it into hints
-        for the frame they hold (:func:`hints_from`) while this stage goes on."""
-        return self._predictor.snapshot()
 
     def _predicted_px(self, index: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Frame ``index``'s predicted ``(M, 3)`` points and their ``(C, M, 2)`` px
