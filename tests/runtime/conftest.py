@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -52,3 +53,30 @@ def lockstep_rig(core: MocapCore) -> MocapCore:
     """4 synthetic cameras round the walker, lockstep (deterministic), unstarted."""
     core.use_synthetic_rig(4, "walking", 100.0, realtime=False)
     return core
+
+
+def process_trc_bytes(take_dir: Path, out: Path) -> bytes:
+    """What ``openmocap-studio process`` writes for a rendered take (the same calls as
+    commands/process.py): the reference a live recording is compared with."""
+    from openmocap_studio.io.calibration_file import read_calibration
+    from openmocap_studio.io.labels_file import read_labels
+    from openmocap_studio.io.take import read_take
+    from openmocap_studio.io.trc import TrcWriter
+    from openmocap_studio.pipeline.runner import run_take, session_names
+
+    take = read_take(take_dir)
+    calibration = read_calibration(take_dir / "calibration.json")
+    labels = read_labels(take_dir / "labels.json")
+    writer = TrcWriter()
+    writer.open(out, session_names(labels), take.fps, calibration.units)
+    try:
+        run_take(take, calibration, labels, [writer])
+    finally:
+        writer.close()
+    return out.read_bytes()
+
+
+@pytest.fixture
+def process_bytes():
+    """:func:`process_trc_bytes` (``process_bytes(take_dir, out) -> bytes``)."""
+    return process_trc_bytes

@@ -16,8 +16,6 @@ from openmocap_studio.cameras.synth_take import render_take
 from openmocap_studio.io.calibration_file import read_calibration
 from openmocap_studio.io.labels_file import read_labels
 from openmocap_studio.io.take import read_take
-from openmocap_studio.io.trc import TrcWriter
-from openmocap_studio.pipeline.runner import run_take, session_names
 from openmocap_studio.runtime import capture_controller
 from openmocap_studio.runtime.core import MocapCore
 
@@ -31,19 +29,6 @@ def take_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("take") / "walk"
     render_take(scene, rig, out, frames=FRAMES, seed=5, workers=2)
     return out
-
-
-def _process(take_dir: Path, out: Path) -> bytes:
-    take = read_take(take_dir)
-    calibration = read_calibration(take_dir / "calibration.json")
-    labels = read_labels(take_dir / "labels.json")
-    writer = TrcWriter()
-    writer.open(out, session_names(labels), take.fps, calibration.units)
-    try:
-        run_take(take, calibration, labels, [writer])
-    finally:
-        writer.close()
-    return out.read_bytes()
 
 
 def _record_live(take_dir: Path, out: Path, wait_until) -> MocapCore:
@@ -71,9 +56,9 @@ def _record_live(take_dir: Path, out: Path, wait_until) -> MocapCore:
 
 
 def test_free_running_cameras_record_what_process_writes(
-    take_dir: Path, tmp_path: Path, wait_until
+    take_dir: Path, tmp_path: Path, wait_until, process_bytes
 ) -> None:
-    expected = _process(take_dir, tmp_path / "process.trc")
+    expected = process_bytes(take_dir, tmp_path / "process.trc")
     core = _record_live(take_dir, tmp_path / "live.trc", wait_until)
     dropped = [core.latest_camera(c).dropped for c in core.camera_ids]
     core.stop()

@@ -10,11 +10,6 @@ import pytest
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import WalkingScene
 from openmocap_studio.cameras.synth_take import render_take
-from openmocap_studio.io.calibration_file import read_calibration
-from openmocap_studio.io.labels_file import read_labels
-from openmocap_studio.io.take import read_take
-from openmocap_studio.io.trc import TrcWriter
-from openmocap_studio.pipeline.runner import run_take, session_names
 from openmocap_studio.runtime.core import MocapCore, SourceKind
 
 FRAMES = 60
@@ -37,21 +32,9 @@ def take_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def process_bytes(take_dir: Path, out: Path) -> bytes:
-    """What ``openmocap-studio process`` writes (the same calls as commands/process.py)."""
-    take = read_take(take_dir)
-    calibration = read_calibration(take_dir / "calibration.json")
-    labels = read_labels(take_dir / "labels.json")
-    writer = TrcWriter()
-    writer.open(out, session_names(labels), take.fps, calibration.units)
-    try:
-        run_take(take, calibration, labels, [writer])
-    finally:
-        writer.close()
-    return out.read_bytes()
-
-
-def test_recording_a_replayed_take_equals_process(take_dir: Path, tmp_path: Path) -> None:
+def test_recording_a_replayed_take_equals_process(
+    take_dir: Path, tmp_path: Path, process_bytes
+) -> None:
     expected = process_bytes(take_dir, tmp_path / "process.trc")
     core = MocapCore.instance()
     core.open_take(take_dir, realtime=False)
@@ -68,7 +51,9 @@ def test_recording_a_replayed_take_equals_process(take_dir: Path, tmp_path: Path
     assert got.replace(b"live.trc", b"process.trc") == expected
 
 
-def test_rewind_then_record_equals_process_again(take_dir: Path, tmp_path: Path) -> None:
+def test_rewind_then_record_equals_process_again(
+    take_dir: Path, tmp_path: Path, process_bytes
+) -> None:
     expected = process_bytes(take_dir, tmp_path / "process.trc")
     core = MocapCore.instance()
     core.open_take(take_dir, realtime=False)
