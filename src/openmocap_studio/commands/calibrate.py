@@ -8,9 +8,11 @@ to do.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from openmocap_studio.commands.params_options import add_detector_options, detector_for_take
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
 
@@ -73,8 +75,7 @@ def _usage(p: argparse.ArgumentParser) -> int:
 
 
 def _detector_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--detector", default="threshold-cc", metavar="NAME")
-    p.add_argument("--threshold", type=int, metavar="0-255")
+    add_detector_options(p.add_argument_group("detector options (spec §6)"))
 
 
 def _bar_progress(bar: ProgressBar):
@@ -89,13 +90,13 @@ def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> TakePOIs:
     """Every camera's POI centroids per frame (None for dropped frames)."""
     from openmocap_studio.pipeline.calibration.take_samples import detect_take
 
-    kwargs = {}
-    if args.threshold is not None:
-        if not 0 <= args.threshold <= 255:
-            raise InputError(f"{args.threshold} is outside 0-255", "--threshold")
-        kwargs["threshold"] = args.threshold
+    name, params, per_camera = detector_for_take(args, take)
     bar = ProgressBar(f"detect {label}")
-    out = detect_take(take, args.detector, kwargs, bar)
+
+    def report(line: str) -> None:
+        print(f"detector {line}", file=sys.stderr)
+
+    out = detect_take(take, name, params, bar, camera_params=per_camera, report=report)
     bar.finish()
     return out
 

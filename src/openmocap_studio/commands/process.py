@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from openmocap_studio.commands.params_options import add_detector_options, detector_for_take
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
 
@@ -29,10 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--calibration", required=True, metavar="CAL.json")
     p.add_argument("--labels", required=True, metavar="LABELS.json")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help=".trc or .csv")
-    p.add_argument("--threshold", type=int, metavar="0-255", help="detector threshold (230)")
-    p.add_argument("--min-area", type=float, metavar="PX", help="smallest blob, px")
-    p.add_argument("--max-area", type=float, metavar="PX", help="largest blob, px")
-    p.add_argument("--detector", default="threshold-cc", metavar="NAME")
+    add_detector_options(p.add_argument_group("detector options (spec §6)"))
     p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
     p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
     p.add_argument(
@@ -57,41 +55,33 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSettings:
-    """Pipeline settings from the flags; ``--min-area`` / ``--max-area`` are px, and a
-    bound not given keeps the detector's default (percent of the image) in px."""
-    from openmocap_studio.pipeline.detection.threshold_cc import ThresholdCCParams
+    """Pipeline settings from the flags; the detector's from the options given, the
+    take's recorded detector settings, else "auto" (see detector_for_take)."""
     from openmocap_studio.pipeline.runner import PipelineSettings
 
-    detector: dict[str, object] = {}
-    if args.threshold is not None:
-        if not 0 <= args.threshold <= 255:
-            raise InputError(f"{args.threshold} is outside 0-255", "--threshold")
-        detector["threshold"] = args.threshold
-    if args.min_area is not None or args.max_area is not None:
-        defaults = ThresholdCCParams()
-        image_px = max(cam.width * cam.height for cam in take.cameras)
-        bounds = {
-            "min_area": defaults.min_area * image_px / 100.0,
-            "max_area": defaults.max_area * image_px / 100.0,
-        }
-        for key in bounds:
-            value = getattr(args, key)
-            if value is not None:
-                if value < 0:
-                    raise InputError(f"{value} is negative", f"--{key.replace('_', '-')}")
-                bounds[key] = value
-        detector.update(bounds, area_unit="px")
+    detector_name, detector, per_camera = detector_for_take(args, take)
     reconstructor: dict[str, object] = {}
     if args.tolerance_px is not None:
         reconstructor["tolerance_px"] = args.tolerance_px
     return PipelineSettings(
-        detector=args.detector,
+        detector=detector_name,
         tracker=args.tracker,
         reconstructor=args.reconstructor,
         detector_params=detector,
+        camera_detector_params=per_camera,
         reconstructor_params=reconstructor,
         feedback=not args.no_feedback,
     )
+
+
+def _say(quiet: bool):
+    """Where the detector's automatic choices are reported: stderr (progress)."""
+
+    def say(line: str) -> None:
+        if not quiet:
+            print(f"detector {line}", file=sys.stderr)
+
+    return say
 
 
 def run(args: argparse.Namespace) -> int:
@@ -120,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
         sinks.append(stream)
     writer.open(out, session_names(labels), take.fps, calibration.units)
     try:
-        summary = run_take(take, calibration, labels, sinks, settings, progress=bar)
+        summary = run_take(
+            take, calibration, labels, sinks, settings, progress=bar, report=_say(args.quiet)
+        )
     except BaseException as exc:
         # Keep what was written (no data is lost) under a name that does not look complete.
         for sink in sinks:

@@ -63,10 +63,15 @@ class PipelineSettings:
     capture: str = "3d-feedback"
     capture_params: Mapping[str, Any] = field(default_factory=dict)
     feedback: bool = True
+    camera_detector_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
-    def make_detector(self) -> AbstractPOIDetector:
+    def make_detector(self, camera_id: str | None = None) -> AbstractPOIDetector:
+        """The detector of one camera: ``detector_params``, then that camera's own
+        values (``camera_detector_params``: what a recorded take ran with)."""
         _load_implementations()
-        return _create(DETECTORS, self.detector, self.detector_params)
+        params = dict(self.detector_params)
+        params.update(self.camera_detector_params.get(camera_id or "", {}))
+        return _create(DETECTORS, self.detector, params)
 
     def make_tracker(self) -> AbstractTracker:
         _load_implementations()
@@ -183,7 +188,7 @@ class MocapPipeline:
                 cam.id,
                 cam.width,
                 cam.height,
-                self.settings.make_detector(),
+                self.settings.make_detector(cam.id),
                 self.settings.make_tracker(),
             )
             for cam in calibration.cameras
@@ -378,12 +383,17 @@ def run_take(
     *,
     progress: Progress | None = None,
     on_frame: Callable[[FrameSetResult], None] | None = None,
+    report: Callable[[str], None] | None = None,
 ) -> RunSummary:
     """Process every frame of ``take``; each writer gets every frame's Reconstruction
     (writers must be opened by the caller with the pipeline's names: see
-    :func:`session_names`)."""
+    :func:`session_names`). Detectors with automatic settings choose them first from
+    frames spread over the take; ``report(line)`` gets what each camera chose."""
+    from openmocap_studio.pipeline.detection.take_settings import tune_for_take
+
     validate_inputs(take, calibration, labels)
     pipeline = MocapPipeline(calibration.subset(take.ids), labels.names, settings)
+    tune_for_take(take, {cid: stage.detector for cid, stage in pipeline.cameras.items()}, report)
     pipeline.schedule_labels(labels)
     io_timings = StageTimings()
     dropped = dict.fromkeys(take.ids, 0)

@@ -21,7 +21,7 @@ from openmocap_studio.pipeline.detection.threshold_cc import (
 
 BACKENDS = ["opencv", pytest.param("numba", marks=pytest.mark.skipif(
     not numba_available(), reason="numba does not import"))]  # fmt: skip
-PX = {"area_unit": "px", "min_area": 1, "max_area": 5000}
+PX = {"threshold": 230, "area_unit": "px", "min_area": 1, "max_area": 5000}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -260,7 +260,9 @@ def test_bad_input_and_params() -> None:
         ({"threshold": 2.5}, "threshold"),
         ({"min_area": -1.0}, "min_area"),
         ({"min_area": 0.5, "max_area": 0.1}, "min_area"),
-        ({"max_area": 101.0}, "max_area"),
+        ({"max_area": 101.0, "area_unit": "percent"}, "max_area"),
+        ({"threshold": "high"}, "threshold"),
+        ({"min_area": "auto", "max_area": "big"}, "max_area"),
         ({"area_unit": "mm"}, "area_unit"),
         ({"backend": "cuda"}, "backend"),
         ({"pad_px": -1}, "pad_px"),
@@ -269,15 +271,18 @@ def test_bad_input_and_params() -> None:
             ThresholdCCParams(**bad)
     with pytest.raises(InputError, match="threshold"):
         det.update_params(threshold=300)
-    assert det.params.threshold == 230  # unchanged after a refused update
+    assert det.params.threshold == "auto"  # unchanged after a refused update
 
 
 def test_registered_and_params_from_cli() -> None:
     assert DETECTORS.get("threshold-cc") is ThresholdCCDetector
     det = DETECTORS.create("threshold-cc", min_area=3, max_area=900, area_unit="px")
-    assert det.params.area_bounds_px(640, 480) == (3.0, 900.0)
+    assert det.settings_in_effect(640, 480)[1:] == (3.0, 900.0)
+    percent = ThresholdCCDetector(threshold=230, min_area=0.005, max_area=0.4, area_unit="percent")
+    assert percent.settings_in_effect(640, 480) == pytest.approx((230, 15.36, 1228.8))
     default = ThresholdCCParams()
-    np.testing.assert_allclose(default.area_bounds_px(640, 480), (15.36, 1228.8))
+    assert (default.threshold, default.min_area, default.max_area) == ("auto",) * 3
+    assert default.automatic and not ThresholdCCParams(230, 2, 50).automatic
     assert ThresholdCCDetector(backend="opencv").active_backend == "opencv"
     if numba_available():
         assert ThresholdCCDetector().active_backend == "numba"

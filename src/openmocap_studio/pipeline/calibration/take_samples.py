@@ -32,6 +32,7 @@ from openmocap_studio.pipeline.calibration.wand import WandSamples
 from openmocap_studio.pipeline.calibration.wand_detection import collect_wand_points
 from openmocap_studio.pipeline.detection import threshold_cc  # noqa: F401  (registers it)
 from openmocap_studio.pipeline.detection.base import DETECTORS
+from openmocap_studio.pipeline.detection.take_settings import tune_for_take
 
 #: ``progress(done, total)`` of a detection pass; returning False stops it.
 DetectProgress = Callable[[int, int], object]
@@ -49,6 +50,9 @@ def detect_take(
     detector: str = "threshold-cc",
     params: Mapping[str, Any] | None = None,
     progress: DetectProgress | None = None,
+    *,
+    camera_params: Mapping[str, Mapping[str, Any]] | None = None,
+    report: Callable[[str], None] | None = None,
 ) -> TakePOIs:
     """Every camera's POI centroids per frame of ``take``.
 
@@ -58,6 +62,10 @@ def detect_take(
         params: overrides of the detector's parameters (e.g. ``threshold``).
         progress: ``progress(done, total)`` after each image; ``False`` stops with
             :class:`DetectionCancelled`.
+        camera_params: per camera id, further overrides (what a recorded take ran
+            with: pipeline/detection/take_settings.py).
+        report: gets one line per camera whose automatic settings were chosen
+            (from frames spread over the take, before detecting).
 
     Returns:
         per camera (take order), per frame, ``(N, 2)`` float64 px or None.
@@ -65,7 +73,9 @@ def detect_take(
     out: TakePOIs = []
     total = take.frame_count * len(take.cameras)
     for c, cam in enumerate(take.cameras):
-        det = DETECTORS.create(detector, **dict(params or {}))
+        own = {**dict(params or {}), **dict((camera_params or {}).get(cam.id, {}))}
+        det = DETECTORS.create(detector, **own)
+        tune_for_take(take, {cam.id: det}, report)
         frames: list[np.ndarray | None] = []
         for i in range(take.frame_count):
             image = read_frame(take, cam.id, i)

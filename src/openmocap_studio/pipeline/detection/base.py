@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +28,19 @@ class AbstractPOIDetector(Stage, ABC):
     def set_mask(self, mask: np.ndarray | None) -> None:
         """``(H, W)`` bool, True where blobs are ignored (static reflections); None clears."""
         self.mask = None if mask is None else np.asarray(mask, bool)
+
+    def tune(self, images: Sequence[np.ndarray]) -> Any:
+        """Choose automatic settings from these frames of this camera (frames spread
+        over a take), if the detector has any; returns what was chosen or None."""
+        return None
+
+    def retune(self) -> None:
+        """Choose automatic settings again from the next frames (no-op without any)."""
+
+    @property
+    def tuning_summary(self) -> str | None:
+        """One line on the automatic settings in effect; None when there are none."""
+        return None
 
 
 DETECTORS: Registry[AbstractPOIDetector] = Registry("detector")

@@ -2,21 +2,26 @@
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Literal
+from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
 
 from openmocap_studio.errors import InputError
 from openmocap_studio.model.pois import POIs
+from openmocap_studio.pipeline.detection.auto_settings import (
+    AutoChoice,
+    AutoTuner,
+    choose,
+    measure,
+)
 from openmocap_studio.pipeline.detection.base import DETECTORS, AbstractPOIDetector
 from openmocap_studio.pipeline.detection.centroid import weighted_centroids
+from openmocap_studio.pipeline.detection.params import ThresholdCCParams
+from openmocap_studio.pipeline.param_fields import AUTO
 
-AreaUnit = Literal["percent", "px"]
-Backend = Literal["auto", "numba", "opencv"]
-_MAX_PAD = 32
-
+__all__ = ["ThresholdCCDetector", "ThresholdCCParams", "numba_available", "warm_up"]
 
 def _numba_kernels() -> Any | None:
     """The compiled kernels module, or None when numba does not import."""
@@ -40,68 +45,6 @@ def warm_up() -> None:
         kernels.warm_up()
 
 
-@dataclasses.dataclass(frozen=True)
-class ThresholdCCParams:
-    """Parameters of :class:`ThresholdCCDetector`.
-
-    Attributes:
-        threshold: a pixel belongs to a blob when its value is ``>=`` this (0–255).
-        min_area: smallest blob kept, counting pixels ``>= threshold``.
-        max_area: largest blob kept (a giant blob is a lamp or a reflection).
-        area_unit: ``"percent"`` of the image area (the original OpenMoCap's
-            0.005 %–0.4 %) or ``"px"``.
-        backend: ``"numba"`` (one compiled pass), ``"opencv"`` (cv2 labelling +
-            numpy centroids) or ``"auto"`` (numba when it imports). Same results.
-        pad_px: the centroid's box is the blob's bounding box grown by this many
-            px, to weigh in the marker's soft edge below the threshold.
-    """
-
-    threshold: int = 230
-    min_area: float = 0.005
-    max_area: float = 0.4
-    area_unit: AreaUnit = "percent"
-    backend: Backend = "auto"
-    pad_px: int = 2
-
-    def __post_init__(self) -> None:
-        t = self.threshold
-        if isinstance(t, bool) or not isinstance(t, (int, np.integer)) or not 0 <= t <= 255:
-            raise InputError(f"threshold must be an integer in 0–255, got {t!r}", "threshold")
-        object.__setattr__(self, "threshold", int(t))
-        for name in ("min_area", "max_area"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise InputError(f"{name} must be a number, got {v!r}", name)
-            if not np.isfinite(v) or v < 0:
-                raise InputError(f"{name} must be finite and >= 0, got {v!r}", name)
-            object.__setattr__(self, name, float(v))
-        if self.area_unit not in ("percent", "px"):
-            raise InputError(
-                f"area_unit must be 'percent' or 'px', got {self.area_unit!r}", "area_unit"
-            )
-        if self.area_unit == "percent" and self.max_area > 100:
-            raise InputError(f"max_area is a percentage, got {self.max_area!r} > 100", "max_area")
-        if self.min_area > self.max_area:
-            raise InputError(
-                f"min_area {self.min_area:g} is larger than max_area {self.max_area:g}", "min_area"
-            )
-        if self.backend not in ("auto", "numba", "opencv"):
-            raise InputError(
-                f"backend must be 'auto', 'numba' or 'opencv', got {self.backend!r}", "backend"
-            )
-        p = self.pad_px
-        if isinstance(p, bool) or not isinstance(p, (int, np.integer)) or not 0 <= p <= _MAX_PAD:
-            raise InputError(f"pad_px must be an integer in 0–{_MAX_PAD}, got {p!r}", "pad_px")
-        object.__setattr__(self, "pad_px", int(p))
-
-    def area_bounds_px(self, width: int, height: int) -> tuple[float, float]:
-        """``(min, max)`` blob area in px for a ``width`` x ``height`` image."""
-        if self.area_unit == "px":
-            return self.min_area, self.max_area
-        scale = width * height / 100.0
-        return self.min_area * scale, self.max_area * scale
-
-
 @DETECTORS.register("threshold-cc")
 class ThresholdCCDetector(AbstractPOIDetector):
     """Blobs of pixels ``>= threshold`` (8-connected), kept when their area is in
@@ -117,6 +60,9 @@ class ThresholdCCDetector(AbstractPOIDetector):
     def __init__(self, params: ThresholdCCParams | None = None, **overrides: Any) -> None:
         super().__init__(params, **overrides)
         self.mask: np.ndarray | None = None
+        self.auto_choice: AutoChoice | None = None
+        self._tuner: AutoTuner | None = None  # live: pools frames until the choice settles
+        self._effective_mask: np.ndarray | None = None
         self.on_params_changed()
 
     def on_params_changed(self) -> None:
@@ -125,6 +71,7 @@ class ThresholdCCDetector(AbstractPOIDetector):
         if backend == "numba" and kernels is None:
             raise InputError("the numba backend needs numba, which does not import", "backend")
         self._kernels = kernels
+        self._combine_masks()
 
     @property
     def active_backend(self) -> str:
@@ -132,14 +79,75 @@ class ThresholdCCDetector(AbstractPOIDetector):
         return "numba" if self._kernels is not None else "opencv"
 
     def set_mask(self, mask: np.ndarray | None) -> None:
-        """``(H, W)`` bool, True where pixels are ignored (static reflections); None clears."""
+        """``(H, W)`` bool, True where pixels are ignored (static reflections); None clears.
+        Combined with the automatic settings' mask of static artefacts, if any."""
         if mask is None:
             self.mask = None
-            return
-        mask = np.asarray(mask)
-        if mask.ndim != 2:
-            raise InputError(f"mask must be 2D (H, W), got shape {mask.shape}", "mask")
-        self.mask = np.ascontiguousarray(mask, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.ndim != 2:
+                raise InputError(f"mask must be 2D (H, W), got shape {mask.shape}", "mask")
+            self.mask = np.ascontiguousarray(mask, dtype=bool)
+        self._combine_masks()
+
+    # ----------------------------------------------------------- automatic settings
+    def tune(self, images: Sequence[np.ndarray]) -> AutoChoice | None:
+        """Choose the automatic settings from these ``(H, W)`` uint8 frames of this
+        camera (frames spread over a take) and keep them; None when nothing is
+        automatic or no frame is given."""
+        if not self.params.automatic or not len(images):
+            return None
+        self._tuner = None
+        self._set_choice(choose([measure(np.asarray(im)) for im in images]))
+        return self.auto_choice
+
+    def retune(self) -> None:
+        """Choose the automatic settings again from the next frames (the user asked,
+        or the scene changed)."""
+        self.auto_choice = None
+        self._tuner = None
+        self._combine_masks()
+
+    @property
+    def tuning_summary(self) -> str | None:
+        if not self.params.automatic:
+            return None
+        if self.auto_choice is None:
+            return "automatic: no frame seen yet"
+        return self.auto_choice.summary()
+
+    def settings_in_effect(self, width: int, height: int) -> tuple[int, float, float]:
+        """``(threshold, min_area_px, max_area_px)`` detect runs with on a ``width``
+        x ``height`` image: the explicit parameters, the automatic choice for the
+        others (the original's defaults before any frame was seen)."""
+        p, c = self.params, self.auto_choice
+        if p.threshold != AUTO:
+            threshold = int(p.threshold)
+        else:
+            threshold = c.threshold if c is not None else 230
+        lo = p.area_px(p.min_area, width, height) if p.min_area != AUTO else None
+        hi = p.area_px(p.max_area, width, height) if p.max_area != AUTO else None
+        if lo is None:
+            lo = c.min_area_px if c is not None else 2.0
+            if hi is not None:
+                lo = min(lo, hi)
+        if hi is None:
+            hi = c.max_area_px if c is not None else 0.004 * width * height
+            hi = max(hi, lo)
+        return threshold, float(lo), float(hi)
+
+    def _set_choice(self, choice: AutoChoice) -> None:
+        self.auto_choice = choice
+        self._combine_masks()
+
+    def _combine_masks(self) -> None:
+        auto = self.auto_choice.mask if self.auto_choice is not None else None
+        if auto is None or not self.params.automatic:
+            self._effective_mask = self.mask
+        elif self.mask is None or self.mask.shape != auto.shape:
+            self._effective_mask = auto
+        else:
+            self._effective_mask = self.mask | auto
 
     def detect(self, image: np.ndarray) -> POIs:
         """``(H, W)`` uint8 → POIs sorted by y then x (centroids ``(N, 2)`` px,
@@ -150,13 +158,20 @@ class ThresholdCCDetector(AbstractPOIDetector):
         if image.dtype != np.uint8:
             raise ValueError(f"detect needs a uint8 image, got dtype {image.dtype}")
         h, w = image.shape
-        mask = self.mask
+        if self.params.automatic and (self.auto_choice is None or self._tuner is not None):
+            # Live: pool this camera's first frames (tune() was not called).
+            if self._tuner is None:
+                self._tuner = AutoTuner()
+            choice = self._tuner.offer(image)
+            if choice is not None:
+                self._set_choice(choice)
+        mask = self._effective_mask
         if mask is not None and mask.shape != image.shape:
             raise InputError(
                 f"mask is {mask.shape[1]}x{mask.shape[0]} px, image is {w}x{h} px", "mask"
             )
         p = self.params
-        min_px, max_px = p.area_bounds_px(w, h)
+        threshold, min_px, max_px = self.settings_in_effect(w, h)
         if h == 0 or w == 0:
             return POIs()
         image = np.ascontiguousarray(image)
@@ -164,10 +179,10 @@ class ThresholdCCDetector(AbstractPOIDetector):
             use_mask = mask is not None
             m = mask.view(np.uint8) if use_mask else self._kernels._NO_MASK
             xy, area, peak = self._kernels.detect_numba(
-                image, m, use_mask, p.threshold, min_px, max_px, p.pad_px
+                image, m, use_mask, threshold, min_px, max_px, p.pad_px
             )
         else:
-            xy, area, peak = _detect_opencv(image, mask, p.threshold, min_px, max_px, p.pad_px)
+            xy, area, peak = _detect_opencv(image, mask, threshold, min_px, max_px, p.pad_px)
         order = np.lexsort((xy[:, 0], xy[:, 1]))
         return POIs(xy=xy[order], area=area[order], peak=peak[order])
 
