@@ -15,11 +15,26 @@ T = TypeVar("T")
 
 
 class Registry(Generic[T]):
-    """Implementations of one stage, by name, in registration order."""
+    """Implementations of one stage, by name, in registration order.
 
-    def __init__(self, stage: str) -> None:
+    ``load`` (optional) imports the modules that register the implementations; it
+    runs on the first lookup, so that importing the registry itself stays light.
+    """
+
+    def __init__(self, stage: str, load: Callable[[], object] | None = None) -> None:
         self.stage = stage
         self._items: dict[str, type[T]] = {}
+        self._load = load
+
+    def _loaded(self) -> dict[str, type[T]]:
+        load, self._load = self._load, None  # cleared first: the imports look names up too
+        if load is not None:
+            try:
+                load()
+            except BaseException:
+                self._load = load
+                raise
+        return self._items
 
     def register(self, name: str) -> Callable[[type[T]], type[T]]:
         """Class decorator: ``@DETECTORS.register("threshold-cc")``; sets ``cls.name``."""
@@ -36,10 +51,10 @@ class Registry(Generic[T]):
     def get(self, name: str) -> type[T]:
         """The class registered as ``name``; InputError listing the choices otherwise."""
         try:
-            return self._items[name]
+            return self._loaded()[name]
         except KeyError:
             raise InputError(
-                f"unknown {self.stage} {name!r} (choose from {', '.join(self._items)})",
+                f"unknown {self.stage} {name!r} (choose from {', '.join(self.names)})",
                 f"--{self.stage}",
             ) from None
 
@@ -48,10 +63,10 @@ class Registry(Generic[T]):
 
     @property
     def names(self) -> list[str]:
-        return list(self._items)
+        return list(self._loaded())
 
     def __contains__(self, name: object) -> bool:
-        return name in self._items
+        return name in self._loaded()
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._items)
+        return iter(self._loaded())

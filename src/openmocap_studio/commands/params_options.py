@@ -1,10 +1,12 @@
 """Command-line options generated from a stage's ``Params`` dataclass.
 
-Every field whose metadata has ``"cli": True`` becomes ``--field-name`` (help
-text from the class docstring, ``metavar`` from the metadata, "auto" accepted
-where the field allows it); a flag not given is left out of the overrides, so the
-settings file, the take's recorded settings or the defaults decide. The DETECTOR
-OPTIONS of spec §6 are the detector's fields, on every command that detects.
+Every field whose metadata has ``"cli": True`` becomes ``--field-name`` (or the
+metadata's ``"flag"``; help text from the class docstring, ``metavar`` from the
+metadata, "auto" accepted where the field allows it, a bool as ``--x/--no-x``,
+a tuple through the metadata's ``"parse"``: pipeline/param_fields.py); a flag not
+given is left out of the overrides, so the settings file, the take's recorded
+settings or the defaults decide. The DETECTOR OPTIONS of spec §6 are the
+detector's fields, on every command that detects.
 Light: no numpy (the parser is built for ``--help``).
 """
 
@@ -15,18 +17,36 @@ import dataclasses
 from typing import Any
 
 from openmocap_studio.errors import InputError
-from openmocap_studio.pipeline.param_fields import allows_auto, field_docs, field_types, parse_value
+from openmocap_studio.pipeline.param_fields import (
+    allows_auto,
+    field_docs,
+    field_text,
+    field_types,
+    option_fields,
+    parse_field,
+)
 
 DEFAULT_DETECTOR = "threshold-cc"
 
 
 def cli_fields(params_cls: type) -> list[dataclasses.Field]:
     """The fields of ``params_cls`` that are command-line options, in order."""
-    return [f for f in dataclasses.fields(params_cls) if f.metadata.get("cli")]
+    return option_fields(params_cls)
 
 
 def flag(field_name: str) -> str:
     return "--" + field_name.replace("_", "-")
+
+
+def field_flag(f: dataclasses.Field) -> str:
+    """The command-line flag of field ``f``: its metadata's ``"flag"`` (an older
+    name kept, e.g. ``--f``), else ``--field-name``."""
+    return f.metadata.get("flag") or flag(f.name)
+
+
+def _flag_of(params_cls: type, field_name: str) -> str:
+    by_name = {f.name: f for f in dataclasses.fields(params_cls)}
+    return field_flag(by_name[field_name]) if field_name in by_name else flag(field_name)
 
 
 def add_params_options(
@@ -40,15 +60,17 @@ def add_params_options(
     types = field_types(params_cls)
     for f in cli_fields(params_cls):
         default = f.default if f.default is not dataclasses.MISSING else None
-        text = docs.get(f.name, "").replace("%", "%%")
+        text = docs.get(f.name, "")
         if default is not None:
-            text = f"{text} (default {default})".strip()
-        metavar = f.metadata.get("metavar", f.name.upper())
-        if allows_auto(types.get(f.name)):
-            metavar = f"{{{metavar},auto}}"
-        parser.add_argument(
-            flag(f.name), dest=dest_prefix + f.name, default=None, metavar=metavar, help=text
-        )
+            text = f"{text} (default {field_text(f, default)})".strip()
+        text = text.replace("%", "%%")  # argparse formats help with %
+        kwargs: dict[str, Any] = {"dest": dest_prefix + f.name, "default": None, "help": text}
+        if types.get(f.name) is bool:  # --x / --no-x; None (not given) leaves the default
+            kwargs["action"] = argparse.BooleanOptionalAction
+        else:
+            metavar = f.metadata.get("metavar", f.name.upper())
+            kwargs["metavar"] = f"{{{metavar},auto}}" if allows_auto(types.get(f.name)) else metavar
+        parser.add_argument(field_flag(f), **kwargs)
 
 
 def params_from_args(
@@ -63,16 +85,19 @@ def params_from_args(
         if text is None:
             continue
         try:
-            given[f.name] = parse_value(types.get(f.name), str(text))
+            given[f.name] = parse_field(f, types.get(f.name), str(text))
+        except InputError as exc:
+            raise InputError(exc.problem, field_flag(f)) from None
         except ValueError as exc:
-            raise InputError(str(exc), flag(f.name)) from None
+            raise InputError(str(exc), field_flag(f)) from None
     try:
         params_cls(**given)
     except InputError as exc:
         field_name = exc.source if exc.source in given else next(iter(given), exc.source)
-        raise InputError(exc.problem, flag(field_name) if field_name else None) from None
+        source = _flag_of(params_cls, field_name) if field_name else None
+        raise InputError(exc.problem, source) from None
     except (TypeError, ValueError) as exc:
-        raise InputError(str(exc), " ".join(flag(k) for k in given)) from None
+        raise InputError(str(exc), " ".join(_flag_of(params_cls, k) for k in given)) from None
     return given
 
 

@@ -9,13 +9,24 @@ command line is built from it before numpy is imported).
 
 A field that may be chosen automatically is typed ``X | Literal["auto"]`` and
 holds the string :data:`AUTO` until a value is given.
+
+A field's metadata says how the front ends show it (:func:`option` writes it):
+``"cli"`` (it is a command-line option and a field of the forms built from the
+class), ``"flag"`` (its command-line flag when not ``--field-name``),
+``"metavar"``, ``"label"`` (its form label), ``"unit"`` (the form's suffix),
+``"bounds"`` (``(lo, hi)`` of the form's spin box), ``"decimals"``, and
+``"parse"`` / ``"text"`` (text -> value -> text, for a value that is not a
+scalar, e.g. ``"7x7"`` for ``(7, 7)``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import re
+import sys
 import typing
+from collections.abc import Callable
 from typing import Any, Literal
 
 AUTO = "auto"
@@ -62,7 +73,74 @@ def field_types(params: Any) -> dict[str, Any]:
     try:
         return typing.get_type_hints(cls)
     except (NameError, TypeError):
-        return {f.name: f.type for f in dataclasses.fields(cls)}
+        pass
+    # One annotation naming a heavy type imported only for type checking (e.g. a
+    # Calibration) must not leave every other field's type a string (eval of the
+    # annotation in its module is what get_type_hints does).
+    module = vars(sys.modules[cls.__module__]) if cls.__module__ in sys.modules else {}
+    types: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        try:
+            types[f.name] = eval(f.type, module) if isinstance(f.type, str) else f.type
+        except (NameError, TypeError, SyntaxError):
+            types[f.name] = f.type
+    return types
+
+
+def option(
+    default: Any,
+    label: str,
+    *,
+    flag: str | None = None,
+    metavar: str | None = None,
+    unit: str | None = None,
+    bounds: tuple[float, float] | None = None,
+    decimals: int | None = None,
+    parse: Callable[[str], Any] | None = None,
+    text: Callable[[Any], str] | None = None,
+) -> Any:
+    """A dataclass field that front ends offer: a command-line flag and a form
+    field, with the metadata described in the module docstring."""
+    given = {
+        "flag": flag,
+        "metavar": metavar,
+        "unit": unit,
+        "bounds": bounds,
+        "decimals": decimals,
+        "parse": parse,
+        "text": text,
+    }
+    metadata = {"cli": True, "label": label} | {k: v for k, v in given.items() if v is not None}
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def option_fields(params_cls: type) -> list[dataclasses.Field]:
+    """The fields of ``params_cls`` the front ends offer (metadata ``"cli"``), in order."""
+    return [f for f in dataclasses.fields(params_cls) if f.metadata.get("cli")]
+
+
+def field_text(f: dataclasses.Field, value: Any) -> str:
+    """``value`` of field ``f`` as a user writes it (``(7, 7)`` -> ``"7x7"``)."""
+    text = f.metadata.get("text")
+    return text(value) if text is not None else str(value)
+
+
+def parse_field(f: dataclasses.Field, kind: Any, text: str) -> Any:
+    """The value of field ``f`` (type ``kind``) written as ``text``: its metadata's
+    ``"parse"`` when it has one, else :func:`parse_value`. ValueError (or the
+    parser's InputError) when it is not one."""
+    parse = f.metadata.get("parse")
+    return parse(text.strip()) if parse is not None else parse_value(kind, text)
+
+
+def is_int(value: Any) -> bool:
+    """An integer (numpy's too), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def is_number(value: Any) -> bool:
+    """A real number (numpy's too), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def allows_auto(kind: Any) -> bool:
@@ -132,4 +210,3 @@ def parse_value(kind: Any, text: str) -> Any:
         except ValueError:
             raise ValueError(f"{text!r} is not a number{auto}") from None
     return text
-
