@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from openmocap_studio.cli import main
-from openmocap_studio.commands.export import export_take
 from openmocap_studio.io.bvh import read_bvh
 from openmocap_studio.io.bvh_hierarchy import read_bvh_hierarchy
 from openmocap_studio.io.c3d import read_c3d
 from openmocap_studio.io.trc import read_trc, write_trc
 from openmocap_studio.model.trajectory import MarkerTrajectories
+from openmocap_studio.pipeline.export import export_take
 
 CMU = "trajectories/cmu_131_01.bvh"
 

@@ -8,10 +8,7 @@ the only line on stdout. IN and OUT are TRC, C3D or CSV (by extension).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-from os import PathLike
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from openmocap_studio.errors import InputError
@@ -50,49 +47,6 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def read_trajectories(
-    path: str | PathLike[str], *, zeros_as_missing: bool = False
-) -> MarkerTrajectories:
-    """Read a .trc, .c3d or .csv trajectory file; InputError for another extension."""
-    import numpy as np
-
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".trc":
-        from openmocap_studio.io.trc import read_trc
-
-        return read_trc(path, zeros_as_missing=zeros_as_missing)
-    if suffix == ".c3d":
-        from openmocap_studio.io.c3d import read_c3d
-
-        return read_c3d(path, zeros_as_missing=zeros_as_missing)
-    if suffix == ".csv":
-        from openmocap_studio.io.csv_writer import read_csv_trajectories
-
-        traj = read_csv_trajectories(path)
-        if zeros_as_missing:
-            traj.xyz[np.all(traj.xyz == 0.0, axis=2)] = np.nan
-        return traj
-    raise InputError(f"unknown trajectory type {suffix or '(none)'!r} (use .trc, .c3d, .csv)", path)
-
-
-def write_trajectories(trajectories: MarkerTrajectories, path: str | PathLike[str]) -> None:
-    """Write whole trajectories with the writer for ``path``'s extension (frames
-    renumbered from 1)."""
-    import numpy as np
-
-    from openmocap_studio.io.writers import writer_for_path
-    from openmocap_studio.model.reconstruction import Reconstruction
-
-    writer = writer_for_path(path)
-    names = tuple(trajectories.names)
-    nan = np.full(len(names), math.nan)
-    with writer:
-        writer.open(path, names, trajectories.rate_hz, trajectories.units)
-        for i, xyz in enumerate(trajectories.xyz):
-            writer.write_frame(Reconstruction(i, i / trajectories.rate_hz, names, xyz, nan))
-
-
 def clean(
     trajectories: MarkerTrajectories,
     *,
@@ -128,6 +82,7 @@ def clean(
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from openmocap_studio.io.trajectory_file import read_trajectories, write_trajectories
     from openmocap_studio.io.writers import writer_for_path
 
     if args.fill_gaps is None and not (args.rigid_fill or args.despike or args.lowpass):

@@ -27,8 +27,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from openmocap_studio.commands.clean import read_trajectories, write_trajectories
 from openmocap_studio.errors import InputError
+from openmocap_studio.io.trajectory_file import read_trajectories, write_trajectories
 from openmocap_studio.model.trajectory import MarkerTrajectories
 from openmocap_studio.pipeline.postprocessing import (
     ChangeReport,
