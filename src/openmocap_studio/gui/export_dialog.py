@@ -11,11 +11,10 @@ Signals:
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 from typing import Any
 
-from PySide6.QtCore import QThread, Signal
+from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (
     QComboBox,
     QDialog,
@@ -32,48 +31,11 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from openmocap_studio.commands.export import ExportResult, export_take
-from openmocap_studio.errors import InputError
+from openmocap_studio.gui.worker import Worker, raising_progress
+from openmocap_studio.pipeline.export import ExportResult, export_take
 
 #: Output types offered, in the combo's order.
 FORMATS = ("trc", "c3d", "csv", "bvh")
-
-
-class ExportCancelled(Exception):
-    """Raised inside the worker's progress callback once Cancel was pressed."""
-
-
-class _ExportJob(QThread):
-    """Runs :func:`export_take` off the GUI thread with progress and cancel."""
-
-    progressed = Signal(float)
-    succeeded = Signal(object)
-    failed = Signal(str)
-
-    def __init__(self, kwargs: dict[str, Any], parent: QWidget | None = None) -> None:
-        super().__init__(parent)
-        self._kwargs = kwargs
-        self._stop = threading.Event()
-
-    def cancel(self) -> None:
-        self._stop.set()
-
-    def _progress(self, fraction: float) -> None:
-        if self._stop.is_set():
-            raise ExportCancelled
-        self.progressed.emit(float(fraction))
-
-    def run(self) -> None:
-        try:
-            result = export_take(**self._kwargs, progress=self._progress)
-        except ExportCancelled:
-            self.failed.emit("cancelled")
-        except InputError as exc:
-            self.failed.emit(str(exc))
-        except Exception as exc:  # a worker must report, never die silently
-            self.failed.emit(f"{type(exc).__name__}: {exc}")
-        else:
-            self.succeeded.emit(result)
 
 
 class ExportDialog(QDialog):
@@ -87,7 +49,7 @@ class ExportDialog(QDialog):
         super().__init__(parent)
         self.setWindowTitle("Export take")
         self._core = core
-        self._job: _ExportJob | None = None
+        self._job: Worker | None = None
         self.result: ExportResult | None = None
 
         self.source_edit = QLineEdit()
@@ -245,10 +207,13 @@ class ExportDialog(QDialog):
         self.result = None
         self.progress.setValue(0)
         self.status_label.setText("Exporting…")
-        self._job = _ExportJob(kwargs, self)
-        self._job.progressed.connect(lambda f: self.progress.setValue(round(f * 1000)))
+        self._job = Worker(
+            lambda progress: export_take(**kwargs, progress=raising_progress(progress)), self
+        )
+        self._job.progressed.connect(lambda f, _cost: self.progress.setValue(round(f * 1000)))
         self._job.succeeded.connect(self._succeeded)
         self._job.failed.connect(self._failed)
+        self._job.cancelled.connect(lambda: self._failed("cancelled"))
         self._job.finished.connect(lambda: self._set_running(False))
         self._set_running(True)
         self._job.start()
