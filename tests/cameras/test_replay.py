@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,8 @@ import pytest
 
 from openmocap_studio.cameras.base import CameraError
 from openmocap_studio.cameras.replay import ReplayCamera
-from openmocap_studio.errors import InputError
+from openmocap_studio.errors import DamagedFrameError, InputError
+from openmocap_studio.io.image_file import write_gray_image
 from openmocap_studio.io.take import TakeWriter, read_take
 
 W, H = 12, 8
@@ -93,9 +95,63 @@ def test_unknown_camera_and_closed_camera(take_dir: Path) -> None:
     assert camera.read().index == 0
 
 
-def test_bad_frame_file_is_reported(take_dir: Path) -> None:
-    (take_dir / "cam1" / "000001.png").write_bytes(b"broken")
+def test_damaged_frame_file_is_a_dropped_frame(take_dir: Path) -> None:
+    broken = take_dir / "cam1" / "000001.png"
+    broken.write_bytes(b"broken")
+    cut = take_dir / "cam1" / "000003.png"
+    cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
+    told: list[DamagedFrameError] = []
+    camera = ReplayCamera(take_dir, "cam1", loop=True, on_damaged=told.append)
+    # read() skips them like missing files: the next frame has the next index.
+    assert [camera.read().index for _ in range(8)] == [0, 2, 4, 5, 0, 2, 4, 5]
+    assert camera.read_index(1) is None and camera.read_index(3) is None  # dropped
+    assert camera.read_index(2).index == 2
+    # Reported once per file, however often it is met (the loop, read_index).
+    assert [(e.path, e.camera_id, e.index) for e in told] == [(broken, "cam1", 1), (cut, "cam1", 3)]
+    assert camera.damaged_paths == [broken, cut]
+
+
+def test_damaged_frame_warns_on_stderr_by_default(
+    take_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    broken = take_dir / "cam1" / "000001.png"
+    broken.write_bytes(b"")
+    camera = ReplayCamera(take_dir, "cam1")
+    assert camera.read_index(1) is None and camera.read_index(1) is None
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"warning: {broken}: cannot be decoded (empty file), treated as a dropped frame"]
+
+
+def test_wrong_size_frame_file_is_still_an_error(take_dir: Path) -> None:
+    write_gray_image(take_dir / "cam1" / "000001.png", np.zeros((H + 1, W), np.uint8))
     camera = ReplayCamera(take_dir, "cam1")
     assert camera.read().index == 0
-    with pytest.raises(InputError, match=r"cam1/000001.png: not a readable image"):
+    with pytest.raises(InputError, match=r"cam1/000001.png: image is 12x9 px, expected 12x8"):
         camera.read()
+
+
+def test_damaged_frame_is_counted_as_dropped_by_the_camera_thread(take_dir: Path) -> None:
+    """The studio's lockstep replay (runtime/video_controller.py) counts it with the
+    dropped frames of that camera, as it does a missing file."""
+    from openmocap_studio.pipeline.detection.threshold_cc import ThresholdCCDetector
+    from openmocap_studio.pipeline.runner import CameraStage
+    from openmocap_studio.pipeline.tracking.alpha_beta import AlphaBetaTracker
+    from openmocap_studio.runtime.video_controller import VideoController
+
+    (take_dir / "cam1" / "000003.png").write_bytes(b"garbage")
+    camera = ReplayCamera(take_dir, "cam1", on_damaged=lambda error: None)
+    stage = CameraStage("cam1", W, H, ThresholdCCDetector(), AlphaBetaTracker())
+    reports = []
+    vc = VideoController(camera, stage, report=reports.append, lockstep=True)
+    vc.start()
+    for i in range(6):
+        vc.process(i)
+    for _ in range(1000):  # until every frame is reported (or the thread died)
+        if len(reports) == 6 or not vc.is_alive():
+            break
+        time.sleep(0.01)
+    vc.request_stop()
+    assert vc.join()
+    assert [r.index for r in reports] == list(range(6))
+    assert [r.pois is None for r in reports] == [False, False, False, True, False, False]
+    assert vc.gaps == 1 and vc.frames == 5 and vc.status == "ok"

@@ -69,6 +69,51 @@ def test_wand_take_without_wand(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert not (tmp_path / "cal.json").exists()
 
 
+@pytest.fixture
+def lframe_take(tmp_path: Path) -> Path:
+    """A take with no wand in it (detection runs over every frame, then calibration
+    fails with its own message: the cheapest run through ``calibrate wand``)."""
+    scene = LFrameScene()
+    rig = SyntheticRig.around(scene, 2)
+    render_take(scene, rig, tmp_path / "take", frames=4)
+    return tmp_path / "take"
+
+
+def _calibrate_wand(take: Path, *extra: str) -> int:
+    return main(["calibrate", "wand", str(take), "-o", str(take.parent / "cal.json"), *extra])
+
+
+def test_wand_damaged_frame_is_a_dropped_frame(
+    lframe_take: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    frame = lframe_take / "cam1" / "000002.png"
+    frame.write_bytes(frame.read_bytes()[: frame.stat().st_size // 2])
+    assert _calibrate_wand(lframe_take) == 2
+    err = capsys.readouterr().err
+    naming = [line for line in err.splitlines() if "000002.png" in line]
+    assert len(naming) == 1 and naming[0].startswith(f"warning: {frame}: cannot be decoded (")
+    assert naming[0].endswith("), treated as a dropped frame")
+    assert "1 damaged frame treated as dropped (cam1 1)" in err
+    assert "not found in any frame" in err  # detection went on to the end
+    # --strict: the damaged file is the error.
+    assert _calibrate_wand(lframe_take, "--strict") == 2
+    err = capsys.readouterr().err
+    assert f"{frame}: cannot be decoded (truncated" in err
+    assert "treated as a dropped frame" not in err and "not found in any frame" not in err
+    assert not (lframe_take.parent / "cal.json").exists()
+
+
+def test_wand_wrong_size_frame_is_bad_input(
+    lframe_take: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from openmocap_studio.io.image_file import write_gray_image
+
+    write_gray_image(lframe_take / "cam0" / "000001.png", np.zeros((30, 40), np.uint8))
+    assert _calibrate_wand(lframe_take) == 2
+    err = capsys.readouterr().err
+    assert "000001.png: image is 40x30 px" in err and "cannot be decoded" not in err
+
+
 def test_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", "chessboard", str(tmp_path / "none.png"), "-o", "x.json"]) == 2
     assert "no such image" in capsys.readouterr().err

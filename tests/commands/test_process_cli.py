@@ -103,10 +103,57 @@ def test_bad_frame(take: Path, tmp_path: Path, capsys, image: np.ndarray) -> Non
     out = tmp_path / "o.trc"
     assert run(take, out) == 2
     err = bad(capsys)
-    assert "000004.png" in err
+    assert "000004.png" in err and "cannot be decoded" not in err  # not a dropped frame
     assert not out.exists()  # nothing that looks complete...
     kept = tmp_path / "o.incomplete.trc"
     assert read_trc(kept).n_frames == 4  # ...but no captured frame is lost
+
+
+def _damage(frame: Path, how: str) -> None:
+    """Cut a frame file to half its bytes, or fill it with garbage of the same length."""
+    data = frame.read_bytes()
+    if how == "truncated":
+        frame.write_bytes(data[: len(data) // 2])
+    else:
+        frame.write_bytes(np.random.default_rng(5).integers(0, 256, len(data), np.uint8).tobytes())
+
+
+@pytest.mark.parametrize("how", ["truncated", "garbage"])
+def test_damaged_frame_is_a_dropped_frame(take: Path, tmp_path: Path, capsys, how: str) -> None:
+    frame = take / "cam1" / "000005.png"
+    _damage(frame, how)
+    out = tmp_path / "o.trc"
+    assert run(take, out) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == str(out)
+    err = captured.err.splitlines()
+    naming = [line for line in err if "000005.png" in line]
+    assert naming == [f"warning: {frame}: cannot be decoded ({naming[0].split('(', 1)[1]}"]
+    assert naming[0].endswith("), treated as a dropped frame")
+    assert "warning: 1 damaged frame treated as dropped (cam1 1)" in err
+    assert "Traceback" not in captured.err
+    # Every frame is there; frame 5 reconstructed from the two other cameras: the
+    # same output as when cam1 simply dropped that frame (no file).
+    trc = read_trc(out)
+    truth = read_trc(take / "ground_truth.trc")
+    assert trc.n_frames == 12
+    assert np.all(np.isfinite(trc.xyz[5])) and np.nanmax(np.abs(trc.xyz[5] - truth.xyz[5])) < 1.0
+    frame.unlink()
+    assert run(take, tmp_path / "missing.trc") == 0
+    body = (tmp_path / "missing.trc").read_text().splitlines()[1:]  # line 1 names the file
+    assert body == out.read_text().splitlines()[1:]
+    assert "damaged" not in capsys.readouterr().err
+
+
+def test_damaged_frame_with_strict_is_an_error(take: Path, tmp_path: Path, capsys) -> None:
+    frame = take / "cam1" / "000005.png"
+    _damage(frame, "truncated")
+    out = tmp_path / "o.trc"
+    assert run(take, out, "--strict") == 2
+    err = bad(capsys)
+    assert f"{frame}: cannot be decoded (truncated" in err
+    assert not out.exists()
+    assert read_trc(tmp_path / "o.incomplete.trc").n_frames == 5  # frames 0-4 kept
 
 
 def test_labels_name_an_unknown_camera(take: Path, tmp_path: Path, capsys) -> None:

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from openmocap_studio.errors import InputError
+from openmocap_studio.errors import DamagedFrameError, InputError
 from openmocap_studio.io.image_file import read_gray_image, write_gray_image
 
 
@@ -58,8 +58,9 @@ def test_missing_file_names_it(tmp_path: Path) -> None:
 def test_sixteen_bit_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "deep.png"
     cv2.imwrite(str(path), np.full((4, 5), 1000, np.uint16))
-    with pytest.raises(InputError, match=r"deep.png: image is 16-bit, expected 8-bit"):
+    with pytest.raises(InputError, match=r"deep.png: image is 16-bit, expected 8-bit") as exc:
         read_gray_image(path)
+    assert not isinstance(exc.value, DamagedFrameError)  # readable, but wrong
 
 
 def test_float_tiff_is_refused(tmp_path: Path) -> None:
@@ -69,19 +70,50 @@ def test_float_tiff_is_refused(tmp_path: Path) -> None:
         read_gray_image(path)
 
 
-def test_garbage_and_empty_files_are_refused(tmp_path: Path) -> None:
+def test_garbage_and_empty_files_are_damaged(tmp_path: Path) -> None:
     (tmp_path / "bad.png").write_bytes(b"this is not a png")
     (tmp_path / "empty.pgm").write_bytes(b"")
-    for name in ("bad.png", "empty.pgm"):
-        with pytest.raises(InputError, match=rf"{name}: not a readable image"):
+    for name, why in (("bad.png", "corrupt"), ("empty.pgm", "empty file")):
+        with pytest.raises(DamagedFrameError, match=rf"{name}: cannot be decoded \({why}"):
             read_gray_image(tmp_path / name)
+
+
+@pytest.mark.parametrize("ext", [".png", ".pgm", ".bmp", ".tif"])
+def test_truncated_file_is_damaged_not_bad_input(tmp_path: Path, ext: str) -> None:
+    path = tmp_path / f"cut{ext}"
+    write_gray_image(path, _ramp(48, 64))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DamagedFrameError, match=r"cut\.\w+: cannot be decoded \(truncated") as exc:
+        read_gray_image(path, expected_size=(64, 48))
+    error = exc.value
+    assert isinstance(error, InputError)  # uncaught, still exit 2 naming the file
+    assert error.path == path and error.reason.startswith("truncated")
+    assert error.warning == (
+        f"warning: {path}: cannot be decoded ({error.reason}), treated as a dropped frame"
+    )
+
+
+def test_random_bytes_are_damaged(tmp_path: Path) -> None:
+    path = tmp_path / "noise.png"
+    path.write_bytes(np.random.default_rng(3).integers(0, 256, 2000, np.uint8).tobytes())
+    with pytest.raises(DamagedFrameError, match=r"noise.png: cannot be decoded"):
+        read_gray_image(path)
+
+
+def test_png_with_bytes_after_its_end_still_reads(tmp_path: Path) -> None:
+    path = tmp_path / "tail.png"
+    write_gray_image(path, _ramp())
+    path.write_bytes(path.read_bytes() + b"\x00" * 16)
+    np.testing.assert_array_equal(read_gray_image(path), _ramp())
 
 
 def test_wrong_size_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "small.png"
     write_gray_image(path, _ramp(12, 20))
-    with pytest.raises(InputError, match=r"small.png: image is 20x12 px, expected 640x480"):
+    with pytest.raises(InputError, match=r"small.png: image is 20x12 px, expected 640x480") as exc:
         read_gray_image(path, expected_size=(640, 480))
+    assert not isinstance(exc.value, DamagedFrameError)
 
 
 def test_unknown_extension_is_refused(tmp_path: Path) -> None:

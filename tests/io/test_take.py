@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from openmocap_studio.errors import InputError
+from openmocap_studio.errors import DamagedFrameError, InputError
 from openmocap_studio.io.image_file import write_gray_image
 from openmocap_studio.io.take import TakeWriter, read_frame, read_take, read_timestamps
 
@@ -282,6 +282,34 @@ def test_wrong_size_or_depth_frame_names_the_file(tmp_path: Path) -> None:
         read_frame(take, "cam0", 0)
     with pytest.raises(InputError, match=r"cam0/000001.png: image is 16-bit"):
         read_frame(take, "cam0", 1)
+
+
+def test_damaged_frame_is_dropped_when_the_caller_says_so(tmp_path: Path) -> None:
+    root = _make_take(tmp_path / "t", _good_doc())
+    for i in range(3):
+        write_gray_image(root / "cam0" / f"{i:06d}.png", _frame(0, i))
+    cut = root / "cam0" / "000001.png"
+    cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
+    take = read_take(root)
+    # Strict (no on_damaged): the error names the file, camera and frame.
+    with pytest.raises(DamagedFrameError, match=r"cam0/000001.png: cannot be decoded") as exc:
+        read_frame(take, "cam0", 1)
+    assert (exc.value.camera_id, exc.value.index, exc.value.path) == ("cam0", 1, cut)
+    seen: list[DamagedFrameError] = []
+    assert read_frame(take, "cam0", 1, on_damaged=seen.append) is None
+    assert [(e.path, e.camera_id, e.index) for e in seen] == [(cut, "cam0", 1)]
+    np.testing.assert_array_equal(read_frame(take, "cam0", 2, on_damaged=seen.append), _frame(0, 2))
+    assert len(seen) == 1
+
+
+def test_wrong_size_frame_is_bad_input_even_when_damage_is_dropped(tmp_path: Path) -> None:
+    root = _make_take(tmp_path / "t", _good_doc())
+    write_gray_image(root / "cam0" / "000000.png", np.zeros((H, W + 2), np.uint8))
+    take = read_take(root)
+    seen: list[DamagedFrameError] = []
+    with pytest.raises(InputError, match=r"cam0/000000.png: image is 18x10 px"):
+        read_frame(take, "cam0", 0, on_damaged=seen.append)
+    assert seen == []
 
 
 def test_bad_timestamps_file_names_file_and_line(tmp_path: Path) -> None:

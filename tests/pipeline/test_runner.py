@@ -82,6 +82,33 @@ def test_dropped_frame_file_is_a_gap_not_an_end(walk4_short: SynthTakeResult, tm
     assert summary.reconstructed >= full.reconstructed - len(labels.names)
 
 
+def test_damaged_frame_file_is_a_dropped_frame(walk4_short: SynthTakeResult, tmp_path) -> None:
+    import shutil
+
+    from openmocap_studio.errors import DamagedFrameError
+
+    take_dir = tmp_path / "take"
+    shutil.copytree(walk4_short.take_dir, take_dir)
+    cal = read_calibration(take_dir / "calibration.json")
+    labels = read_labels(take_dir / "labels.json")
+    (take_dir / "cam0" / "000005.png").unlink()
+    missing = run_take(read_take(take_dir), cal, labels, on_damaged=lambda e: None)
+    damaged = take_dir / "cam2" / "000007.png"
+    damaged.write_bytes(damaged.read_bytes()[:100])
+    told: list[DamagedFrameError] = []
+    summary = run_take(read_take(take_dir), cal, labels, on_damaged=told.append)
+    assert [(e.camera_id, e.index, e.path) for e in told] == [("cam2", 7, damaged)]
+    assert summary.damaged_frames == {"cam0": 0, "cam1": 0, "cam2": 1, "cam3": 0}
+    assert summary.damaged_paths == [damaged] and summary.damaged_total == 1
+    # Counted with the dropped frames (the missing file of cam0 and the damaged one).
+    assert summary.dropped_frames == {"cam0": 1, "cam1": 0, "cam2": 1, "cam3": 0}
+    assert missing.damaged_total == 0 and missing.dropped_frames["cam2"] == 0
+    assert summary.frames == 20
+    assert summary.reconstructed >= missing.reconstructed - len(labels.names)
+    with pytest.raises(DamagedFrameError, match=r"cam2/000007.png: cannot be decoded"):
+        run_take(read_take(take_dir), cal, labels, strict=True)
+
+
 def test_inputs_that_do_not_belong_together(walk4_short: SynthTakeResult) -> None:
     info = read_take(walk4_short.take_dir)
     cal = read_calibration(walk4_short.calibration_path)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from os import PathLike
+from pathlib import Path
 
 from openmocap_studio.cameras.base import AbstractCamera, CameraError
-from openmocap_studio.errors import InputError
-from openmocap_studio.io.take import TakeInfo, read_frame, read_take
+from openmocap_studio.errors import DamagedFrameError, InputError
+from openmocap_studio.io.take import TakeInfo, read_frame, read_take, warn_damaged
 from openmocap_studio.model.frame import Frame
 
 
@@ -15,17 +17,27 @@ class ReplayCamera(AbstractCamera):
     """Frames of camera ``camera_id`` of a take, in index order, as fast as they are read.
 
     A missing frame file is a dropped frame: :meth:`read` skips it, so the next
-    Frame carries the next index that exists. At the end :meth:`read` returns None,
-    or starts again at frame 0 when ``loop`` (indices and times then repeat).
-    ``time_s`` comes from the camera's ``timestamps.csv`` when the take has one,
-    else ``index / fps``.
+    Frame carries the next index that exists (the studio counts the gap as
+    dropped), and :meth:`read_index` returns None for it. So is a frame file that
+    cannot be decoded (truncated, corrupt; file-formats.md §1): ``on_damaged``
+    gets its DamagedFrameError the first time it is read (default: a warning on
+    stderr) and :attr:`damaged_paths` lists it. At the end :meth:`read` returns
+    None, or starts again at frame 0 when ``loop`` (indices and times then
+    repeat). ``time_s`` comes from the camera's ``timestamps.csv`` when the take
+    has one, else ``index / fps``.
 
     Raises InputError (naming take.json) for an unknown camera id, and lets the
-    take's InputError through for a bad take or frame file.
+    take's InputError through for a bad take or a frame of the wrong size or bit
+    depth.
     """
 
     def __init__(
-        self, take: TakeInfo | str | PathLike[str], camera_id: str, *, loop: bool = False
+        self,
+        take: TakeInfo | str | PathLike[str],
+        camera_id: str,
+        *,
+        loop: bool = False,
+        on_damaged: Callable[[DamagedFrameError], object] | None = None,
     ) -> None:
         self.take = take if isinstance(take, TakeInfo) else read_take(take)
         if camera_id not in self.take:
@@ -40,11 +52,20 @@ class ReplayCamera(AbstractCamera):
         self._next = 0
         self._closed = False
         self._lock = threading.Lock()
+        self._on_damaged = on_damaged or warn_damaged
+        # index -> file of the frames that could not be decoded (reported once each).
+        self._damaged: dict[int, Path] = {}
+        self._damaged_lock = threading.Lock()
 
     # ------------------------------------------------------------ AbstractCamera
     @property
     def paced(self) -> bool:
         return False
+
+    def tuning_frames(self) -> list:
+        from openmocap_studio.pipeline.detection.take_settings import sample_frames
+
+        return sample_frames(self.take, self.camera_id)
 
     def open(self) -> None:
         with self._lock:
@@ -65,6 +86,13 @@ class ReplayCamera(AbstractCamera):
     @property
     def frame_count(self) -> int:
         return self.take.frame_count
+
+    @property
+    def damaged_paths(self) -> list[Path]:
+        """The frame files of this camera found so far that cannot be decoded (read
+        as dropped frames), in the order they were met."""
+        with self._damaged_lock:
+            return list(self._damaged.values())
 
     @property
     def position(self) -> int:
@@ -110,8 +138,18 @@ class ReplayCamera(AbstractCamera):
 
     # ---------------------------------------------------------------- helpers
     def _load(self, index: int) -> Frame | None:
-        image = read_frame(self.take, self.camera_id, index)
+        if index in self._damaged:
+            return None  # known damaged (a loop or a seek came back): not decoded again
+        image = read_frame(self.take, self.camera_id, index, on_damaged=self._damaged_frame)
         if image is None:
             return None
         time_s = self._times.get(index, index / self.take.fps)
         return Frame(image=image, index=index, time_s=time_s, camera_id=self.camera_id)
+
+    def _damaged_frame(self, error: DamagedFrameError) -> None:
+        index = error.index if error.index is not None else -1
+        with self._damaged_lock:
+            first = index not in self._damaged
+            self._damaged[index] = error.path
+        if first:
+            self._on_damaged(error)

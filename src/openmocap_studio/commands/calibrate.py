@@ -76,6 +76,12 @@ def _usage(p: argparse.ArgumentParser) -> int:
 
 def _detector_args(p: argparse.ArgumentParser) -> None:
     add_detector_options(p.add_argument_group("detector options (spec §6)"))
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="a frame file that cannot be decoded is an error (exit 2), "
+        "not a dropped frame with a warning",
+    )
 
 
 def _bar_progress(bar: ProgressBar):
@@ -88,6 +94,8 @@ def _bar_progress(bar: ProgressBar):
 
 def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> TakePOIs:
     """Every camera's POI centroids per frame (None for dropped frames)."""
+    from openmocap_studio.commands.process import damaged_summary
+    from openmocap_studio.errors import DamagedFrameError
     from openmocap_studio.pipeline.calibration.take_samples import detect_take
 
     name, params, per_camera = detector_for_take(args, take)
@@ -96,8 +104,27 @@ def _detect(take: TakeInfo, args: argparse.Namespace, label: str) -> TakePOIs:
     def report(line: str) -> None:
         print(f"detector {line}", file=sys.stderr)
 
-    out = detect_take(take, name, params, bar, camera_params=per_camera, report=report)
+    damaged: dict[str, int] = {}
+
+    def warn(error: DamagedFrameError) -> None:
+        if bar.live:
+            sys.stderr.write("\n")  # below the progress line, not over it
+        print(error.warning, file=sys.stderr, flush=True)
+        damaged[str(error.camera_id)] = damaged.get(str(error.camera_id), 0) + 1
+
+    out = detect_take(
+        take,
+        name,
+        params,
+        bar,
+        camera_params=per_camera,
+        report=report,
+        strict=getattr(args, "strict", False),
+        on_damaged=warn,
+    )
     bar.finish()
+    if (line := damaged_summary(damaged)) is not None:
+        print(f"{line} in {take.path}", file=sys.stderr)
     return out
 
 

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 from openmocap_studio.commands.params_options import add_detector_options, detector_for_take
 from openmocap_studio.commands.progress import ProgressBar
-from openmocap_studio.errors import InputError
+from openmocap_studio.errors import DamagedFrameError, InputError
 
 # The readers, writers and the pipeline are imported in the functions that use them,
 # so that building the command line (--help, --version) stays light.
@@ -49,6 +49,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         metavar="HOST:PORT",
         help="also send every frame over OSC (docs/streaming.md; host 127.0.0.1 if omitted)",
     )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="a frame file that cannot be decoded is an error (exit 2), "
+        "not a dropped frame with a warning",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
     return p
@@ -84,6 +90,28 @@ def _say(quiet: bool):
     return say
 
 
+def warn_damaged_frame(bar: ProgressBar | None):
+    """Where a damaged frame is reported: one warning line on stderr (even with
+    ``-q``: the output lacks that camera's frame)."""
+
+    def warn(error: DamagedFrameError) -> None:
+        if bar is not None and bar.live:
+            sys.stderr.write("\n")  # below the progress line, not over it
+        print(error.warning, file=sys.stderr, flush=True)
+
+    return warn
+
+
+def damaged_summary(damaged: dict[str, int]) -> str | None:
+    """The summary line of the damaged frames, or None when there were none."""
+    total = sum(damaged.values())
+    if not total:
+        return None
+    per = ", ".join(f"{cid} {n}" for cid, n in damaged.items() if n)
+    noun = "frame" if total == 1 else "frames"
+    return f"warning: {total} damaged {noun} treated as dropped ({per})"
+
+
 def run(args: argparse.Namespace) -> int:
     from openmocap_studio.io.calibration_file import read_calibration
     from openmocap_studio.io.labels_file import read_labels
@@ -111,7 +139,15 @@ def run(args: argparse.Namespace) -> int:
     writer.open(out, session_names(labels), take.fps, calibration.units)
     try:
         summary = run_take(
-            take, calibration, labels, sinks, settings, progress=bar, report=_say(args.quiet)
+            take,
+            calibration,
+            labels,
+            sinks,
+            settings,
+            progress=bar,
+            report=_say(args.quiet),
+            strict=args.strict,
+            on_damaged=warn_damaged_frame(bar),
         )
     except BaseException as exc:
         # Keep what was written (no data is lost) under a name that does not look complete.
@@ -130,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
     if bar is not None:
         pct = 100.0 * summary.reconstructed / max(summary.marker_frames, 1)
         bar.finish(f"{summary.frame_sets_per_s:.0f} frame sets/s, {pct:.1f} % marker-frames")
+    if (line := damaged_summary(summary.damaged_frames)) is not None:
+        print(line, file=sys.stderr)
     for cam_id, names in summary.unmatched_clicks.items():
         print(f"warning: {cam_id}: no POI near the click for {', '.join(names)}", file=sys.stderr)
     print(out)

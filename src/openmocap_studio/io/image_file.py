@@ -7,13 +7,14 @@ paths with any characters work on every platform.
 from __future__ import annotations
 
 import os
+import re
 from os import PathLike
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from openmocap_studio.errors import InputError
+from openmocap_studio.errors import DamagedFrameError, InputError
 
 FRAME_EXTENSIONS = (".png", ".pgm", ".bmp", ".tif")
 """Frame file extensions the readers accept, in lookup order (PNG is what writers write)."""
@@ -34,6 +35,48 @@ def _describe_dtype(dtype: np.dtype) -> str:
     return f"{dtype.itemsize * 8}-bit"
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_END = b"IEND\xaeB`\x82"  # the IEND chunk's type and CRC: the last 8 bytes of a PNG
+_PNM_HEADER = re.compile(rb"P5(?:\s|#[^\n]*\n)+(\d+)(?:\s|#[^\n]*\n)+(\d+)(?:\s|#[^\n]*\n)+(\d+)\s")
+
+
+def _damage(data: np.ndarray) -> str | None:
+    """Why the bytes of an image file cannot be whole, found without decoding them
+    (so a truncated frame costs no decoder error messages): ``"empty file"``,
+    ``"truncated: ..."``; None when they may be fine (the decoder decides).
+    Checks PNG (the end chunk), binary PGM and BMP (the size their header
+    gives) and TIFF (where its header puts the image directory)."""
+    size = int(data.size)
+    if size == 0:
+        return "empty file"
+    head = data[:64].tobytes()
+    if head.startswith(_PNG_SIGNATURE):
+        # A PNG ends with its IEND chunk (some writers append bytes after it).
+        if not data[-12:].tobytes().endswith(_PNG_END) and _PNG_END not in data[-4096:].tobytes():
+            return f"truncated: {size} bytes and no PNG end chunk"
+        return None
+    if head.startswith(b"P5"):
+        match = _PNM_HEADER.match(head)
+        if match:
+            width, height, maxval = (int(g) for g in match.groups())
+            expected = match.end() + width * height * (1 if maxval < 256 else 2)
+            if size < expected:
+                return f"truncated: {size} of {expected} bytes"
+        return None
+    if head.startswith(b"BM") and size >= 6:
+        expected = int.from_bytes(head[2:6], "little")
+        if size < expected:
+            return f"truncated: {size} of {expected} bytes"
+    elif head[:4] in (b"II*\x00", b"MM\x00*") and size >= 8:
+        order = "little" if head[:2] == b"II" else "big"
+        directory = int.from_bytes(head[4:8], order)  # the first image directory:
+        entries = data[directory : directory + 2].tobytes()  # 2 bytes of entry count,
+        end = directory + 2 + 12 * int.from_bytes(entries, order) + 4  # 12 each, a link
+        if len(entries) < 2 or end > size:
+            return f"truncated: {size} bytes, its image directory ends at byte {end}"
+    return None
+
+
 def read_gray_image(
     path: str | PathLike[str], expected_size: tuple[int, int] | None = None
 ) -> np.ndarray:
@@ -42,8 +85,10 @@ def read_gray_image(
     A 3-channel (BGR) or 4-channel (BGRA, alpha dropped) 8-bit image is converted to
     gray with OpenCV's luma weights. ``expected_size`` is ``(width, height)`` px.
 
-    Raises InputError naming the file for a missing, unreadable, 16-bit or float
-    image, an unsupported extension, or a size other than ``expected_size``.
+    Raises InputError naming the file for a missing or unreadable file, a 16-bit
+    or float image, an unsupported extension, or a size other than
+    ``expected_size``; its subclass DamagedFrameError for a file that is there
+    but cannot be decoded (empty, truncated, corrupt).
     """
     path = Path(path)
     if path.suffix.lower() not in _READ_EXTENSIONS:
@@ -56,14 +101,15 @@ def read_gray_image(
         raise InputError("image file not found", path) from None
     except OSError as exc:
         raise InputError(f"cannot read image ({exc.strerror or exc})", path) from None
+    reason = _damage(data)
     image = None
-    if data.size:
+    if reason is None:
         try:
             image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         except cv2.error:
             image = None
     if image is None:
-        raise InputError("not a readable image (empty, truncated or corrupt)", path)
+        raise DamagedFrameError(reason or "corrupt image data", path)
     if image.dtype != np.uint8:
         raise InputError(f"image is {_describe_dtype(image.dtype)}, expected 8-bit gray", path)
     if image.ndim == 3:

@@ -1,7 +1,8 @@
 """Take folders (file-formats.md §1): ``take.json`` plus one folder of frames per camera.
 
 Reading: :func:`read_take` validates ``take.json``; :func:`read_frame` loads one
-frame (None for a dropped frame, i.e. a missing file).
+frame (None for a dropped frame: a missing file, or one that cannot be decoded
+when the caller takes damaged frames as dropped).
 
 Writing: :class:`TakeWriter` records frames from several camera threads. It keeps
 ``take.json`` true while recording (rewritten atomically about every second of
@@ -17,9 +18,10 @@ import math
 import operator
 import os
 import re
+import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -28,7 +30,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from openmocap_studio.errors import InputError
+from openmocap_studio.errors import DamagedFrameError, InputError
 from openmocap_studio.io.image_file import FRAME_EXTENSIONS, read_gray_image, write_gray_image
 from openmocap_studio.io.json_file import (
     check_int,
@@ -275,15 +277,39 @@ def read_take(path: str | PathLike[str]) -> TakeInfo:
     )
 
 
-def read_frame(take: TakeInfo, camera_id: str, index: int) -> np.ndarray | None:
+def read_frame(
+    take: TakeInfo,
+    camera_id: str,
+    index: int,
+    *,
+    on_damaged: Callable[[DamagedFrameError], object] | None = None,
+) -> np.ndarray | None:
     """Frame ``index`` of one camera as ``(H, W)`` uint8, or None when its file is
-    missing (a dropped frame). InputError naming the file for a frame of the wrong
-    size or bit depth, or an unreadable one."""
+    missing (a dropped frame).
+
+    A file that cannot be decoded (truncated, corrupt) is a dropped frame too
+    (file-formats.md §1) when ``on_damaged`` is given: it gets the
+    :class:`DamagedFrameError` (to warn) and the frame reads as None. Without
+    ``on_damaged`` (strict) the DamagedFrameError is raised. InputError naming the
+    file for a frame of the wrong size or bit depth, or one that cannot be read.
+    """
     path = take.frame_path(camera_id, index)
     if path is None:
         return None
     cam = take.camera(camera_id)
-    return read_gray_image(path, expected_size=(cam.width, cam.height))
+    try:
+        return read_gray_image(path, expected_size=(cam.width, cam.height))
+    except DamagedFrameError as exc:
+        exc.camera_id, exc.index = camera_id, int(index)
+        if on_damaged is None:
+            raise
+        on_damaged(exc)
+        return None
+
+
+def warn_damaged(error: DamagedFrameError) -> None:
+    """The default report of a damaged frame: its one-line warning on stderr."""
+    print(error.warning, file=sys.stderr, flush=True)
 
 
 def _take_document(

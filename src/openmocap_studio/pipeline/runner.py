@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from openmocap_studio.errors import InputError
-from openmocap_studio.io.take import TakeInfo, read_frame
+from openmocap_studio.errors import DamagedFrameError, InputError
+from openmocap_studio.io.take import TakeInfo, read_frame, warn_damaged
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels
 from openmocap_studio.model.pois import POIs
@@ -38,6 +38,8 @@ from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.pipeline.tracking import TRACKERS, AbstractTracker
 
 Progress = Callable[[int, int], None]
+#: Gets each frame file of a take that cannot be decoded (it is read as dropped).
+OnDamaged = Callable[[DamagedFrameError], object]
 
 
 def _load_implementations() -> None:
@@ -289,7 +291,13 @@ def warm_up(calibration: Calibration, settings: PipelineSettings | None = None) 
 # ---------------------------------------------------------------------- takes
 @dataclass
 class RunSummary:
-    """What a run over a take did."""
+    """What a run over a take did.
+
+    ``dropped_frames`` counts, per camera, the frames it has no image for: missing
+    files and damaged ones (files that cannot be decoded), which
+    ``damaged_frames`` counts again on their own, per camera, and
+    ``damaged_paths`` names in frame order.
+    """
 
     frames: int
     names: tuple[str, ...]
@@ -299,6 +307,12 @@ class RunSummary:
     timings: StageTimings
     wall_s: float
     unmatched_clicks: dict[str, list[str]]
+    damaged_frames: dict[str, int] = field(default_factory=dict)
+    damaged_paths: list[Path] = field(default_factory=list)
+
+    @property
+    def damaged_total(self) -> int:
+        return sum(self.damaged_frames.values())
 
     @property
     def frame_sets_per_s(self) -> float:
@@ -351,25 +365,39 @@ def iter_frame_sets(
     *,
     workers: int = 2,
     lookahead: int = 8,
+    strict: bool = False,
+    on_damaged: OnDamaged | None = None,
 ) -> Iterator[tuple[int, float, dict[str, np.ndarray | None]]]:
     """Decode a take's frames ahead in a thread pool (PNG decoding releases the GIL):
-    yields ``(index, time_s, {camera_id: image or None})`` for every index."""
-    times = {cid: take.timestamps(cid) for cid in camera_ids}
+    yields ``(index, time_s, {camera_id: image or None})`` for every index.
 
-    def load(index: int) -> tuple[dict[str, np.ndarray | None], float]:
+    A frame file that cannot be decoded is a dropped frame (None): ``on_damaged``
+    gets its DamagedFrameError on the calling thread, in frame order, before that
+    frame set is yielded (default: a warning on stderr). ``strict``: the
+    DamagedFrameError is raised instead, when its frame set is reached."""
+    times = {cid: take.timestamps(cid) for cid in camera_ids}
+    report = on_damaged or warn_damaged
+
+    def load(
+        index: int,
+    ) -> tuple[dict[str, np.ndarray | None], float, list[DamagedFrameError]]:
         start = time.perf_counter()
-        images = {cid: read_frame(take, cid, index) for cid in camera_ids}
-        return images, time.perf_counter() - start
+        damaged: list[DamagedFrameError] = []
+        keep = None if strict else damaged.append
+        images = {cid: read_frame(take, cid, index, on_damaged=keep) for cid in camera_ids}
+        return images, time.perf_counter() - start, damaged
 
     with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="decode") as pool:
         pending = [pool.submit(load, i) for i in range(min(lookahead, take.frame_count))]
         for index in range(take.frame_count):
-            images, seconds = pending[index].result()
+            images, seconds, damaged = pending[index].result()
             pending[index] = None  # type: ignore[call-overload]  # free the images
             nxt = index + lookahead
             if nxt < take.frame_count:
                 pending.append(pool.submit(load, nxt))
             timings.add("decode", seconds, len(camera_ids))
+            for error in damaged:
+                report(error)
             t = next((times[c][index] for c in camera_ids if index in times[c]), index / take.fps)
             yield index, t, images
 
@@ -384,11 +412,18 @@ def run_take(
     progress: Progress | None = None,
     on_frame: Callable[[FrameSetResult], None] | None = None,
     report: Callable[[str], None] | None = None,
+    strict: bool = False,
+    on_damaged: OnDamaged | None = None,
 ) -> RunSummary:
     """Process every frame of ``take``; each writer gets every frame's Reconstruction
     (writers must be opened by the caller with the pipeline's names: see
     :func:`session_names`). Detectors with automatic settings choose them first from
-    frames spread over the take; ``report(line)`` gets what each camera chose."""
+    frames spread over the take; ``report(line)`` gets what each camera chose.
+
+    A frame file that cannot be decoded is a dropped frame: ``on_damaged`` gets
+    its DamagedFrameError once (default: a warning on stderr) and the summary
+    counts it. ``strict``: it raises the DamagedFrameError (bad input) instead;
+    the writers keep the frames written before it."""
     from openmocap_studio.pipeline.detection.take_settings import tune_for_take
 
     validate_inputs(take, calibration, labels)
@@ -397,9 +432,22 @@ def run_take(
     pipeline.schedule_labels(labels)
     io_timings = StageTimings()
     dropped = dict.fromkeys(take.ids, 0)
+    damaged = dict.fromkeys(take.ids, 0)
+    damaged_paths: list[Path] = []
+    tell = on_damaged or warn_damaged
+
+    def count_damaged(error: DamagedFrameError) -> None:
+        if error.camera_id in damaged:
+            damaged[error.camera_id] += 1
+        damaged_paths.append(error.path)
+        tell(error)
+
     marker_frames = reconstructed = 0
     start = time.perf_counter()
-    for index, time_s, images in iter_frame_sets(take, take.ids, io_timings):
+    frame_sets = iter_frame_sets(
+        take, take.ids, io_timings, strict=strict, on_damaged=count_damaged
+    )
+    for index, time_s, images in frame_sets:
         for cid, image in images.items():
             dropped[cid] += image is None
         result = pipeline.process(images, index, time_s)
@@ -424,6 +472,8 @@ def run_take(
         timings=timings,
         wall_s=time.perf_counter() - start,
         unmatched_clicks=pipeline.unmatched_clicks,
+        damaged_frames=damaged,
+        damaged_paths=damaged_paths,
     )
 
 

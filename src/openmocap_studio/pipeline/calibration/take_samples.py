@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from openmocap_studio.errors import InputError
-from openmocap_studio.io.take import TakeInfo, read_frame
+from openmocap_studio.errors import DamagedFrameError, InputError
+from openmocap_studio.io.take import TakeInfo, read_frame, warn_damaged
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels
 from openmocap_studio.pipeline.calibration.base import (
@@ -53,6 +53,8 @@ def detect_take(
     *,
     camera_params: Mapping[str, Mapping[str, Any]] | None = None,
     report: Callable[[str], None] | None = None,
+    strict: bool = False,
+    on_damaged: Callable[[DamagedFrameError], object] | None = None,
 ) -> TakePOIs:
     """Every camera's POI centroids per frame of ``take``.
 
@@ -66,10 +68,14 @@ def detect_take(
             with: pipeline/detection/take_settings.py).
         report: gets one line per camera whose automatic settings were chosen
             (from frames spread over the take, before detecting).
+        strict: a frame file that cannot be decoded raises DamagedFrameError;
+            otherwise it is a dropped frame (None) and ``on_damaged`` gets its
+            error once (default: a warning on stderr).
 
     Returns:
         per camera (take order), per frame, ``(N, 2)`` float64 px or None.
     """
+    damaged = None if strict else (on_damaged or warn_damaged)
     out: TakePOIs = []
     total = take.frame_count * len(take.cameras)
     for c, cam in enumerate(take.cameras):
@@ -78,7 +84,7 @@ def detect_take(
         tune_for_take(take, {cam.id: det}, report)
         frames: list[np.ndarray | None] = []
         for i in range(take.frame_count):
-            image = read_frame(take, cam.id, i)
+            image = read_frame(take, cam.id, i, on_damaged=damaged)
             frames.append(None if image is None else det.detect(image).xy)
             if progress is not None and progress(c * take.frame_count + i + 1, total) is False:
                 raise DetectionCancelled("detection cancelled")
