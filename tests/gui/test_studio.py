@@ -222,12 +222,14 @@ def test_threshold_in_the_panel_changes_the_poi_count(qtbot, studio):
     window, core = studio
     slider = window.parameters.forms["detector"].findChild(QSlider, "threshold_slider")
     counts = {}
+    bounds = {"min_area": 2.0, "max_area": 5000.0}
+    core.update_params("detector", **bounds)
     for threshold in (20, 230):
         slider.setValue(threshold)
         assert core.stage_params("detector").threshold == threshold
         step(qtbot, window, core)
         snap = window.camera_views["cam0"].snapshot
-        expected = ThresholdCCDetector(threshold=threshold).detect(snap.image)
+        expected = ThresholdCCDetector(threshold=threshold, **bounds).detect(snap.image)
         assert len(snap.pois) == len(expected)
         counts[threshold] = len(snap.pois)
     assert counts[20] != counts[230]  # low threshold merges neighbouring markers

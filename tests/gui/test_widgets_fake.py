@@ -94,18 +94,21 @@ def test_threshold_edit_changes_the_detector(qtbot, fake_core):
     panel = ParametersPanel(core=fake_core)
     qtbot.addWidget(panel)
     spin = panel.editor("detector", "threshold")
-    assert isinstance(spin, QSpinBox) and spin.value() == 230
+    assert isinstance(spin, QSpinBox) and spin.value() == -1 and spin.text() == "auto"
     assert "belongs to a blob" in spin.toolTip()  # from the params' docstring
     assert "percent of the image diagonal" in panel.editor("tracker", "search_radius").toolTip()
     slider = panel.forms["detector"].findChild(QSlider, "threshold_slider")
     slider.setValue(100)
     assert fake_core.stage_params("detector").threshold == 100
     assert spin.value() == 100
+    slider.setValue(-1)  # the slider's far left is "auto" again
+    assert fake_core.stage_params("detector").threshold == "auto" and spin.text() == "auto"
     # A value the stage rejects is reported and undone.
-    panel.editor("detector", "min_area").setValue(50.0)  # > max_area 0.4 %
-    assert fake_core.stage_params("detector").min_area == pytest.approx(0.005)
+    panel.editor("detector", "max_area").setValue(10.0)
+    panel.editor("detector", "min_area").setValue(50.0)  # > max_area
+    assert fake_core.stage_params("detector").min_area == "auto"
     assert "min_area" in panel.forms["detector"].error_label.text()
-    assert panel.editor("detector", "min_area").value() == pytest.approx(0.005)
+    assert panel.editor("detector", "min_area").text() == "auto"
 
 
 def test_tracker_and_reconstruction_fields(qtbot, fake_core):

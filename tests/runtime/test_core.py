@@ -116,17 +116,23 @@ def test_threshold_change_applies_on_the_next_frame(lockstep_rig: MocapCore) -> 
     def poi_total() -> int:
         return sum(len(core.latest_camera(c).pois) for c in core.camera_ids)
 
-    before = poi_total()
+    def area_total() -> float:
+        return sum(float(core.latest_camera(c).pois.area.sum()) for c in core.camera_ids)
+
+    before, area_before = poi_total(), area_total()
     seen: list[str] = []
     core.paramsChanged.connect(seen.append)
-    core.update_params("detector", threshold=255)
-    assert core.stage_params("detector").threshold == 255 and seen == ["detector"]
+    # A larger smallest blob than the automatic one: fewer POIs on the next frame.
+    core.update_params("detector", min_area=60.0)
+    assert core.stage_params("detector").min_area == 60.0 and seen == ["detector"]
     step_to(core, 1)
     after = poi_total()
     assert after < before - 5, (before, after)
-    core.update_params("detector", threshold=230)
+    core.update_params("detector", min_area="auto", threshold=120)
     step_to(core, 1)
-    assert poi_total() >= before - 2
+    # A lower threshold than the automatic one (231 on these saturated markers):
+    # about the same markers, larger blobs (their soft edge counts).
+    assert poi_total() >= before - 3 and area_total() > 1.1 * area_before
     with pytest.raises(InputError):
         core.update_params("detector", threshold=300)
     with pytest.raises(InputError):

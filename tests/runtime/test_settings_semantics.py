@@ -32,7 +32,7 @@ def test_settings_round_trip_and_core(tmp_path) -> None:
     assert loaded == s
     MocapCore.reset_instance()
     fresh = MocapCore.instance()
-    assert fresh.stage_params("detector").threshold == 230
+    assert fresh.stage_params("detector").threshold == "auto"
     fresh.apply_settings(loaded)
     assert fresh.stage_params("detector").threshold == 200
     assert fresh.stage_params("detector").max_area == 900.0

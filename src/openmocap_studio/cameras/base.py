@@ -55,6 +55,13 @@ class AbstractCamera(ABC):
         """Frames in a finite source (a take), None for a live camera."""
         return None
 
+    def tuning_frames(self) -> list:
+        """Frames spread over a recorded source, ``(H, W)`` uint8 each, from which a
+        detector's automatic settings are chosen before it runs (the frames
+        ``process`` would choose from); ``[]`` for a live camera, whose detector
+        chooses from its first frames as they come."""
+        return []
+
     def seek(self, index: int) -> None:
         """Next ``read`` returns frame ``index`` (finite sources only)."""
         raise NotImplementedError(f"{type(self).__name__} cannot seek")

@@ -101,6 +101,7 @@ def render_take(
     hot_pixels: int = 0,
     image_format: str = "png",
     workers: int | None = None,
+    **camera_options: object,
 ) -> SynthTakeResult:
     """Render ``frames`` frames (default: all of a finite scene) of ``scene`` in every
     camera of ``rig`` into the take folder ``out_dir``, with calibration.json,
@@ -110,7 +111,9 @@ def render_take(
     core: numpy and cv2 release the GIL). ``progress(done, total)`` is called from
     the calling thread as images are written. ``overwrite`` replaces an existing
     take there (only the take's own files); otherwise a non-empty folder is an
-    InputError. ``reflections`` / ``hot_pixels`` add static artefacts per camera.
+    InputError. ``reflections`` / ``hot_pixels`` add static artefacts per camera;
+    ``camera_options`` go to every SyntheticCamera (``marker_peak``,
+    ``marker_radius_mm``, ``background``).
     """
     from openmocap_studio.io.calibration_file import write_calibration
     from openmocap_studio.io.labels_file import write_labels
@@ -136,6 +139,7 @@ def render_take(
         reflections=reflections,
         hot_pixels=hot_pixels,
         loop=False,
+        **camera_options,
     )
     fps = scene.rate_hz
     start = time.perf_counter()

@@ -50,6 +50,7 @@ def render_markers(
     rng: np.random.Generator | None = None,
     out: np.ndarray | None = None,
     edge_sigma_px: float = EDGE_SIGMA_PX,
+    peak: float = 255.0,
 ) -> np.ndarray:
     """Render bright marker disks on a dark, noisy IR background.
 
@@ -68,6 +69,8 @@ def render_markers(
             generator for reproducible images).
         out: optional ``(height, width)`` uint8 array to render into.
         edge_sigma_px: softness of the disk edge (px).
+        peak: grey level of a disk's core (255: saturated markers; lower: dim
+            ones, e.g. far from the ring light).
 
     Returns:
         ``(height, width)`` uint8: background + noise, each disk rising to a
@@ -97,7 +100,7 @@ def render_markers(
         np.copyto(out, bank[k, dy : dy + height, dx : dx + width])
     else:
         out.fill(round(background))
-    amplitude = 255.0 - background
+    amplitude = float(peak) - background
     with np.errstate(invalid="ignore"):
         ok = (
             np.all(np.isfinite(centers), axis=1)
@@ -405,6 +408,8 @@ class SyntheticCamera(AbstractCamera):
         loop: a finite scene restarts after its last frame (an endless camera);
             False: ``read`` returns None after the last frame.
         realtime: ``read`` waits until the frame's time (live use).
+        background: mean grey level of the dark background.
+        marker_peak: grey level of a marker's core (255 saturated; lower: dim markers).
     """
 
     def __init__(
@@ -421,6 +426,7 @@ class SyntheticCamera(AbstractCamera):
         loop: bool = True,
         realtime: bool = False,
         background: float = 12.0,
+        marker_peak: float = 255.0,
     ) -> None:
         source = f"synthetic camera {model.id!r}"
         fps = scene.rate_hz if fps is None else float(fps)
@@ -444,6 +450,11 @@ class SyntheticCamera(AbstractCamera):
         self.loop = bool(loop)
         self.realtime = bool(realtime)
         self.background = float(background)
+        if not (math.isfinite(marker_peak) and background < marker_peak <= 255.0):
+            raise InputError(
+                f"marker_peak must be in ({background:g}, 255], got {marker_peak}", source
+            )
+        self.marker_peak = float(marker_peak)
         self._fps = fps
         self._key = _camera_key(model.id)
         self._same_rate = math.isclose(fps, scene.rate_hz, rel_tol=1e-12)
@@ -544,6 +555,7 @@ class SyntheticCamera(AbstractCamera):
             background=self.background,
             rng=rng,
             out=out,
+            peak=self.marker_peak,
         )
         if self._static is not None:
             np.maximum(image, self._static, out=image)

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from openmocap_studio.commands.params_options import add_detector_options, detector_from_args
 from openmocap_studio.errors import InputError
 
 #: A synthetic capture of S seconds that has not finished after 3 S + this is stuck, s.
@@ -49,6 +50,17 @@ def add_top_level_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--take-format", choices=("png", "pgm"), default="png", help="raw frame files (png)"
     )
+    add_detector_options(parser.add_argument_group("detector options (spec §6)"))
+
+
+def apply_detector_options(core: Any, args: argparse.Namespace) -> None:
+    """The DETECTOR OPTIONS given on the command line, over the settings file's
+    (for this run: a window run saves what the panel shows on exit)."""
+    name, given = detector_from_args(args)
+    if name is not None and name != core.current_stage("detector"):
+        core.set_stage("detector", name)
+    if given:
+        core.update_params("detector", **given)
 
 
 def is_scripted(args: argparse.Namespace) -> bool:
@@ -253,6 +265,7 @@ def run(args: argparse.Namespace) -> int:
     core = MocapCore.instance()
     settings = load_settings(args.settings) if args.settings else core.settings()
     core.apply_settings(settings)
+    apply_detector_options(core, args)
     try:
         if args.synthetic:
             cameras = args.cameras if args.cameras is not None else settings.synthetic.cameras

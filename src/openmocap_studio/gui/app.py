@@ -22,7 +22,12 @@ from pathlib import Path
 from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication
 
-from openmocap_studio.commands.capture import CaptureSummary, ScriptedCapture, is_scripted
+from openmocap_studio.commands.capture import (
+    CaptureSummary,
+    ScriptedCapture,
+    apply_detector_options,
+    is_scripted,
+)
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import icon, prepare_qt
 from openmocap_studio.gui.main_window import SETTINGS_APP, SETTINGS_ORG, MainWindow
@@ -49,6 +54,7 @@ def configure_core(core: object, args: argparse.Namespace) -> Path:
             if required:
                 raise
             print(f"openmocap-studio: ignoring unreadable settings {path}", file=sys.stderr)
+    apply_detector_options(core, args)
     take = getattr(args, "take", None)
     if take:
         core.open_take(take)

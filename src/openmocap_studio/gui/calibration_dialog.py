@@ -2,13 +2,17 @@
 
 Three tabs pick the method: differential evolution (the original's fields and
 defaults), chessboard intrinsics of one camera, and the metric wand (with the
-L-frame floor). Samples come from the live studio (Begin/Stop collecting polls
-``core.latest_camera(id).pois`` on a QTimer) or offline from a take folder
-(detected with the threshold-cc detector in a worker). Calibrate runs in a
-worker thread with a progress bar, a live cost plot and Cancel (the original
-froze its window); the results box shows the quality summary and says when the
-focal length is not determined. Apply hands the calibration to the core
-(``core.set_calibration``), Save writes a calibration file.
+L-frame floor). Each tab's fields are built from the calibrator's ``Params``
+(pipeline/calibration/params.py, as the ``calibrate`` command's options are).
+Samples (pipeline/calibration/sample_store.py) come from the live studio
+(Begin/Stop collecting polls ``core.latest_camera(id).pois`` on a QTimer) or
+offline from a take folder (detected with the threshold-cc detector in a
+worker). Calibrate runs in a worker (gui/worker.py) with a progress bar, a live
+cost plot and Cancel (the original froze its window); the wand runs the wand +
+floor flow the command line runs (pipeline/calibration/wand_floor.py). The
+results box shows the quality summary and says when the focal length is not
+determined. Apply hands the calibration to the core (``core.set_calibration``),
+Save writes a calibration file.
 
 API (for the main window's menu entry)::
 
@@ -19,7 +23,6 @@ API (for the main window's menu entry)::
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from os import PathLike
 from pathlib import Path
@@ -27,13 +30,11 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QThread, QTimer, Signal
+from PySide6.QtCore import QTimer, Signal
 from PySide6.QtGui import QColor, QImage, QPainter, QPixmap
 from PySide6.QtWidgets import (
-    QCheckBox,
     QComboBox,
     QDialog,
-    QDoubleSpinBox,
     QFileDialog,
     QFormLayout,
     QGridLayout,
@@ -44,13 +45,14 @@ from PySide6.QtWidgets import (
     QPlainTextEdit,
     QProgressBar,
     QPushButton,
-    QSpinBox,
     QTabWidget,
     QVBoxLayout,
     QWidget,
 )
 
 from openmocap_studio.errors import InputError
+from openmocap_studio.gui.params_form import ParamsFields
+from openmocap_studio.gui.worker import Progress, Worker
 from openmocap_studio.io.calibration_file import write_calibration
 from openmocap_studio.io.labels_file import read_labels
 from openmocap_studio.io.take import read_take
@@ -61,22 +63,22 @@ from openmocap_studio.pipeline.calibration import (
     CalibrationCancelled,
     CalibrationResult,
 )
-from openmocap_studio.pipeline.calibration.chessboard import find_corners, parse_inner
-from openmocap_studio.pipeline.calibration.de import Correspondences
-from openmocap_studio.pipeline.calibration.ground_plane import (
-    LFRAME_MM,
-    align_to_lframe,
-    parse_lframe,
+from openmocap_studio.pipeline.calibration.chessboard import find_corners
+from openmocap_studio.pipeline.calibration.params import (
+    ChessboardParams,
+    DEParams,
+    WandFloorParams,
+    WandParams,
 )
 from openmocap_studio.pipeline.calibration.quality import coverage_map
+from openmocap_studio.pipeline.calibration.sample_store import MIN_LFRAME_VIEWS, SampleStore
 from openmocap_studio.pipeline.calibration.take_samples import (
     DetectionCancelled,
     detect_take,
     follow_labels,
     lframe_views,
 )
-from openmocap_studio.pipeline.calibration.wand import WandSamples
-from openmocap_studio.pipeline.calibration.wand_detection import find_wand, parse_spacing
+from openmocap_studio.pipeline.calibration.wand_floor import calibrate_wand_floor
 
 #: Live polling interval, ms (faster than any camera, so no frame set is missed twice).
 POLL_MS = 20
@@ -86,110 +88,9 @@ COVERAGE_SIZE = (160, 120)
 BOARD_INTERVAL_S = 0.5
 
 
-class _Job(QThread):
-    """Runs ``fn(progress)`` off the GUI thread; ``progress(fraction, cost) -> bool``
-    returns False once :meth:`cancel` was called."""
-
-    progressed = Signal(float, float)
-    succeeded = Signal(object)
-    failed = Signal(str)
-    cancelled = Signal()
-
-    def __init__(self, fn: Callable[[Callable[[float, float], bool]], Any], parent=None) -> None:
-        super().__init__(parent)
-        self._fn = fn
-        self._stop = threading.Event()
-
-    def cancel(self) -> None:
-        self._stop.set()
-
-    def _progress(self, fraction: float, cost: float) -> bool:
-        self.progressed.emit(float(fraction), float(cost))
-        return not self._stop.is_set()
-
-    def run(self) -> None:
-        try:
-            result = self._fn(self._progress)
-        except (CalibrationCancelled, DetectionCancelled):
-            self.cancelled.emit()
-        except InputError as exc:
-            self.failed.emit(str(exc))
-        except Exception as exc:  # a worker must report, never die silently
-            self.failed.emit(f"{type(exc).__name__}: {exc}")
-        else:
-            self.succeeded.emit(result)
-
-
-class SampleStore:
-    """Samples collected for calibration, live or from takes.
-
-    Attributes:
-        camera_ids: cameras, in calibration order (camera 0 = world before the floor).
-        sizes: ``(width, height)`` px per camera.
-        frames: per frame key, per camera index, ``(N, 2)`` px POI centroids.
-        boards: per camera index, chessboard images ``(H, W)`` uint8.
-        correspondences: extra DE columns ``(C, N, 2)`` px from labelled takes.
-        lframe: per camera the L-frame's blobs ``(M, 2)`` px, or None.
-    """
-
-    def __init__(self, camera_ids: list[str], sizes: list[tuple[int, int]]) -> None:
-        self.camera_ids = list(camera_ids)
-        self.sizes = [(int(w), int(h)) for w, h in sizes]
-        self.frames: dict[Any, dict[int, np.ndarray]] = {}
-        self.boards: dict[int, list[np.ndarray]] = {}
-        self.correspondences = np.zeros((len(camera_ids), 0, 2))
-        self.lframe: list[np.ndarray | None] = [None] * len(camera_ids)
-        self._wand_cache: dict[tuple[Any, int], np.ndarray | None] = {}
-        self._spacing: np.ndarray | None = None
-
-    def add(self, key: Any, camera: int, xy: np.ndarray) -> None:
-        self.frames.setdefault(key, {})[camera] = np.asarray(xy, np.float64).reshape(-1, 2)
-        self._wand_cache.pop((key, camera), None)
-
-    def clear(self) -> None:
-        self.frames.clear()
-        self.boards.clear()
-        self._wand_cache.clear()
-        self.correspondences = np.zeros((len(self.camera_ids), 0, 2))
-
-    # ---------------------------------------------------------------- wand
-    def wand_points(self, spacing: np.ndarray) -> np.ndarray:
-        """``(C, F, K, 2)`` px: the wand in every view of every collected frame."""
-        if self._spacing is None or not np.array_equal(self._spacing, spacing):
-            self._wand_cache.clear()
-            self._spacing = np.array(spacing)
-        C, keys = len(self.camera_ids), list(self.frames)
-        out = np.full((C, len(keys), len(spacing), 2), np.nan)
-        for f, key in enumerate(keys):
-            for c, xy in self.frames[key].items():
-                if (key, c) not in self._wand_cache:
-                    self._wand_cache[(key, c)] = find_wand(xy, spacing)
-                wand = self._wand_cache[(key, c)]
-                if wand is not None:
-                    out[c, f] = wand
-        return out
-
-    def wand_samples(self, spacing: np.ndarray) -> WandSamples:
-        return WandSamples(self.wand_points(spacing), self.camera_ids, self.sizes, spacing)
-
-    # ------------------------------------------------------------------ DE
-    def de_points(self) -> np.ndarray:
-        """``(C, N, 2)`` px: frames where cameras see exactly one blob (a waved
-        marker: the paper's correspondences), then the labelled takes' columns."""
-        C = len(self.camera_ids)
-        cols = []
-        for views in self.frames.values():
-            col = np.full((C, 2), np.nan)
-            for c, xy in views.items():
-                if len(xy) == 1:
-                    col[c] = xy[0]
-            if np.sum(np.isfinite(col[:, 0])) >= 2:
-                cols.append(col)
-        single = np.stack(cols, axis=1) if cols else np.zeros((C, 0, 2))
-        return np.concatenate([single, self.correspondences], axis=1)
-
-    def correspondence_set(self) -> Correspondences:
-        return Correspondences(self.de_points(), self.camera_ids, self.sizes)
+def _plain(result: CalibrationResult) -> tuple[CalibrationResult, Calibration, float]:
+    """A calibration without a floor, as the results box takes it."""
+    return result, result.calibration, float("nan")
 
 
 def _coverage_pixmap(points: np.ndarray, width: int, height: int) -> QPixmap:
@@ -244,7 +145,7 @@ class CalibrationDialog(QDialog):
         self.calibration: Calibration | None = None
         self.status = "idle"
         self.costs: list[float] = []
-        self._job: _Job | None = None
+        self._job: Worker | None = None
         self._seen_index: dict[str, int] = {}
         self._last_board = 0.0
         self._poll_count = 0
@@ -346,39 +247,7 @@ class CalibrationDialog(QDialog):
     def _de_tab(self) -> QWidget:
         tab = QWidget()
         form = QFormLayout(tab)
-
-        def spin(lo: int, hi: int, value: int) -> QSpinBox:
-            s = QSpinBox()
-            s.setRange(lo, hi)
-            s.setValue(value)
-            return s
-
-        def dspin(lo: float, hi: float, value: float, decimals: int, suffix: str = ""):
-            s = QDoubleSpinBox()
-            s.setRange(lo, hi)
-            s.setDecimals(decimals)
-            s.setValue(value)
-            s.setSuffix(suffix)
-            return s
-
-        self.de_individuals = spin(5, 1000, 30)
-        self.de_generations = spin(1, 100000, 1000)
-        self.de_f = dspin(0.01, 2.0, 0.84, 2)
-        self.de_cr = dspin(0.0, 1.0, 0.9, 2)
-        self.de_rotation = dspin(1.0, 180.0, 90.0, 1, " °")
-        self.de_focal_min = dspin(1.0, 100000.0, 500.0, 1, " px")
-        self.de_focal_max = dspin(1.0, 100000.0, 1500.0, 1, " px")
-        self.de_translation = dspin(0.1, 100.0, 3.0, 2, " baselines")
-        self.de_shared_focal = QCheckBox("one focal for all cameras")
-        form.addRow("Individuals", self.de_individuals)
-        form.addRow("Generations", self.de_generations)
-        form.addRow("Differential variation (F)", self.de_f)
-        form.addRow("Recombination (CR)", self.de_cr)
-        form.addRow("Max rotation", self.de_rotation)
-        form.addRow("Min focal length", self.de_focal_min)
-        form.addRow("Max focal length", self.de_focal_max)
-        form.addRow("Translation range", self.de_translation)
-        form.addRow("", self.de_shared_focal)
+        self.de_fields = ParamsFields(form, DEParams)
         form.addRow(
             QLabel(
                 "Samples: wave one marker (frames where each camera sees exactly one blob), "
@@ -392,16 +261,11 @@ class CalibrationDialog(QDialog):
         form = QFormLayout(tab)
         self.board_camera = QComboBox()
         self.board_camera.addItems(self.store.camera_ids)
-        self.board_inner = QLineEdit("7x7")
-        self.board_square = QDoubleSpinBox()
-        self.board_square.setRange(0.1, 1000.0)
-        self.board_square.setValue(22.0)
-        self.board_square.setSuffix(" mm")
+        form.addRow("Camera", self.board_camera)
+        # The camera id is the chosen camera's.
+        self.board_fields = ParamsFields(form, ChessboardParams, skip=("camera_id",))
         self.board_files = QPushButton("Add board images…")
         self.board_files.clicked.connect(self._ask_board_images)
-        form.addRow("Camera", self.board_camera)
-        form.addRow("Inner corners", self.board_inner)
-        form.addRow("Square", self.board_square)
         form.addRow("", self.board_files)
         form.addRow(
             QLabel(
@@ -415,12 +279,11 @@ class CalibrationDialog(QDialog):
     def _wand_tab(self) -> QWidget:
         tab = QWidget()
         form = QFormLayout(tab)
-        self.wand_spacing = QLineEdit("0,150,500")
-        self.wand_spacing.editingFinished.connect(self.refresh)
-        self.lframe_layout = QLineEdit("0,0,0:400,0,0:0,200,0")
-        self.floor_offset = QDoubleSpinBox()
-        self.floor_offset.setRange(-1000.0, 1000.0)
-        self.floor_offset.setSuffix(" mm")
+        self.floor_fields = ParamsFields(form, WandFloorParams)
+        wand_markers = self.floor_fields.editors["wand_mm"]
+        assert isinstance(wand_markers, QLineEdit)
+        wand_markers.editingFinished.connect(self.refresh)
+        self.wand_fields = ParamsFields(form, WandParams)
         self.lframe_take_button = QPushButton("L-frame from take folder…")
         self.lframe_take_button.clicked.connect(self._ask_lframe_take)
         self.lframe_live_button = QPushButton("L-frame from live view")
@@ -429,9 +292,6 @@ class CalibrationDialog(QDialog):
         row = QHBoxLayout()
         row.addWidget(self.lframe_take_button)
         row.addWidget(self.lframe_live_button)
-        form.addRow("Wand markers (mm)", self.wand_spacing)
-        form.addRow("L-frame layout (mm)", self.lframe_layout)
-        form.addRow("Marker height above floor", self.floor_offset)
         form.addRow(row)
         form.addRow(self.lframe_label)
         return tab
@@ -446,7 +306,12 @@ class CalibrationDialog(QDialog):
         self.tabs.setCurrentIndex(("differential-evolution", "chessboard", "wand").index(method))
 
     def _spacing(self) -> np.ndarray:
-        return parse_spacing(self.wand_spacing.text(), "wand markers")
+        """``(K,)`` mm: the wand's marker positions (InputError when not valid)."""
+        return np.array(self.floor_fields.params().wand_mm)
+
+    def _inner(self) -> tuple[int, int]:
+        """The board's inner corners (InputError when not valid)."""
+        return self.board_fields.params().inner
 
     # --------------------------------------------------------------- samples
     def _toggle_collecting(self, on: bool) -> None:
@@ -485,6 +350,10 @@ class CalibrationDialog(QDialog):
 
         new = 0
         board_cam = self.board_camera.currentIndex() if self.method == "chessboard" else -1
+        try:
+            inner = self._inner() if board_cam >= 0 else None
+        except InputError:
+            inner = None  # the field says what is wrong when Calibrate is pressed
         for c, cid in enumerate(self.store.camera_ids):
             snap = self.core.latest_camera(cid)
             if snap is None or self._seen_index.get(cid) == snap.index:
@@ -492,11 +361,10 @@ class CalibrationDialog(QDialog):
             self._seen_index[cid] = snap.index
             self.store.add(snap.index, c, snap.pois.xy)
             new += 1
-            if c == board_cam and time.monotonic() - self._last_board >= BOARD_INTERVAL_S:
-                inner = parse_inner(self.board_inner.text())
-                if find_corners(snap.image, inner) is not None:
-                    self.store.boards.setdefault(c, []).append(np.array(snap.image))
-                    self._last_board = time.monotonic()
+            due = c == board_cam and time.monotonic() - self._last_board >= BOARD_INTERVAL_S
+            if due and inner is not None and find_corners(snap.image, inner) is not None:
+                self.store.boards.setdefault(c, []).append(np.array(snap.image))
+                self._last_board = time.monotonic()
         self._poll_count += 1
         if new and self._poll_count % 5 == 0:  # redraw ~10 times a second at most
             self.refresh()
@@ -509,7 +377,7 @@ class CalibrationDialog(QDialog):
 
     def grab_lframe_live(self) -> None:
         """The L-frame's blobs from each camera's latest frame (it lies still on the floor)."""
-        n = len(self._layout())
+        n = self._lframe_markers()
         views: list[np.ndarray | None] = []
         for cid in self.store.camera_ids:
             snap = self.core.latest_camera(cid)
@@ -517,22 +385,21 @@ class CalibrationDialog(QDialog):
             views.append(np.array(snap.pois.xy) if ok else None)
         self._set_lframe(views, "live view")
 
-    def _layout(self) -> np.ndarray:
-        text = self.lframe_layout.text().strip()
-        return parse_lframe(text, "L-frame layout") if text else LFRAME_MM
+    def _lframe_markers(self) -> int:
+        """Markers of the L-frame layout (InputError when not valid)."""
+        return len(self.floor_fields.params().lframe_mm)
 
     def _set_lframe(self, views: list[np.ndarray | None], source: str) -> None:
         self.store.lframe = views
-        seen = sum(v is not None for v in views)
+        seen = self.store.lframe_seen
         self.lframe_label.setText(
             f"floor: L-frame from {source}, seen by {seen} of {len(views)} cameras"
-            + ("" if seen >= 2 else " (show it, alone, to at least two cameras)")
+            + ("" if seen >= MIN_LFRAME_VIEWS else " (show it, alone, to at least two cameras)")
         )
 
     def wand_counts(self) -> tuple[int, list[int]]:
         """Frames with the wand in ≥ 2 cameras, and wand frames per camera."""
-        seen = np.all(np.isfinite(self.store.wand_points(self._spacing())), axis=(2, 3))
-        return int(np.sum(seen.sum(axis=0) >= 2)), [int(v) for v in seen.sum(axis=1)]
+        return self.store.wand_counts(self._spacing())
 
     def sample_count(self) -> int:
         """Samples the current method would use (wand frames, correspondences, boards)."""
@@ -553,14 +420,11 @@ class CalibrationDialog(QDialog):
         if self.method == "differential-evolution":
             pts = self.store.de_points()
             return [pts[c] for c in range(C)]
-        out = []
-        inner = self.board_inner.text()
-        for c in range(C):
-            boards = self.store.boards.get(c, [])
-            corners = [find_corners(b, parse_inner(inner)) for b in boards] if boards else []
-            got = [x for x in corners if x is not None]
-            out.append(np.concatenate(got) if got else np.zeros((0, 2)))
-        return out
+        try:
+            inner = self._inner()
+        except InputError:
+            return [np.zeros((0, 2))] * C
+        return [self.store.board_corners(c, inner) for c in range(C)]
 
     def _rebuild_coverage(self) -> None:
         while self.coverage_grid.count():
@@ -662,9 +526,13 @@ class CalibrationDialog(QDialog):
             return
         labels_path = Path(take.path) / "labels.json"
         with_labels = self.method == "differential-evolution" and labels_path.is_file()
-        n_markers = len(self._layout())
+        try:
+            n_markers = self._lframe_markers()
+        except InputError as exc:
+            self._show_error(str(exc))
+            return
 
-        def work(progress: Callable[[float, float], bool]) -> Any:
+        def work(progress: Progress) -> Any:
             pois = detect_take(take, progress=lambda d, t: progress(d / t, float("nan")))
             extra = None
             if with_labels:
@@ -676,71 +544,40 @@ class CalibrationDialog(QDialog):
             if lframe:
                 self._set_lframe(lframe_views(pois, n_markers), Path(path).name)
             else:
-                key = str(Path(path).resolve())
-                for c, frames in enumerate(pois):
-                    for f, xy in enumerate(frames):
-                        if xy is not None:
-                            self.store.add((key, f), c, xy)
+                self.store.add_take(str(Path(path).resolve()), pois)
                 if extra is not None:
-                    self.store.correspondences = np.concatenate(
-                        [self.store.correspondences, extra], axis=1
-                    )
+                    self.store.add_correspondences(extra)
             self.refresh()
 
         self._run("detecting", work, done)
 
     # -------------------------------------------------------------- calibrate
-    def _calibration_job(self) -> Callable[[Callable[[float, float], bool]], Any]:
+    def _calibration_job(self) -> Callable[[Progress], Any]:
+        """The current tab's work, ``work(progress) -> (result, calibration, misfit)``;
+        InputError (shown, nothing run) for a field or samples it cannot use."""
         method = self.method
         if method == "wand":
             samples = self.store.wand_samples(self._spacing())
-            views = list(self.store.lframe)
-            layout = self._layout()
-            offset = self.floor_offset.value()
-            use_floor = sum(v is not None for v in views) >= 2
+            views = self.store.floor_views()
+            floor = self.floor_fields.params()
+            wand = self.wand_fields.overrides()
 
-            def wand(progress):
-                result = CALIBRATORS.create("wand").calibrate(samples, progress)
-                calibration, misfit = result.calibration, float("nan")
-                if use_floor:
-                    calibration, misfit = align_to_lframe(calibration, views, layout, offset)
-                return result, calibration, misfit
+            def wand_floor(progress: Progress) -> Any:
+                done = calibrate_wand_floor(
+                    samples, views, floor=floor, params=wand, progress=progress
+                )
+                return done.result, done.calibration, done.lframe_misfit_mm
 
-            return wand
+            return wand_floor
         if method == "differential-evolution":
             obs = self.store.correspondence_set()
-            calibrator = CALIBRATORS.create(
-                "differential-evolution",
-                individuals=self.de_individuals.value(),
-                generations=self.de_generations.value(),
-                differential_variation=self.de_f.value(),
-                recombination=self.de_cr.value(),
-                max_rotation_deg=self.de_rotation.value(),
-                focal_min_px=self.de_focal_min.value(),
-                focal_max_px=self.de_focal_max.value(),
-                translation_range=self.de_translation.value(),
-                shared_focal=self.de_shared_focal.isChecked(),
-            )
-
-            def de(progress):
-                result = calibrator.calibrate(obs, progress)
-                return result, result.calibration, float("nan")
-
-            return de
+            calibrator = CALIBRATORS.create("differential-evolution", self.de_fields.params())
+            return lambda progress: _plain(calibrator.calibrate(obs, progress))
         c = self.board_camera.currentIndex()
         images = list(self.store.boards.get(c, []))
-        calibrator = CALIBRATORS.create(
-            "chessboard",
-            inner=parse_inner(self.board_inner.text()),
-            square_mm=self.board_square.value(),
-            camera_id=self.store.camera_ids[c] if self.store.camera_ids else "cam0",
-        )
-
-        def board(progress):
-            result = calibrator.calibrate(images, progress)
-            return result, result.calibration, float("nan")
-
-        return board
+        camera_id = self.store.camera_ids[c] if self.store.camera_ids else "cam0"
+        calibrator = CALIBRATORS.create("chessboard", self.board_fields.params(camera_id=camera_id))
+        return lambda progress: _plain(calibrator.calibrate(images, progress))
 
     def start_calibration(self) -> None:
         """Calibrate with the current tab's method and samples, in a worker."""
@@ -764,7 +601,7 @@ class CalibrationDialog(QDialog):
             return
         self.status = status
         self.progress.setValue(0)
-        job = _Job(fn, self)
+        job = Worker(fn, self, cancelled_by=(CalibrationCancelled, DetectionCancelled))
         job.progressed.connect(self._on_progress)
         job.succeeded.connect(lambda out: self._finish(job, "done", on_success, out))
         job.failed.connect(lambda msg: self._finish(job, "failed", self._show_error, msg))
@@ -773,7 +610,7 @@ class CalibrationDialog(QDialog):
         self._set_busy(True)
         job.start()
 
-    def _finish(self, job: _Job, status: str, then, value) -> None:
+    def _finish(self, job: Worker, status: str, then, value) -> None:
         job.wait()
         if self._job is job:
             self._job = None

@@ -563,6 +563,8 @@ class MainWindow(QMainWindow):
             self._last_refresh["diagnostics"] = now
             if self.diagnostics.isVisible():
                 self.diagnostics.refresh()
+            if self.parameters.isVisible():
+                self.parameters.refresh_auto()
         if now - self._last_refresh["status"] >= STATUS_PERIOD_S:
             self._last_refresh["status"] = now
             self.update_status()

@@ -9,7 +9,6 @@ a value the stage rejects (InputError) is shown and the field goes back.
 from __future__ import annotations
 
 import dataclasses
-import re
 import typing
 from typing import Any
 
@@ -23,6 +22,7 @@ from PySide6.QtWidgets import (
     QGroupBox,
     QHBoxLayout,
     QLabel,
+    QPushButton,
     QScrollArea,
     QSlider,
     QSpinBox,
@@ -32,6 +32,16 @@ from PySide6.QtWidgets import (
 
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import STAGES, default_core, safe_disconnect
+from openmocap_studio.pipeline.param_fields import (
+    AUTO,
+    allows_auto,
+    field_docs,
+    field_types,
+    value_kind,
+)
+
+#: The spin-box value that stands for "auto" in a field that may be chosen automatically.
+AUTO_VALUE = -1
 
 #: (minimum, maximum, decimals or step) of fields with a known meaning, by name.
 KNOWN_RANGES: dict[str, tuple[float, float, int]] = {
@@ -59,43 +69,8 @@ LABELS = {
 }
 
 
-def field_docs(params: Any) -> dict[str, str]:
-    """``{field: text}`` from the "Attributes:" sections of the params class and its
-    bases (Google style: ``name: text`` with deeper-indented continuation lines;
-    ``a, b: text`` documents both)."""
-    docs: dict[str, str] = {}
-    for cls in reversed(type(params).__mro__):
-        section: int | None = None  # indent of the "Attributes:" line while inside it
-        entry: int | None = None  # indent of the entries
-        current: list[str] = []
-        for line in (cls.__doc__ or "").splitlines():
-            stripped = line.strip()
-            depth = len(line) - len(line.lstrip())
-            if stripped == "Attributes:":
-                section, entry, current = depth, None, []
-                continue
-            if section is None or not stripped:
-                continue
-            if depth <= section:
-                section = None  # the next section began
-                continue
-            head = re.match(r"^([\w, ]+):\s*(.*)$", stripped)
-            if head and (entry is None or depth <= entry):
-                entry = depth
-                current = [n.strip() for n in head.group(1).split(",") if n.strip()]
-                for name in current:
-                    docs[name] = head.group(2).strip()
-            elif current:
-                for name in current:
-                    docs[name] = f"{docs[name]} {stripped}".strip()
-    return docs
-
-
 def _field_types(params: Any) -> dict[str, Any]:
-    try:
-        return typing.get_type_hints(type(params))
-    except (NameError, TypeError):
-        return {f.name: f.type for f in dataclasses.fields(params)}
+    return field_types(params)
 
 
 class StageForm(QGroupBox):
@@ -137,10 +112,54 @@ class StageForm(QGroupBox):
                     widget.setToolTip(f"{f.name}: {docs[f.name]}")
             label = LABELS.get(f.name, f.name.replace("_", " ").capitalize())
             self._layout.addRow(label, editor)
+        if getattr(params, "automatic", None) is not None:
+            self._add_auto_rows()
         self._layout.addRow(self.error_label)
+
+    def _add_auto_rows(self) -> None:
+        """What the automatic settings chose, per camera, and a button to choose again."""
+        self.auto_label = QLabel()
+        self.auto_label.setObjectName("autoSummary")
+        self.auto_label.setWordWrap(True)
+        self.auto_label.setStyleSheet("color: #555")
+        again = QPushButton("Choose again")
+        again.setObjectName("retuneButton")
+        again.setToolTip("Choose the automatic settings again from the cameras' next frames")
+        again.clicked.connect(self._retune)
+        self._layout.addRow(again)
+        self._layout.addRow(self.auto_label)
+        self.refresh_auto()
+
+    def refresh_auto(self) -> None:
+        """Show what the automatic settings chose (the window calls this with its
+        diagnostics refresh: live cameras settle over their first frames)."""
+        label = getattr(self, "auto_label", None)
+        if label is None or (not self.isVisible() and label.text()):
+            return
+        summaries = getattr(self._core, "detector_summaries", dict)()
+        try:
+            automatic = getattr(self._core.stage_params(self.stage), "automatic", False)
+        except (KeyError, LookupError, AttributeError, InputError):
+            automatic = False
+        if not automatic:
+            text = "Every setting given: nothing is chosen automatically."
+        elif summaries:
+            text = "\n".join(f"{cid}: {line}" for cid, line in sorted(summaries.items()))
+        else:
+            text = "Automatic: chosen from each camera's frames when it runs."
+        if text != label.text():
+            label.setText(text)
+
+    def _retune(self) -> None:
+        retune = getattr(self._core, "retune_detectors", None)
+        if retune is not None:
+            retune()
+        self.refresh_auto()
 
     # --------------------------------------------------------------- editors
     def _make_editor(self, name: str, kind: Any, value: Any) -> QWidget | None:
+        if allows_auto(kind) and value_kind(kind) in (int, float):
+            return self._auto_editor(name, value_kind(kind), value)
         choices = typing.get_args(kind) if typing.get_origin(kind) is typing.Literal else ()
         if choices:
             box = QComboBox()
@@ -199,6 +218,42 @@ class StageForm(QGroupBox):
             return box
         return None  # tuples, arrays, nested objects: not editable here
 
+    def _auto_editor(self, name: str, kind: type, value: Any) -> QWidget:
+        """A spin box whose lowest value reads "auto" (the detector chooses it)."""
+        _, hi, decimals = KNOWN_RANGES.get(name, (0, 1e6, 3))
+        spin: QSpinBox | QDoubleSpinBox
+        if kind is int:
+            spin = QSpinBox()
+            spin.setRange(AUTO_VALUE, int(hi))
+        else:
+            spin = QDoubleSpinBox()
+            spin.setDecimals(int(decimals) or 3)
+            spin.setRange(AUTO_VALUE, hi)
+        spin.setSpecialValueText(AUTO)
+        spin.setKeyboardTracking(False)
+        spin.setValue(AUTO_VALUE if value == AUTO else value)
+        spin.setProperty("auto_field", True)
+
+        def edited(v: float, n: str = name) -> None:
+            self._edit(n, AUTO if v <= AUTO_VALUE else kind(v))
+
+        spin.valueChanged.connect(edited)
+        self.editors[name] = spin
+        if name not in SLIDERS or kind is not int:
+            return spin
+        slider = QSlider(Qt.Orientation.Horizontal)
+        slider.setObjectName(f"{name}_slider")
+        slider.setRange(AUTO_VALUE, int(hi))
+        slider.setValue(spin.value())
+        slider.valueChanged.connect(spin.setValue)
+        spin.valueChanged.connect(slider.setValue)
+        row = QWidget()
+        lay = QHBoxLayout(row)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(slider, 1)
+        lay.addWidget(spin)
+        return row
+
     def _edit(self, name: str, value: Any) -> None:
         try:
             self._core.update_params(self.stage, **{name: value})
@@ -211,6 +266,7 @@ class StageForm(QGroupBox):
 
     def sync(self) -> None:
         """Show the stage's current values (without editing them back)."""
+        self.refresh_auto()
         try:
             params = self._core.stage_params(self.stage)
         except (KeyError, LookupError, AttributeError, InputError):
@@ -221,7 +277,14 @@ class StageForm(QGroupBox):
                 continue
             editor.blockSignals(True)
             try:
-                if isinstance(editor, QComboBox):
+                if editor.property("auto_field"):
+                    editor.setValue(AUTO_VALUE if value == AUTO else value)
+                    slider = self.findChild(QSlider, f"{name}_slider")
+                    if slider is not None:
+                        slider.blockSignals(True)
+                        slider.setValue(editor.value())
+                        slider.blockSignals(False)
+                elif isinstance(editor, QComboBox):
                     editor.setCurrentText(str(value))
                 elif isinstance(editor, QCheckBox):
                     editor.setChecked(bool(value))
@@ -279,6 +342,11 @@ class ParametersPanel(QDockWidget):
     def _on_source_changed(self) -> None:
         for form in self.forms.values():
             form.rebuild()
+
+    def refresh_auto(self) -> None:
+        """Show what each camera's automatic detector settings are now."""
+        for form in self.forms.values():
+            form.refresh_auto()
 
     def editor(self, stage: str, field: str) -> QWidget:
         """The editor of ``stage``'s parameter ``field`` (a spin box, combo or check box)."""

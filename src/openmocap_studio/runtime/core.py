@@ -115,6 +115,8 @@ class _Source:
     path: Path | None = None
     sync: str = "index"
     catch_up: bool = False
+    #: A take's detector.json (io.detector_settings_file.RecordedDetector), or None.
+    recorded_detector: Any = None
 
 
 class MocapCore:
@@ -259,6 +261,9 @@ class MocapCore:
                 raise InputError(f"names {what}, not in the take", labels_path)
         times = {cid: take.timestamps(cid) for cid in take.ids}
         ids, fps = take.ids, take.fps
+        from openmocap_studio.io.detector_settings_file import read_detector_settings
+
+        recorded = read_detector_settings(folder)
 
         def time_of(index: int) -> float:
             # The rule of pipeline.runner.iter_frame_sets: the first camera with a
@@ -276,6 +281,7 @@ class MocapCore:
                 realtime=realtime,
                 time_of=time_of,
                 path=folder,
+                recorded_detector=recorded,
             ),
             labels,
         )
@@ -424,6 +430,7 @@ class MocapCore:
     def _pipeline_settings(self) -> PipelineSettings:
         s = self._settings
         return PipelineSettings(
+            camera_detector_params=self._recorded_detector_params(),
             detector=s.detector.name,
             tracker=s.tracker.name,
             reconstructor=s.reconstructor.name,
@@ -435,9 +442,77 @@ class MocapCore:
             feedback=s.feedback,
         )
 
+    def _recorded_detector_params(self) -> dict[str, dict[str, Any]]:
+        """Per camera, what a replayed take's cameras ran with when it was recorded,
+        for the detector parameters that are "auto" here (the rule of
+        pipeline/detection/take_settings.py)."""
+        from openmocap_studio.pipeline.detection.take_settings import recorded_camera_params
+
+        src = self._source
+        recorded = getattr(src, "recorded_detector", None)
+        if recorded is None or recorded.name != self._settings.detector.name:
+            return {}
+        sizes = {c.camera_id: c.resolution for c in src.cameras}
+        return recorded_camera_params(recorded, params_dict(self._params["detector"]), sizes)
+
+    def _make_detector(self, camera: AbstractCamera, ps: PipelineSettings) -> Any:
+        """The detector of one camera; a recorded source's camera chooses its
+        automatic settings from frames spread over the take (as ``process`` does),
+        a live one from its first frames."""
+        detector = ps.make_detector(camera.camera_id)
+        if getattr(detector.params, "automatic", False):
+            frames = camera.tuning_frames()
+            if frames:
+                detector.tune(frames)
+        return detector
+
     def _camera_stage(self, camera: AbstractCamera, ps: PipelineSettings) -> CameraStage:
         w, h = camera.resolution
-        return CameraStage(camera.camera_id, w, h, ps.make_detector(), ps.make_tracker())
+        return CameraStage(
+            camera.camera_id, w, h, self._make_detector(camera, ps), ps.make_tracker()
+        )
+
+    def retune_detectors(self) -> None:
+        """Choose every camera's automatic detector settings again (the user asked:
+        the scene changed): a take from its frames, a live camera from its next ones."""
+        if self._capture is None:
+            return
+        for vc in self._vcs.values():
+            frames = vc.camera.tuning_frames()
+
+            def again(v: Any, frames: list = frames) -> None:
+                v.stage.detector.retune()
+                if frames:
+                    v.stage.detector.tune(frames)
+
+            vc.submit(again).result(CALL_TIMEOUT_S)
+        self.paramsChanged.emit("detector")
+
+    def detector_summaries(self) -> dict[str, str]:
+        """Camera id → one line on its detector's automatic settings (none when
+        nothing is automatic or the cameras are not running)."""
+        out = {}
+        for cid, vc in self._vcs.items():
+            line = vc.stage.detector.tuning_summary
+            if line:
+                out[cid] = line
+        return out
+
+    def recorded_detector(self) -> Any:
+        """What each camera's detector runs with now, as a take records it
+        (io.detector_settings_file.RecordedDetector)."""
+        from openmocap_studio.io.detector_settings_file import RecordedDetector
+
+        cameras: dict[str, dict[str, float]] = {}
+        for cid, vc in self._vcs.items():
+            det = vc.stage.detector
+            in_effect = getattr(det, "settings_in_effect", None)
+            if in_effect is not None:
+                t, lo, hi = in_effect(vc.stage.width, vc.stage.height)
+                cameras[cid] = {"threshold": t, "min_area": lo, "max_area": hi}
+        return RecordedDetector(
+            self._settings.detector.name, params_dict(self._params["detector"]), cameras
+        )
 
     def _capture_stage(self, ps: PipelineSettings) -> CaptureStage:
         assert self._source is not None and self._source.calibration is not None
@@ -627,6 +702,7 @@ class MocapCore:
                 self._take_active = False
         if not mine:
             return recorder.close()  # idempotent: waits for the other closer
+        self._write_detector_settings(recorder)
         stats = recorder.close(labels, self._session_names())
         if stats.error:
             self.error.emit(stats.error)
@@ -891,7 +967,7 @@ class MocapCore:
         for vc in self._vcs.values():
             if stage == "detector":
                 if replace:
-                    det = ps.make_detector()
+                    det = self._make_detector(vc.camera, ps)
                     fn = lambda v, d=det: setattr(v.stage, "detector", d)  # noqa: E731
                 else:
                     fn = lambda v: v.stage.detector.update_params(**changes)  # noqa: E731
@@ -1031,8 +1107,20 @@ class MocapCore:
             on_error=self.error.emit,
         )
         self._take_recorder, self._take_active = recorder, True
+        self._write_detector_settings(recorder)
         if self._capture is not None:
             self._call(lambda c: c.set_take_recorder(recorder))
+
+    def _write_detector_settings(self, recorder: Any) -> None:
+        """The take's detector.json: what the cameras detect with (written when the
+        recording starts, and again when it ends: live automatic settings may have
+        settled meanwhile)."""
+        from openmocap_studio.io.detector_settings_file import write_detector_settings
+
+        try:
+            write_detector_settings(recorder.path, self.recorded_detector())
+        except OSError as exc:
+            self.error.emit(f"{recorder.path}: could not write the detector settings: {exc}")
 
     def stop_take_recording(self) -> Any:
         """Finish the raw recording (waits for the writer pool); its

@@ -259,8 +259,7 @@ class VideoController:
 
     def _warm_up(self) -> None:
         """Compile / allocate the detector before the first frame counts."""
-        w, h = self.stage.width, self.stage.height
-        self.stage.detector.detect(np.zeros((h, w), np.uint8))
+        self.stage.detector.warm_up(self.stage.width, self.stage.height)
 
     def _drain_after_end(self) -> None:
         """Fail the commands still queued so nobody waits for them."""

@@ -15,10 +15,11 @@ hot pixels) must work with no options. From a few frames of one camera:
 3. **Markers' size**: min / max area from the median and 90th percentile of the
    candidates' areas at that threshold (single pixels -- hot pixels -- are never
    markers: min area >= 2 px).
-4. **Static artefacts** (with >= 4 frames): a blob found at the same place in
-   most frames whose size or shape is not a marker's (a lamp, a shiny edge, a
-   hot cluster) is masked out. A static blob that looks like a marker is kept:
-   an L-frame or a marker at rest is static too.
+4. **Static artefacts** (with >= 4 frames): hot pixels (1 px) and lamps (larger
+   than the largest marker) are refused by the area bounds. A blob found at the
+   same place in most frames that the bounds would let through but whose shape
+   is not a marker's (a shiny edge, a streak) is masked out. A static blob that
+   looks like a marker is kept: an L-frame or a marker at rest is static too.
 
 :class:`AutoTuner` pools frames as a live camera delivers them; :func:`choose`
 decides from measured frames at once (offline: frames spread over a take).
@@ -46,6 +47,7 @@ MIN_CONTRAST = 10.0
 PEAK_FRACTIONS = (0.9, 0.8, 0.7, 0.6, 0.5)
 KEEP_SHARE = 0.97
 KEEP_AREA_PX = 3
+KEEP_AREA_SHARE = 0.6
 #: Percentile of the candidates' peaks taken as "the markers' brightness".
 PEAK_PERCENTILE = 25.0
 #: A blob covering more than this share of the image is a lit surface, not a marker.
@@ -265,7 +267,8 @@ def _highest_safe_threshold(
 ) -> int:
     """The highest of the thresholds ``background + f (marker_peak - background)``,
     f in PEAK_FRACTIONS, that keeps nearly every marker (KEEP_SHARE of those kept at
-    the lowest f) at least KEEP_AREA_PX large. High thresholds keep markers that are
+    the lowest f) at least KEEP_AREA_PX large, and (median) KEEP_AREA_SHARE of its
+    area at the lowest f. High thresholds keep markers that are
     close together apart (their soft edges do not join); small or dim markers need
     a lower one. Never below ``low`` (the noise), never above 255."""
     levels = [
@@ -273,12 +276,18 @@ def _highest_safe_threshold(
         for f in PEAK_FRACTIONS
     ]
 
-    def kept(threshold: int) -> int:
-        return sum(int(np.count_nonzero(b.values >= threshold)) >= KEEP_AREA_PX for b in markers)
+    def areas(threshold: int) -> np.ndarray:
+        return np.array([np.count_nonzero(b.values >= threshold) for b in markers], float)
 
-    base = kept(levels[-1])
+    base = areas(levels[-1])
+    base_kept = np.count_nonzero(base >= KEEP_AREA_PX)
     for level in levels[:-1]:
-        if kept(level) >= KEEP_SHARE * base:
+        a = areas(level)
+        # Nearly every marker still a blob, and most of each one's pixels kept: a
+        # marker cut down to its few brightest pixels is found less often and
+        # located worse (a dim, small marker has no plateau to cut into).
+        kept = np.count_nonzero(a >= KEEP_AREA_PX) >= KEEP_SHARE * base_kept
+        if kept and np.median(a / np.maximum(base, 1.0)) >= KEEP_AREA_SHARE:
             return level
     return levels[-1]
 
@@ -290,9 +299,10 @@ def _artefact_mask(
     min_area: float,
     max_area: float,
 ) -> tuple[np.ndarray | None, int]:
-    """``(H, W)`` bool mask over the static blobs that are not marker-like (grown
-    by 2 px), and how many there are; ``(None, 0)`` when there are none. One
-    frame's blobs stand for every frame's (they are static)."""
+    """``(H, W)`` bool mask over the static blobs the area bounds would not refuse
+    but that are not marker-like (their box grown by 2 px), and how many;
+    ``(None, 0)`` when there are none. One frame's blobs stand for every frame's
+    (they are static)."""
     if len(frames) < MIN_FRAMES_FOR_STATIC:
         return None, 0
     best = max(range(len(frames)), key=lambda i: int(static[i].sum()))
@@ -302,12 +312,17 @@ def _artefact_mask(
     count = 0
     for blob, still in zip(frame.blobs, static[best], strict=True):
         area = float(np.count_nonzero(blob.values >= threshold))
-        if not still or area < 1 or _looks_like_a_marker(blob, area, min_area, max_area):
+        # Only what the area bounds would let through: a blob they refuse anyway (a
+        # hot pixel, a lamp) is left unmasked, as a mask there would only cut into
+        # the markers passing over it and bias their centroids (measured: 5x the RMS).
+        if not still or not min_area <= area <= max_area:
             continue
-        x0 = max(0, int(blob.x - blob.width / 2) - 3)
-        y0 = max(0, int(blob.y - blob.height / 2) - 3)
-        x1 = min(w, int(blob.x + blob.width / 2) + 4)
-        y1 = min(h, int(blob.y + blob.height / 2) + 4)
+        if _looks_like_a_marker(blob, area, min_area, max_area):
+            continue
+        x0 = max(0, int(blob.x - blob.width / 2) - 2)
+        y0 = max(0, int(blob.y - blob.height / 2) - 2)
+        x1 = min(w, int(blob.x + blob.width / 2) + 3)
+        y1 = min(h, int(blob.y + blob.height / 2) + 3)
         mask[y0:y1, x0:x1] = True
         count += 1
     return (mask, count) if count else (None, 0)

@@ -29,6 +29,11 @@ class AbstractPOIDetector(Stage, ABC):
         """``(H, W)`` bool, True where blobs are ignored (static reflections); None clears."""
         self.mask = None if mask is None else np.asarray(mask, bool)
 
+    def warm_up(self, width: int, height: int) -> None:
+        """Compile / allocate what the first frame would (a black frame), without
+        counting it as a frame of the camera."""
+        self.detect(np.zeros((height, width), np.uint8))
+
     def tune(self, images: Sequence[np.ndarray]) -> Any:
         """Choose automatic settings from these frames of this camera (frames spread
         over a take), if the detector has any; returns what was chosen or None."""

@@ -37,8 +37,9 @@ class ThresholdCCParams:
 
     Attributes:
         threshold: a pixel belongs to a blob when its grey level is >= this
-            (0-255); "auto" chooses it per camera from the first frames (half way
-            from the background to the markers' peak brightness).
+            (0-255); "auto" chooses it per camera from its frames (spread over a
+            take; a live camera's first ones), between the background and the
+            markers' peak brightness.
         min_area: smallest blob kept, in pixels >= threshold; "auto" chooses it
             from the markers' sizes (single hot pixels are always refused).
         max_area: largest blob kept (a bigger one is a lamp or a reflection);

@@ -21,7 +21,11 @@ from openmocap_studio.pipeline.detection.centroid import weighted_centroids
 from openmocap_studio.pipeline.detection.params import ThresholdCCParams
 from openmocap_studio.pipeline.param_fields import AUTO
 
+#: Stands in for a choice while warming up (detect then does not tune).
+_NO_CHOICE = AutoChoice(230, 2.0, 1e9, 0.0, 0.0, None, None, 0)
+
 __all__ = ["ThresholdCCDetector", "ThresholdCCParams", "numba_available", "warm_up"]
+
 
 def _numba_kernels() -> Any | None:
     """The compiled kernels module, or None when numba does not import."""
@@ -89,6 +93,15 @@ class ThresholdCCDetector(AbstractPOIDetector):
                 raise InputError(f"mask must be 2D (H, W), got shape {mask.shape}", "mask")
             self.mask = np.ascontiguousarray(mask, dtype=bool)
         self._combine_masks()
+
+    def warm_up(self, width: int, height: int) -> None:
+        """The compiled pass on a black frame; the automatic settings do not see it."""
+        tuner, choice = self._tuner, self.auto_choice
+        self._tuner, self.auto_choice = None, choice or _NO_CHOICE
+        try:
+            self.detect(np.zeros((height, width), np.uint8))
+        finally:
+            self._tuner, self.auto_choice = tuner, choice
 
     # ----------------------------------------------------------- automatic settings
     def tune(self, images: Sequence[np.ndarray]) -> AutoChoice | None:
