@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from openmocap_studio.io.detector_settings_file import read_detector_settings
 from openmocap_studio.io.take import read_take
 from openmocap_studio.io.trc import read_trc
 
@@ -28,6 +29,11 @@ def test_headless_record_take_and_process_it(tmp_path: Path) -> None:
     assert take.frame_path("cam0", 0).suffix == ".pgm"
     for name in ("calibration.json", "labels.json", "cam0/pois.csv", "cam1/timestamps.csv"):
         assert (take_dir / name).is_file(), name
+    # The detector settings the cameras ran with travel with the take.
+    recorded = read_detector_settings(take_dir)
+    assert recorded is not None and recorded.name == "threshold-cc"
+    assert recorded.params["threshold"] == "auto" and sorted(recorded.cameras) == ["cam0", "cam1"]
+    assert all(0 < c["threshold"] <= 255 and c["min_area"] >= 2 for c in recorded.cameras.values())
     out = tmp_path / "again.trc"
     r = subprocess.run(
         [*cmd, "process", str(take_dir), "--calibration", str(take_dir / "calibration.json"),
@@ -35,6 +41,7 @@ def test_headless_record_take_and_process_it(tmp_path: Path) -> None:
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
+    assert "detector cam" not in r.stderr  # the recorded settings, nothing chosen again
     trc = read_trc(out)
     assert trc.xyz.shape[0] == 30 and len(trc.names) >= 14
 
