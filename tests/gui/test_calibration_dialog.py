@@ -14,6 +14,12 @@ from openmocap_studio.cameras.synth_take import render_take
 from openmocap_studio.gui.calibration_dialog import CalibrationDialog
 from openmocap_studio.io.calibration_file import read_calibration
 from openmocap_studio.io.take import read_take
+from openmocap_studio.pipeline.calibration.params import (
+    ChessboardParams,
+    DEParams,
+    WandFloorParams,
+    WandParams,
+)
 from openmocap_studio.pipeline.calibration.take_samples import detect_take, wand_samples
 
 pytestmark = pytest.mark.gui
@@ -55,18 +61,42 @@ def _collect(qtbot, dlg, path, **kw) -> None:
 
 
 def test_defaults_are_the_originals(dialog) -> None:
+    """The tabs' fields are built from the calibrators' Params: their defaults, which
+    are the original's."""
+    de = dialog.de_fields.editors
     assert dialog.method == "wand"
-    assert dialog.de_individuals.value() == 30
-    assert dialog.de_generations.value() == 1000
-    assert dialog.de_f.value() == pytest.approx(0.84)
-    assert dialog.de_cr.value() == pytest.approx(0.9)
-    assert dialog.de_rotation.value() == pytest.approx(90.0)
-    assert (dialog.de_focal_min.value(), dialog.de_focal_max.value()) == (500.0, 1500.0)
+    assert de["individuals"].value() == 30
+    assert de["generations"].value() == 1000
+    assert de["differential_variation"].value() == pytest.approx(0.84)
+    assert de["recombination"].value() == pytest.approx(0.9)
+    assert de["max_rotation_deg"].value() == pytest.approx(90.0)
+    assert (de["focal_min_px"].value(), de["focal_max_px"].value()) == (500.0, 1500.0)
+    assert dialog.de_fields.params() == DEParams()
+    assert dialog.wand_fields.params() == WandParams()
+    assert dialog.floor_fields.params() == WandFloorParams()
+    assert dialog.board_fields.params() == ChessboardParams()
+    assert dialog.floor_fields.editors["wand_mm"].text() == "0,150,500"
+    assert dialog.board_fields.editors["inner"].text() == "7x7"
+    assert "camera_id" not in dialog.board_fields.editors  # the chosen camera's
     assert [dialog.tabs.tabText(i) for i in range(3)] == [
         "Differential evolution",
         "Chessboard",
         "Wand",
     ]
+
+
+def test_a_bad_field_is_named_and_nothing_runs(dialog) -> None:
+    dialog.floor_fields.editors["wand_mm"].setText("0,abc")
+    dialog.start_calibration()
+    assert not dialog.is_busy()
+    assert "Wand markers (mm): must be numbers" in dialog.results_text.toPlainText()
+    dialog.set_method("differential-evolution")
+    de = dialog.de_fields.editors
+    de["focal_min_px"].setValue(900.0)
+    de["focal_max_px"].setValue(800.0)
+    dialog.start_calibration()
+    assert not dialog.is_busy()
+    assert "Min focal length: focal bounds" in dialog.results_text.toPlainText()
 
 
 def test_take_samples_calibrate_apply_save(qtbot, dialog, wand_core, wand_takes, tmp_path):

@@ -12,9 +12,20 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from openmocap_studio.commands.params_options import add_detector_options, detector_for_take
+from openmocap_studio.commands.params_options import (
+    add_detector_options,
+    add_params_options,
+    detector_for_take,
+    params_from_args,
+)
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
+from openmocap_studio.pipeline.calibration.params import (
+    ChessboardParams,
+    DEParams,
+    WandFloorParams,
+    WandParams,
+)
 
 # The work (OpenCV, SciPy, the pipeline) is imported in the run functions, so that
 # building the command line (--help, --version) stays light.
@@ -33,12 +44,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
     w = kinds.add_parser("wand", help="metric calibration of N cameras from a wand take")
     w.add_argument("take", metavar="TAKE")
-    w.add_argument("--wand", default="0,150,500", help="marker positions along the wand, mm")
     w.add_argument("--floor", metavar="LFRAME_TAKE", help="a static take of the L-frame")
-    w.add_argument("--lframe", default="0,0,0:400,0,0:0,200,0", help="L-frame layout, mm")
-    w.add_argument("--floor-offset-mm", type=float, default=0.0)
     w.add_argument("--intrinsics", metavar="CAL.json", help="starting intrinsics per camera id")
     w.add_argument("-o", "--output", required=True, metavar="CAL.json")
+    _calibrator_args(w, WandFloorParams, WandParams)
     _detector_args(w)
     w.set_defaults(func=run_wand)
 
@@ -46,24 +55,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     d.add_argument("take", metavar="TAKE")
     d.add_argument("--labels", required=True, metavar="LABELS.json")
     d.add_argument("-o", "--output", required=True, metavar="CAL.json")
-    d.add_argument("--individuals", type=int, default=30)
-    d.add_argument("--generations", type=int, default=1000)
-    d.add_argument("--f", dest="F", type=float, default=0.84, help="differential variation")
-    d.add_argument("--cr", type=float, default=0.9, help="recombination")
-    d.add_argument("--focal-min", type=float, default=500.0, metavar="PX")
-    d.add_argument("--focal-max", type=float, default=1500.0, metavar="PX")
-    d.add_argument("--max-rotation", type=float, default=90.0, metavar="DEG")
     d.add_argument("--reference", metavar="NAME_A,NAME_B,MM", help="a known distance → mm")
     d.add_argument("--frames", type=int, default=None, help="frames to follow the labels over")
+    _calibrator_args(d, DEParams)
     _detector_args(d)
     d.set_defaults(func=run_de)
 
     c = kinds.add_parser("chessboard", help="intrinsics of one camera from board images")
     c.add_argument("images", nargs="+", metavar="IMAGE")
-    c.add_argument("--inner", default="7x7", help="inner corners, columns x rows")
-    c.add_argument("--square-mm", type=float, default=22.0)
-    c.add_argument("--id", default="cam0", help="camera id written in the file")
     c.add_argument("-o", "--output", required=True, metavar="INTRINSICS.json")
+    _calibrator_args(c, ChessboardParams)
     c.set_defaults(func=run_chessboard)
     p.set_defaults(func=lambda args: _usage(p))
     return p
@@ -72,6 +73,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def _usage(p: argparse.ArgumentParser) -> int:
     p.print_help()
     return 2
+
+
+def _calibrator_args(p: argparse.ArgumentParser, *params_classes: type) -> None:
+    """The calibrator's options, generated from its ``Params`` (pipeline/calibration/
+    params.py: the dialog's tabs are built from the same classes)."""
+    group = p.add_argument_group("calibration options")
+    for cls in params_classes:
+        add_params_options(group, cls)
 
 
 def _detector_args(p: argparse.ArgumentParser) -> None:
@@ -137,20 +146,19 @@ def _save(result: CalibrationResult, calibration: Calibration, path: str) -> int
 
 
 def run_wand(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from openmocap_studio.io.calibration_file import read_calibration
     from openmocap_studio.io.take import read_take
-    from openmocap_studio.pipeline.calibration.ground_plane import LFRAME_MM, parse_lframe
     from openmocap_studio.pipeline.calibration.take_samples import (
         calibrate_wand_take,
         wand_samples,
     )
-    from openmocap_studio.pipeline.calibration.wand_detection import parse_spacing
 
-    spacing = parse_spacing(args.wand)
-    layout = parse_lframe(args.lframe) if args.lframe else LFRAME_MM
+    flow = WandFloorParams(**params_from_args(args, WandFloorParams))  # fail before the work
+    params = params_from_args(args, WandParams)
     take = read_take(args.take)
-    samples = wand_samples(take, _detect(take, args, "wand"), spacing)
-    params = {}
+    samples = wand_samples(take, _detect(take, args, "wand"), np.array(flow.wand_mm))
     if args.intrinsics:
         params["intrinsics"] = read_calibration(args.intrinsics)
     floor = None
@@ -161,8 +169,7 @@ def run_wand(args: argparse.Namespace) -> int:
     done = calibrate_wand_take(
         samples,
         floor,
-        layout_mm=layout,
-        floor_offset_mm=args.floor_offset_mm,
+        floor_params=flow,
         params=params,
         progress=_bar_progress(bar),
         floor_source=str(args.floor),
@@ -182,6 +189,7 @@ def run_de(args: argparse.Namespace) -> int:
     from openmocap_studio.pipeline.calibration.de import Correspondences
     from openmocap_studio.pipeline.calibration.take_samples import follow_labels
 
+    options = params_from_args(args, DEParams)  # bad options fail before the work
     take = read_take(args.take)
     pois = _detect(take, args, "markers")
     points, names = follow_labels(take, pois, read_labels(args.labels), args.labels, args.frames)
@@ -202,17 +210,7 @@ def run_de(args: argparse.Namespace) -> int:
         [(c.width, c.height) for c in take.cameras],
         tuple(names),
     )
-    calibrator = CALIBRATORS.create(
-        "differential-evolution",
-        individuals=args.individuals,
-        generations=args.generations,
-        differential_variation=args.F,
-        recombination=args.cr,
-        focal_min_px=args.focal_min,
-        focal_max_px=args.focal_max,
-        max_rotation_deg=args.max_rotation,
-        reference=reference,
-    )
+    calibrator = CALIBRATORS.create("differential-evolution", reference=reference, **options)
     bar = ProgressBar("calibrate de")
     result = calibrator.calibrate(obs, _bar_progress(bar))
     bar.finish(f"RMS {result.quality.rms_px:.3f} px")
@@ -223,9 +221,8 @@ def run_chessboard(args: argparse.Namespace) -> int:
     import cv2
 
     from openmocap_studio.pipeline.calibration import CALIBRATORS
-    from openmocap_studio.pipeline.calibration.chessboard import parse_inner
 
-    inner = parse_inner(args.inner)
+    given = params_from_args(args, ChessboardParams)  # bad options fail before the reads
     images = []
     for path in args.images:
         if not Path(path).is_file():
@@ -235,9 +232,7 @@ def run_chessboard(args: argparse.Namespace) -> int:
         if image is None:
             raise InputError("not an image OpenCV can read", path)
         images.append(image)
-    calibrator = CALIBRATORS.create(
-        "chessboard", inner=inner, square_mm=args.square_mm, camera_id=args.id
-    )
+    calibrator = CALIBRATORS.create("chessboard", **given)
     bar = ProgressBar("calibrate chessboard")
     result = calibrator.calibrate(images, _bar_progress(bar))
     bar.finish(f"RMS {result.quality.rms_px:.3f} px")

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from openmocap_studio.cameras.rig import SyntheticRig
+from openmocap_studio.cameras.scenes import LFrameScene, WandScene
 from openmocap_studio.model.camera_model import CameraModel
+from openmocap_studio.pipeline.calibration.wand import WandSamples
+
+#: The spec's wand, mm.
+SPACING = np.array([0.0, 150.0, 500.0])
 
 
 def ring_cameras(
@@ -76,3 +82,36 @@ def wand_observations(
         ok = np.all(m.in_image(px.reshape(-1, 2), 8.0).reshape(F, K), axis=1)
         out[c, ok] = px[ok] + rng.normal(0.0, sigma_px, (int(ok.sum()), K, 2))
     return out
+
+
+def synthetic_wand_rig(
+    n_cameras: int, n_frames: int, sigma: float, seed: int = 0
+) -> tuple[SyntheticRig, WandSamples, np.random.Generator]:
+    """A rig framed around the default wand wave and ``n_frames`` wand samples in
+    its views (noise ``sigma`` px); the generator goes on for more noise."""
+    scene = WandScene(seed=1)
+    rig = SyntheticRig.around(scene, n_cameras)
+    models = rig.models
+    rng = np.random.default_rng(seed)
+    b = scene.bounds()
+    markers = random_wand_poses(n_frames, rng, SPACING, b.mean(axis=0), 0.5 * (b[1] - b[0]))
+    pts = wand_observations(models, markers, sigma, rng)
+    samples = WandSamples(
+        pts, [m.id for m in models], [(m.width, m.height) for m in models], SPACING
+    )
+    return rig, samples, rng
+
+
+def synthetic_lframe_views(
+    rig: SyntheticRig, rng: np.random.Generator, sigma: float
+) -> list[np.ndarray]:
+    """Per camera the L-frame at the origin seen for 50 frames, averaged (a static
+    take), ``(3, 2)`` px in an order other than the layout's."""
+    lframe = LFrameScene().positions_at(0.0)
+    views = []
+    for m in rig.models:
+        px = m.project(lframe)
+        views.append(
+            np.mean([px + rng.normal(0.0, sigma, px.shape) for _ in range(50)], axis=0)[::-1]
+        )
+    return views

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from calib_synth import random_wand_poses, wand_observations
+from calib_synth import (
+    random_wand_poses,
+    synthetic_lframe_views,
+    synthetic_wand_rig,
+    wand_observations,
+)
 
 from openmocap_studio.cameras.rig import SyntheticRig
-from openmocap_studio.cameras.scenes import LFrameScene, WandScene
+from openmocap_studio.cameras.scenes import WandScene
 from openmocap_studio.pipeline.calibration.base import CALIBRATORS, CalibrationError
 from openmocap_studio.pipeline.calibration.ground_plane import LFRAME_MM, align_to_lframe
 from openmocap_studio.pipeline.calibration.two_marker import order_pair, order_two_marker_views
@@ -17,38 +22,12 @@ from openmocap_studio.pipeline.calibration.wand_detection import collect_wand_po
 SPACING = np.array([0.0, 150.0, 500.0])
 
 
-def _setup(n_cameras: int, n_frames: int, sigma: float, seed: int = 0):
-    scene = WandScene(seed=1)
-    rig = SyntheticRig.around(scene, n_cameras)
-    models = rig.models
-    rng = np.random.default_rng(seed)
-    b = scene.bounds()
-    markers = random_wand_poses(n_frames, rng, SPACING, b.mean(axis=0), 0.5 * (b[1] - b[0]))
-    pts = wand_observations(models, markers, sigma, rng)
-    samples = WandSamples(
-        pts, [m.id for m in models], [(m.width, m.height) for m in models], SPACING
-    )
-    return rig, samples, rng
-
-
-def _floor_views(rig, rng, sigma: float):
-    """The L-frame at the origin seen for 50 frames, averaged (a static take)."""
-    lframe = LFrameScene().positions_at(0.0)
-    views = []
-    for m in rig.models:
-        px = m.project(lframe)
-        views.append(
-            np.mean([px + rng.normal(0.0, sigma, px.shape) for _ in range(50)], axis=0)[::-1]
-        )
-    return views
-
-
 def _check_rig(n_cameras: int, n_frames: int) -> None:
-    rig, samples, rng = _setup(n_cameras, n_frames, sigma=0.1)
+    rig, samples, rng = synthetic_wand_rig(n_cameras, n_frames, sigma=0.1)
     result = CALIBRATORS.create("wand").calibrate(samples)
     cal, q = result.calibration, result.quality
     assert cal.units == "mm"
-    aligned, misfit = align_to_lframe(cal, _floor_views(rig, rng, 0.1), LFRAME_MM)
+    aligned, misfit = align_to_lframe(cal, synthetic_lframe_views(rig, rng, 0.1), LFRAME_MM)
     assert misfit < 2.0
     for est, true in zip(aligned.cameras, rig.models, strict=True):
         assert np.linalg.norm(est.center - true.center) <= 5.0, est.id
@@ -89,7 +68,7 @@ def test_find_wand_orders_and_rejects() -> None:
 
 
 def test_no_wand_found() -> None:
-    _, samples, _ = _setup(2, 50, 0.1)
+    _, samples, _ = synthetic_wand_rig(2, 50, 0.1)
     empty = WandSamples(
         np.full_like(samples.points, np.nan), samples.camera_ids, samples.sizes, SPACING
     )
@@ -98,13 +77,13 @@ def test_no_wand_found() -> None:
 
 
 def test_too_few_samples() -> None:
-    _, samples, _ = _setup(3, 20, 0.1)
+    _, samples, _ = synthetic_wand_rig(3, 20, 0.1)
     with pytest.raises(CalibrationError, match="wave the wand longer"):
         CALIBRATORS.create("wand").calibrate(samples)
 
 
 def test_samples_in_one_corner() -> None:
-    _, samples, _ = _setup(3, 400, 0.1)
+    _, samples, _ = synthetic_wand_rig(3, 400, 0.1)
     pts = samples.points.copy()
     w, h = samples.sizes[1]
     outside = np.any((pts[1, ..., 0] > 0.3 * w) | (pts[1, ..., 1] > 0.3 * h), axis=1)
@@ -130,7 +109,7 @@ def test_samples_in_one_plane() -> None:
 
 
 def test_cameras_without_overlap() -> None:
-    _, samples, _ = _setup(4, 400, 0.1)
+    _, samples, _ = synthetic_wand_rig(4, 400, 0.1)
     pts = samples.points.copy()
     # cam2 and cam3 see the wand only in frames cam0 and cam1 do not.
     pts[2:, :200] = np.nan
@@ -166,7 +145,9 @@ def test_two_marker_wand_ends_matched_across_views() -> None:
     result = CALIBRATORS.create("wand").calibrate(
         WandSamples(pts, ids, [(m.width, m.height) for m in rig.models], spacing)
     )
-    aligned, _ = align_to_lframe(result.calibration, _floor_views(rig, rng, 0.1), LFRAME_MM)
+    aligned, _ = align_to_lframe(
+        result.calibration, synthetic_lframe_views(rig, rng, 0.1), LFRAME_MM
+    )
     for est, true in zip(aligned.cameras, rig.models, strict=True):
         assert np.linalg.norm(est.center - true.center) <= 5.0, est.id
         assert est.K[0, 0] == pytest.approx(true.K[0, 0], rel=0.005)

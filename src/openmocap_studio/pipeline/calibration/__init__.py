@@ -1,28 +1,32 @@
 """Camera calibration: differential evolution, chessboard intrinsics, wand + ground plane.
 
-Importing the package registers every calibrator in :data:`CALIBRATORS`.
+The package itself imports nothing heavy, so that the command line can read the
+calibrators' parameters (``params``) before numpy is loaded; the names below load
+on first use, and :data:`CALIBRATORS` imports every calibrator on its first lookup.
 """
 
-from openmocap_studio.pipeline.calibration.base import (
-    CALIBRATORS,
-    AbstractCalibrator,
-    CalibrationCancelled,
-    CalibrationError,
-    CalibrationResult,
-    QualityReport,
-)
-from openmocap_studio.pipeline.calibration.chessboard import ChessboardCalibrator
-from openmocap_studio.pipeline.calibration.de import DECalibrator
-from openmocap_studio.pipeline.calibration.wand import WandCalibrator
+from __future__ import annotations
 
-__all__ = [
-    "CALIBRATORS",
-    "AbstractCalibrator",
-    "CalibrationCancelled",
-    "CalibrationError",
-    "CalibrationResult",
-    "ChessboardCalibrator",
-    "DECalibrator",
-    "QualityReport",
-    "WandCalibrator",
-]
+import importlib
+from typing import Any
+
+#: Public name -> the submodule that defines it.
+_HOME = {
+    "CALIBRATORS": "base",
+    "AbstractCalibrator": "base",
+    "CalibrationCancelled": "errors",
+    "CalibrationError": "errors",
+    "CalibrationResult": "base",
+    "QualityReport": "base",
+    "ChessboardCalibrator": "chessboard",
+    "DECalibrator": "de",
+    "WandCalibrator": "wand",
+}
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -14,23 +14,25 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from openmocap_studio.errors import InputError
 from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.pipeline.calibration.errors import CalibrationCancelled, CalibrationError
 from openmocap_studio.pipeline.stage import Stage
 from openmocap_studio.registry import Registry
 
+__all__ = [
+    "CALIBRATORS",
+    "AbstractCalibrator",
+    "CalibrationCancelled",
+    "CalibrationError",
+    "CalibrationResult",
+    "CameraQuality",
+    "ProgressCallback",
+    "QualityReport",
+    "report",
+]
+
 #: ``progress(fraction 0..1, current cost) -> keep going``; ``False`` cancels the run.
 ProgressCallback = Callable[[float, float], bool]
-
-
-class CalibrationError(InputError):
-    """The observations cannot give a trustworthy calibration (too few samples, a
-    degenerate layout, no overlap...). The message says what to do (wave more
-    here, show the L-frame); the CLI exits with code 2 as for other bad input."""
-
-
-class CalibrationCancelled(RuntimeError):
-    """The progress callback returned False."""
 
 
 @dataclass(frozen=True)
@@ -136,4 +138,9 @@ def report(progress: ProgressCallback | None, fraction: float, cost: float) -> N
         raise CalibrationCancelled("calibration cancelled")
 
 
-CALIBRATORS: Registry[AbstractCalibrator] = Registry("calibrator")
+def _register_all() -> None:
+    # The implementations import OpenCV and SciPy: loaded on the first lookup.
+    from openmocap_studio.pipeline.calibration import chessboard, de, wand  # noqa: F401
+
+
+CALIBRATORS: Registry[AbstractCalibrator] = Registry("calibrator", load=_register_all)

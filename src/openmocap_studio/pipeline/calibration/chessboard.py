@@ -9,7 +9,6 @@ calibration can start from (or hold) them.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -26,40 +25,13 @@ from openmocap_studio.pipeline.calibration.base import (
     QualityReport,
     report,
 )
+from openmocap_studio.pipeline.calibration.params import ChessboardParams, parse_inner
 from openmocap_studio.pipeline.calibration.quality import image_coverage
+
+__all__ = ["ChessboardCalibrator", "ChessboardParams", "find_corners", "parse_inner"]
 
 #: Fewest boards with corners found for a trustworthy calibration.
 MIN_VIEWS = 3
-
-
-@dataclass(frozen=True)
-class ChessboardParams:
-    """Board geometry and camera id.
-
-    Attributes:
-        inner: inner corners (columns, rows), e.g. (7, 7) for an 8x8 board.
-        square_mm: square side, mm.
-        camera_id: id written in the calibration file.
-    """
-
-    inner: tuple[int, int] = (7, 7)
-    square_mm: float = 22.0
-    camera_id: str = "cam0"
-
-    def __post_init__(self) -> None:
-        if len(self.inner) != 2 or min(self.inner) < 2:
-            raise CalibrationError(f"inner corners must be like 7x7 (≥ 2 each), got {self.inner}")
-        if not self.square_mm > 0:
-            raise CalibrationError(f"square size must be positive, got {self.square_mm} mm")
-
-
-def parse_inner(text: str) -> tuple[int, int]:
-    """``"7x7"`` → (7, 7) (CalibrationError otherwise)."""
-    try:
-        cols, rows = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise CalibrationError(f"--inner must be like 7x7, got {text!r}", "--inner") from None
-    return cols, rows
 
 
 def find_corners(image: np.ndarray, inner: tuple[int, int]) -> np.ndarray | None:

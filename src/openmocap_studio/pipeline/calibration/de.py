@@ -47,7 +47,10 @@ from openmocap_studio.pipeline.calibration.geometry import (
     rotvec_to_matrix,
     triangulate_batched,
 )
+from openmocap_studio.pipeline.calibration.params import DEParams
 from openmocap_studio.pipeline.calibration.quality import image_coverage, rms
+
+__all__ = ["Correspondences", "DECalibrator", "DEParams"]
 
 #: A correspondence needs this many cameras to be triangulated.
 MIN_VIEWS = 2
@@ -85,78 +88,6 @@ class Correspondences:
                 f"{pts.shape[0]} cameras of points but {len(self.camera_ids)} ids "
                 f"and {len(self.sizes)} sizes"
             )
-
-
-@dataclass(frozen=True)
-class DEParams:
-    """The original dialog's fields (defaults as in OpenMoCap) plus a few of ours.
-
-    Attributes:
-        individuals: population size (exactly this many individuals).
-        generations: maximum generations.
-        differential_variation: DE's F (mutation), 0..2.
-        recombination: DE's CR, 0..1.
-        focal_min_px / focal_max_px: focal bounds, px (give ±1 % around a
-            chessboard focal when it is known).
-        max_rotation_deg: bound of each rotation-vector component, degrees.
-        translation_range: bound of each translation component of cameras ≥ 2,
-            in cam0–cam1 baselines.
-        shared_focal: one focal for all cameras (identical cameras).
-        polish: refine the best individual with least squares.
-        seed: random seed (None: random).
-        strategy: scipy DE strategy.
-        focal_tolerance: relative 1-sigma focal uncertainty above which the focal
-            is reported as not determined.
-        reference: ``(i, j, mm)``: correspondences i and j are ``mm`` apart; gives
-            a calibration in mm instead of unitless.
-        essential_seeds: put the closed-form relative poses (essential matrix at a
-            few focals across the bounds) into the initial population. Without
-            them DE with 30 individuals falls into the "nearly parallel cameras"
-            minimum for cameras 90° apart (the original's failure).
-    """
-
-    individuals: int = 30
-    generations: int = 1000
-    differential_variation: float = 0.84
-    recombination: float = 0.9
-    focal_min_px: float = 500.0
-    focal_max_px: float = 1500.0
-    max_rotation_deg: float = 90.0
-    translation_range: float = 3.0
-    shared_focal: bool = False
-    polish: bool = True
-    seed: int | None = 0
-    strategy: str = "best1bin"
-    focal_tolerance: float = 0.02
-    reference: tuple[int, int, float] | None = None
-    essential_seeds: bool = True
-
-    def __post_init__(self) -> None:
-        checks = [
-            (self.individuals >= 5, f"individuals must be ≥ 5, got {self.individuals}"),
-            (self.generations >= 1, f"generations must be ≥ 1, got {self.generations}"),
-            (
-                0.0 < self.differential_variation <= 2.0,
-                f"differential variation F must be in (0, 2], got {self.differential_variation}",
-            ),
-            (
-                0.0 <= self.recombination <= 1.0,
-                f"recombination CR must be in [0, 1], got {self.recombination}",
-            ),
-            (
-                0.0 < self.focal_min_px <= self.focal_max_px,
-                f"focal bounds must satisfy 0 < min ≤ max, got "
-                f"{self.focal_min_px}..{self.focal_max_px}",
-            ),
-            (
-                0.0 < self.max_rotation_deg <= 180.0,
-                f"max rotation must be in (0, 180] degrees, got {self.max_rotation_deg}",
-            ),
-            (self.translation_range > 0, "translation range must be positive"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise CalibrationError(message)
 
 
 class _Model:

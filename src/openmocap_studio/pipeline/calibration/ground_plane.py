@@ -15,30 +15,19 @@ from dataclasses import replace
 
 import numpy as np
 
-from openmocap_studio.errors import InputError
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.camera_model import CameraModel
 from openmocap_studio.pipeline.calibration.base import CalibrationError
 from openmocap_studio.pipeline.calibration.geometry import kabsch
+from openmocap_studio.pipeline.calibration.params import DEFAULT_LFRAME_MM
 from openmocap_studio.pipeline.reconstruction.triangulation import (
     normalize_points,
     poses_of,
     triangulate_dlt,
 )
 
-#: Spec §5 default layout, mm.
-LFRAME_MM = np.array([[0.0, 0.0, 0.0], [400.0, 0.0, 0.0], [0.0, 200.0, 0.0]])
-
-
-def parse_lframe(text: str, source: str = "--lframe") -> np.ndarray:
-    """``"0,0,0:400,0,0:0,200,0"`` → ``(M, 3)`` mm, M ≥ 3 (InputError otherwise)."""
-    try:
-        pts = np.array([[float(v) for v in p.split(",")] for p in text.split(":")])
-    except ValueError:
-        raise InputError(f"L-frame must be x,y,z:x,y,z:... in mm, got {text!r}", source) from None
-    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 3:
-        raise InputError(f"L-frame needs ≥ 3 points x,y,z, got {text!r}", source)
-    return pts
+#: Spec §5 default layout, mm: ``(3, 3)``.
+LFRAME_MM = np.array(DEFAULT_LFRAME_MM)
 
 
 def static_points(frames: Sequence[np.ndarray | None], n_markers: int) -> np.ndarray | None:

@@ -8,7 +8,6 @@ detected the same way everywhere.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from os import PathLike
 from typing import Any
 
@@ -16,20 +15,16 @@ import numpy as np
 
 from openmocap_studio.errors import DamagedFrameError, InputError
 from openmocap_studio.io.take import TakeInfo, read_frame, warn_damaged
-from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels
-from openmocap_studio.pipeline.calibration.base import (
-    CALIBRATORS,
-    CalibrationResult,
-    ProgressCallback,
-)
-from openmocap_studio.pipeline.calibration.ground_plane import (
-    LFRAME_MM,
-    align_to_lframe,
-    static_points,
-)
+from openmocap_studio.pipeline.calibration.base import ProgressCallback
+from openmocap_studio.pipeline.calibration.ground_plane import static_points
+from openmocap_studio.pipeline.calibration.params import WandFloorParams
 from openmocap_studio.pipeline.calibration.wand import WandSamples
 from openmocap_studio.pipeline.calibration.wand_detection import collect_wand_points
+from openmocap_studio.pipeline.calibration.wand_floor import (
+    WandFloorCalibration,
+    calibrate_wand_floor,
+)
 from openmocap_studio.pipeline.detection import threshold_cc  # noqa: F401  (registers it)
 from openmocap_studio.pipeline.detection.base import DETECTORS
 from openmocap_studio.pipeline.detection.take_settings import tune_for_take
@@ -150,41 +145,24 @@ def follow_labels(
     return np.stack(cols), [n for _ in range(start, stop) for n in names]
 
 
-@dataclass(frozen=True)
-class WandTakeCalibration:
-    """The outcome of :func:`calibrate_wand_take`.
-
-    Attributes:
-        result: the wand calibration and its quality (world = camera 0).
-        calibration: the calibration to use: floor-aligned when an L-frame take
-            was given, else ``result.calibration``.
-        lframe_misfit_mm: RMS misfit of the L-frame layout, mm (NaN without one).
-    """
-
-    result: CalibrationResult
-    calibration: Calibration
-    lframe_misfit_mm: float
-
-
 def calibrate_wand_take(
     wand: WandSamples,
     floor: tuple[TakeInfo, TakePOIs] | None = None,
     *,
-    layout_mm: np.ndarray = LFRAME_MM,
-    floor_offset_mm: float = 0.0,
+    floor_params: WandFloorParams | None = None,
     params: Mapping[str, Any] | None = None,
     progress: ProgressCallback | None = None,
     floor_source: str = "L-frame take",
-) -> WandTakeCalibration:
-    """Wand calibration, then (with ``floor``: the L-frame take and its POIs) the
-    ground plane. Raises CalibrationError / InputError with what to do."""
-    result = CALIBRATORS.create("wand", **dict(params or {})).calibrate(wand, progress)
-    calibration, misfit = result.calibration, float("nan")
+) -> WandFloorCalibration:
+    """The wand + floor flow (``wand_floor.calibrate_wand_floor``) with the floor
+    from a take: ``floor`` is the L-frame take and its POIs, whose views are the
+    median of its frames showing exactly the layout's markers. Raises
+    CalibrationError / InputError with what to do."""
+    floor_params = floor_params or WandFloorParams()
+    views = None
     if floor is not None:
         take, pois = floor
-        if [c.id for c in take.cameras] != list(calibration.ids):
+        if [c.id for c in take.cameras] != list(wand.camera_ids):  # before the long work
             raise InputError("the L-frame take must have the wand take's cameras", floor_source)
-        layout = np.asarray(layout_mm, np.float64)
-        views = lframe_views(pois, len(layout))
-        calibration, misfit = align_to_lframe(calibration, views, layout, floor_offset_mm)
-    return WandTakeCalibration(result, calibration, misfit)
+        views = lframe_views(pois, len(floor_params.lframe_mm))
+    return calibrate_wand_floor(wand, views, floor=floor_params, params=params, progress=progress)

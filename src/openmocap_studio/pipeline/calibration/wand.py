@@ -44,6 +44,7 @@ from openmocap_studio.pipeline.calibration.geometry import (
     rotvec_to_matrix,
     triangulate_batched,
 )
+from openmocap_studio.pipeline.calibration.params import WandParams
 from openmocap_studio.pipeline.calibration.quality import (
     empty_region,
     image_coverage,
@@ -90,43 +91,6 @@ class WandSamples:
         object.__setattr__(self, "sizes", tuple((int(w), int(h)) for w, h in self.sizes))
         if len(self.camera_ids) != pts.shape[0] or len(self.sizes) != pts.shape[0]:
             raise CalibrationError("wand samples: one id and one size per camera needed")
-
-
-@dataclass(frozen=True)
-class WandParams:
-    """Settings of the wand calibration.
-
-    Attributes:
-        min_samples_per_camera: fewest wand frames a camera must see.
-        min_shared_samples: fewest shared frames for a camera pair to be linked.
-        min_coverage: fewest fraction of image cells with samples (else an error).
-        min_thickness: smallest spread of the wand markers across their best
-            plane relative to the largest spread (else "all in one plane").
-        max_frames: frames used by the bundle adjustment (spread evenly over
-            the take; every frame still counts in the quality report).
-        initial_focal_px: starting focal for every camera; None searches it.
-        intrinsics: known starting intrinsics per camera id (K, dist), e.g.
-            from a chessboard; None: searched and refined.
-        fix_intrinsics: hold the given intrinsics instead of refining them.
-        k2_min_coverage: k2 is refined only for cameras whose samples cover at
-            least this fraction of the image (it is unobservable without the
-            corners and would bend the edges); else it stays at its start (0).
-        outlier_px: observations further than this from the first solution
-            are dropped before the second pass.
-        max_rms_px: a solution worse than this is an error (not converged).
-    """
-
-    min_samples_per_camera: int = 30
-    min_shared_samples: int = 15
-    min_coverage: float = 0.15
-    min_thickness: float = 0.1
-    max_frames: int = 1200
-    initial_focal_px: float | None = None
-    intrinsics: Calibration | None = None
-    fix_intrinsics: bool = False
-    k2_min_coverage: float = 0.6
-    outlier_px: float = 3.0
-    max_rms_px: float = 2.0
 
 
 def _normalize(px: np.ndarray, f: float, c: np.ndarray) -> np.ndarray:

@@ -12,28 +12,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from openmocap_studio.errors import InputError
-
-
-def parse_spacing(text: str, source: str = "--wand") -> np.ndarray:
-    """``"0,150,500"`` → ``(K,)`` float64 mm, increasing, K ≥ 2 (InputError otherwise)."""
-    try:
-        values = np.array([float(v) for v in text.split(",")], np.float64)
-    except ValueError:
-        raise InputError(
-            f"wand spacing must be numbers in mm like 0,150,500, got {text!r}", source
-        ) from None
-    return check_spacing(values, source)
+from openmocap_studio.pipeline.calibration.params import check_wand_mm
 
 
 def check_spacing(spacing: Sequence[float] | np.ndarray, source: str = "--wand") -> np.ndarray:
-    s = np.asarray(spacing, np.float64).reshape(-1)
-    if len(s) < 2 or not np.all(np.isfinite(s)) or np.any(np.diff(s) <= 0):
-        raise InputError(
-            f"wand spacing needs ≥ 2 increasing positions in mm (like 0,150,500), got {s.tolist()}",
-            source,
-        )
-    return s
+    """``(K,)`` float64 mm wand positions, checked (CalibrationError naming ``source``)."""
+    return np.array(check_wand_mm(np.asarray(spacing, np.float64).reshape(-1), source))
 
 
 def find_wand(
