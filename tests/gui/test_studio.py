@@ -12,7 +12,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import QApplication, QSlider
+from PySide6.QtWidgets import QApplication, QPushButton, QSlider
 
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import WalkingScene
@@ -233,6 +233,24 @@ def test_threshold_in_the_panel_changes_the_poi_count(qtbot, studio):
         assert len(snap.pois) == len(expected)
         counts[threshold] = len(snap.pois)
     assert counts[20] != counts[230]  # low threshold merges neighbouring markers
+
+
+def test_the_panel_shows_what_the_automatic_detector_chose(qtbot, studio):
+    window, core = studio
+    step(qtbot, window, core)
+    form = window.parameters.forms["detector"]
+    form.refresh_auto()
+    text = form.auto_label.text()
+    # The synthetic rig's saturated markers: a high threshold, in every camera.
+    for cam in core.camera_ids:
+        assert f"{cam}: threshold" in text, text
+    assert form.editors["threshold"].text() == "auto"
+    qtbot.mouseClick(form.findChild(QPushButton, "retuneButton"), Qt.MouseButton.LeftButton)
+    step(qtbot, window, core)
+    assert set(core.detector_summaries()) == set(core.camera_ids)
+    core.update_params("detector", threshold=200, min_area=2.0, max_area=900.0)
+    form.refresh_auto()
+    assert "nothing is chosen automatically" in form.auto_label.text()
 
 
 def test_algorithm_menu_switches_live(qtbot, studio):

@@ -273,7 +273,7 @@ class MocapCore:
         self._set_source(
             _Source(
                 SourceKind.TAKE,
-                [ReplayCamera(take, cid) for cid in ids],
+                [ReplayCamera(take, cid, on_damaged=self._on_damaged_frame) for cid in ids],
                 calibration,
                 fps,
                 take.frame_count,
@@ -681,6 +681,14 @@ class MocapCore:
         if self._capture is not None:
             self._set_state(CoreState.LIVE)
         self.recordingFinished.emit(path, frames)
+
+    def _on_damaged_frame(self, error: Any) -> None:
+        """A replayed take's frame file that cannot be decoded (a dropped frame):
+        said once per file, on stderr and to the window."""
+        from openmocap_studio.io.take import warn_damaged
+
+        warn_damaged(error)
+        self.error.emit(error.warning)
 
     def _on_camera_status(self, camera_id: str, status: str, message: str) -> None:
         if status in ("lost", "bad-frame"):
