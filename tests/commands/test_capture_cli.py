@@ -30,7 +30,10 @@ def test_headless_synthetic_capture_without_a_display(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert lines[0] == str(out)
-    assert lines[1].startswith("60 frames, ") and "dropped" in lines[1] and "fps" in lines[1]
+    # The summary line last (spec §6); before it, on a machine too busy to keep up,
+    # the "overloaded: x %" line (this test checks behaviour, not speed).
+    assert lines[-1].startswith("60 frames, ") and "dropped" in lines[-1] and "fps" in lines[-1]
+    assert len(lines) == 2 or (len(lines) == 3 and lines[1].startswith("overloaded: "))
     assert "capture:" in r.stderr
     trc = read_trc(out)
     assert trc.xyz.shape[0] == 60 and trc.rate_hz == 40

@@ -38,6 +38,14 @@ def add_top_level_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--headless", action="store_true", help="capture without a window")
     g.add_argument("--synthetic", action="store_true", help="use the synthetic camera rig")
     g.add_argument("--take", metavar="DIR", help="replay a take folder")
+    g.add_argument(
+        "--hub",
+        metavar="ADDR",
+        help="be the hub of camera nodes listening at ADDR (tcp://127.0.0.1:5600; docs/nodes.md)",
+    )
+    g.add_argument("--calibration", metavar="CAL.json", help="the rig's calibration (--hub)")
+    g.add_argument("--labels", metavar="LABELS.json", help="initial labels (--hub)")
+    g.add_argument("--keys", metavar="DIR", help="CURVE keys of `openmocap-studio keys` (--hub)")
     g.add_argument("--duration", type=float, metavar="S", help="seconds to capture (synthetic)")
     g.add_argument("-o", "--output", metavar="OUT", help="recording: .trc or .csv")
     g.add_argument("--cameras", type=int, metavar="N", help="synthetic cameras (4)")
@@ -53,6 +61,26 @@ def add_top_level_options(parser: argparse.ArgumentParser) -> None:
     add_detector_options(parser.add_argument_group("detector options (spec §6)"))
 
 
+def use_hub_from_args(core: Any, args: argparse.Namespace) -> None:
+    """``--hub ADDR --calibration CAL.json [--labels L.json] [--keys DIR]``: the core
+    becomes the hub of camera nodes (spec §6)."""
+    from openmocap_studio.io.calibration_file import read_calibration
+    from openmocap_studio.io.labels_file import read_labels
+
+    if not getattr(args, "calibration", None):
+        raise InputError("the hub needs the rig's --calibration CAL.json", "--hub")
+    calibration = read_calibration(args.calibration)
+    labels = read_labels(args.labels) if getattr(args, "labels", None) else None
+    if labels is not None:
+        unknown = sorted(set(labels.cameras) - set(calibration.ids))
+        if unknown:
+            raise InputError(f"names camera(s) {', '.join(unknown)} not in the calibration",
+                             args.labels)  # fmt: skip
+    fps = getattr(args, "fps", None) or 100.0
+    core.use_hub(args.hub, calibration, labels=labels, keys_dir=getattr(args, "keys", None),
+                 fps=fps)  # fmt: skip
+
+
 def apply_detector_options(core: Any, args: argparse.Namespace) -> None:
     """The DETECTOR OPTIONS given on the command line, over the settings file's
     (for this run: a window run saves what the panel shows on exit)."""
@@ -65,9 +93,11 @@ def apply_detector_options(core: Any, args: argparse.Namespace) -> None:
 
 def is_scripted(args: argparse.Namespace) -> bool:
     """The command line asks for a capture that ends by itself (spec §6): something to
-    record (``-o`` or ``--record-take``) and ``--duration`` or a take to replay once."""
+    record (``-o`` or ``--record-take``) and ``--duration``, a take to replay once or
+    camera nodes (``--hub``)."""
     records = bool(getattr(args, "output", None) or getattr(args, "record_take", None))
     once = getattr(args, "duration", None) is not None or bool(getattr(args, "take", None))
+    once = once or bool(getattr(args, "hub", None))  # until every node sent its last frame
     return records and once
 
 
@@ -159,7 +189,13 @@ class ScriptedCapture:
         self.take_format = take_format
         fps = float(core.fps or 0.0)
         count = core.frame_count  # None: a live (synthetic) source
-        if count is None:
+        # Camera nodes with no --duration: until every node sent its last frame.
+        self.until_ended = bool(getattr(core, "is_hub", False)) and duration_s is None
+        self.frames: int | None
+        if self.until_ended:
+            self.frames = None
+            self.timeout_s = None
+        elif count is None:
             duration_s = DEFAULT_DURATION_S if duration_s is None else duration_s
             self.frames = max(1, round(duration_s * fps))
             self.timeout_s: float | None = duration_s * 3 + TIMEOUT_MARGIN_S
@@ -211,8 +247,13 @@ class ScriptedCapture:
 
     @property
     def finished(self) -> bool:
-        """Every recording has finished (N frame sets written, or the take ended)."""
-        return self.core.recording_path is None and not self.core.is_recording_take
+        """Every recording has finished (N frame sets written, or the take ended;
+        camera nodes: every node ended and the last frame set was written)."""
+        core = self.core
+        if self.until_ended and core.cameras_ended:
+            core.stop_recording()
+            core.stop_take_recording()
+        return core.recording_path is None and not core.is_recording_take
 
     def poll(self, progress: TextIO | None = None) -> bool:
         """True once finished; prints the progress (stderr) about once a second.
@@ -226,7 +267,8 @@ class ScriptedCapture:
         if now - self._last_progress >= 1.0:
             self._last_progress = now
             stream = progress or sys.stderr
-            print(f"capture: {self.frames_done}/{self.frames} frames", file=stream, flush=True)
+            total = "?" if self.frames is None else self.frames
+            print(f"capture: {self.frames_done}/{total} frames", file=stream, flush=True)
         return False
 
     def wait(self, interval_s: float = 0.02) -> None:
@@ -260,8 +302,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.output and not getattr(args, "record_take", None):
         raise InputError("a headless capture needs -o OUT (.trc or .csv) or --record-take", "-o")
-    if bool(args.synthetic) == bool(args.take):
-        raise InputError("give exactly one of --synthetic or --take DIR", "--headless")
+    if sum(map(bool, (args.synthetic, args.take, getattr(args, "hub", None)))) != 1:
+        raise InputError("give exactly one of --synthetic, --take DIR or --hub ADDR", "--headless")
     core = MocapCore.instance()
     settings = load_settings(args.settings) if args.settings else core.settings()
     core.apply_settings(settings)
@@ -276,6 +318,8 @@ def run(args: argparse.Namespace) -> int:
             if not fps > 0:
                 raise InputError(f"{fps}: must be positive", "--fps")
             core.use_synthetic_rig(cameras, scene, fps, realtime=True)
+        elif getattr(args, "hub", None):
+            use_hub_from_args(core, args)
         else:
             core.open_take(args.take, realtime=False)
             if core.calibration is None:

@@ -27,6 +27,7 @@ from openmocap_studio.commands.capture import (
     ScriptedCapture,
     apply_detector_options,
     is_scripted,
+    use_hub_from_args,
 )
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import icon, prepare_qt
@@ -56,7 +57,9 @@ def configure_core(core: object, args: argparse.Namespace) -> Path:
             print(f"openmocap-studio: ignoring unreadable settings {path}", file=sys.stderr)
     apply_detector_options(core, args)
     take = getattr(args, "take", None)
-    if take:
+    if getattr(args, "hub", None):
+        use_hub_from_args(core, args)
+    elif take:
         core.open_take(take)
     else:
         rig = core.settings().synthetic

@@ -100,6 +100,7 @@ class SourceKind(enum.Enum):
     SYNTHETIC = "synthetic"
     TAKE = "take"
     CAMERAS = "cameras"
+    HUB = "hub"
 
 
 @dataclasses.dataclass
@@ -117,6 +118,8 @@ class _Source:
     catch_up: bool = False
     #: A take's detector.json (io.detector_settings_file.RecordedDetector), or None.
     recorded_detector: Any = None
+    #: Camera nodes' hub (runtime/hub.py NodeHub), or None.
+    hub: Any = None
 
 
 class MocapCore:
@@ -177,6 +180,9 @@ class MocapCore:
         if core is not None:
             core.stop()
             core.stop_stream()
+            hub = getattr(core._source, "hub", None)
+            if hub is not None:
+                hub.close()
 
     # --------------------------------------------------------------- sources
     def use_synthetic_rig(
@@ -326,6 +332,55 @@ class MocapCore:
             labels,
         )
 
+    def use_hub(
+        self,
+        address: str,
+        calibration: Calibration,
+        *,
+        labels: InitialLabels | None = None,
+        keys_dir: str | PathLike[str] | None = None,
+        fps: float = 100.0,
+        sync: str = "index",
+    ) -> None:
+        """Camera nodes (``openmocap-studio node``) as the rig: listen at ``address``
+        and take the nodes whose ids are cameras of ``calibration`` (runtime/hub.py).
+        A node not there yet, or gone, is a lost camera until it is back. ``fps``:
+        the nodes' rate (Hz), for the queues and a ``--duration``; ``sync``: "index"
+        (nodes share the hub's software trigger) or "timestamp"."""
+        from openmocap_studio.runtime.hub import NodeHub
+
+        sizes = {c.id: (c.width, c.height) for c in calibration.cameras}
+        hub = NodeHub(address, sizes, fps, keys_dir=keys_dir)
+        try:
+            self.use_cameras(list(hub.cameras.values()), calibration, labels=labels, sync=sync)
+        except BaseException:
+            hub.close()
+            raise
+        assert self._source is not None
+        self._source.hub = hub
+        self._source.kind = SourceKind.HUB
+        self.sourceChanged.emit()
+
+    @property
+    def is_hub(self) -> bool:
+        """The source is camera nodes (use_hub)."""
+        return getattr(self._source, "hub", None) is not None
+
+    def node_stats(self) -> dict[str, Any]:
+        """Camera id → runtime.hub.NodeStats of a hub source's nodes ({} otherwise)."""
+        hub = getattr(self._source, "hub", None)
+        return hub.stats() if hub is not None else {}
+
+    @property
+    def cameras_ended(self) -> bool:
+        """Every camera of a running source has ended (a replayed take's last frame,
+        every node's ``end``) and the capture thread has nothing left to do."""
+        if self._capture is None or not self._vcs:
+            return False
+        if any(vc.status != "ended" for vc in self._vcs.values()):
+            return False
+        return self._capture.backlog() == 0 and not self._capture.assembler.pending
+
     def camera(self, camera_id: str) -> AbstractCamera:
         """The source's camera object (e.g. a SyntheticCamera, for its ground truth)."""
         for cam in self._source.cameras if self._source else []:
@@ -365,6 +420,9 @@ class MocapCore:
     ) -> None:
         running = self.is_running
         self.stop()
+        old_hub = getattr(self._source, "hub", None)
+        if old_hub is not None and old_hub is not source.hub:
+            old_hub.close()
         self._source = source
         self._vcs = {}
         self._capture = None
@@ -952,6 +1010,11 @@ class MocapCore:
         choice = StageChoice(self._settings.stage(stage).name, params_dict(params))
         self._settings = dataclasses.replace(self._settings, **{stage: choice})
         self._push_stage(stage, replace=False, changes=changes)
+        hub = getattr(self._source, "hub", None)
+        if stage == "detector" and hub is not None:
+            # Camera nodes detect where the cameras are: the change goes to them.
+            for cam in hub.cameras.values():
+                cam.set_detector_params(params_dict(params))
         self.paramsChanged.emit(stage)
 
     def _push_stage(self, stage: str, *, replace: bool, changes: dict | None = None) -> None:

@@ -98,6 +98,11 @@ class FrameSetAssembler:
         self._emitted = -1
         self._t0: float | None = None
 
+    @property
+    def pending(self) -> int:
+        """Frame sets still waiting for a camera."""
+        return len(self._pending)
+
     # ------------------------------------------------------------------ input
     def slot(self, report: CameraReport) -> int:
         if self.sync == "index":

@@ -429,7 +429,8 @@ class VideoController:
     def _process_frame(self, frame: Frame, arrival: float) -> None:
         """Detect one frame and hand it to the capture thread."""
         t0 = time.perf_counter()
-        pois = self.stage.detect(frame.image, frame.index)
+        # A camera node detected where the camera is: its POIs come with the frame.
+        pois = frame.pois if frame.pois is not None else self.stage.detect(frame.image, frame.index)
         detect_s = time.perf_counter() - t0
         self.frames += 1
         self.last_index = frame.index
