@@ -1,5 +1,9 @@
 """File → Cameras…: find the cameras plugged in, open several, see their settings live.
 
+When the studio is the hub of camera nodes (``--hub``), the table lists the
+nodes: connected or not, messages and bytes per second, frames dropped (by the
+node / by the hub) and the clock offset's error.
+
 The list comes from :func:`~openmocap_studio.cameras.discovery.discover_cameras`
 (V4L2 / OpenCV devices and PS3 Eyes, with names). The checked ones are opened
 with the size, rate, exposure and gain asked for and become the studio's source
@@ -144,6 +148,11 @@ class CamerasDialog(QDialog):
         self._timer.setInterval(REFRESH_MS)
         self._timer.timeout.connect(self.refresh_settings)
         self.refresh()
+        if getattr(self._core, "is_hub", False):
+            # The studio is the hub of camera nodes: they are its open cameras.
+            self.opened = [self._core.camera(cid) for cid in self._core.camera_ids]
+            self.refresh_settings()
+            self._timer.start()
 
     # -------------------------------------------------------------- discovery
     def refresh(self) -> None:
@@ -241,6 +250,19 @@ class CamerasDialog(QDialog):
                 with contextlib.suppress(Exception):
                     snap = self._core.latest_camera(cam.camera_id)
                 cells["Status"] = snap.status if snap is not None else "open"
+                node = getattr(cam, "stats", None)
+                if node is not None and hasattr(node, "bytes_per_s"):  # a camera node
+                    link = "connected" if node.connected else "not connected"
+                    clock = (
+                        ""
+                        if node.clock_error_ms == math.inf
+                        else (f", clock ±{node.clock_error_ms:.1f} ms")
+                    )
+                    cells["Status"] = (
+                        f"{cells['Status']} — node {link}, {node.messages_per_s:.0f} msg/s, "
+                        f"{node.bytes_per_s / 1e3:.1f} kB/s, dropped {node.node_dropped}"
+                        f"+{node.hub_dropped}{clock}"
+                    )
                 for col, key in enumerate(SETTINGS_COLUMNS):
                     item = self.table.item(row, col)
                     if item is None:

@@ -141,6 +141,11 @@ class NodeCamera(AbstractCamera):
         return True  # a node never waits for the studio: it drops and counts
 
     @property
+    def source_name(self) -> str:
+        """What File → Cameras… shows: the node's own source."""
+        return f"node: {self.stats.source or '(not connected)'}"
+
+    @property
     def resolution(self) -> tuple[int, int]:
         return self._size
 
@@ -203,9 +208,7 @@ class NodeHub:
         import zmq
 
         self.address = parse_address(address)
-        self.cameras = {
-            cid: NodeCamera(self, cid, w, h, fps) for cid, (w, h) in cameras.items()
-        }
+        self.cameras = {cid: NodeCamera(self, cid, w, h, fps) for cid, (w, h) in cameras.items()}
         self.rejected = 0  # malformed, oversized, unknown kind
         self.unknown = 0  # messages of ids not in the calibration (or before a hello)
         self.start_at: float | None = None
