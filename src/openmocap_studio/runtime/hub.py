@@ -79,6 +79,9 @@ class NodeStats:
     bytes_per_s: float = 0.0
     messages_per_s: float = 0.0
     last_seen: float = 0.0
+    #: Exposure → arrival at the hub of the last frames, s (the network's share of
+    #: the node-frame → 3D latency; the studio's camera → 3D latency is the rest).
+    transport_s: collections.deque = field(default_factory=lambda: collections.deque(maxlen=1000))
     _window: collections.deque = field(default_factory=lambda: collections.deque(maxlen=400))
 
     def count(self, now: float, size: int) -> None:
@@ -380,7 +383,9 @@ class NodeHub:
             cam.stats.frames += 1
             cam.stats.node_dropped = int(msg.header.get("node_dropped", 0) or 0)
             start = self.start_at if self.start_at is not None else 0.0
-            cam._push(int(msg.header["index"]), float(msg.header["time_s"]) - start, pois_from(msg))
+            exposed = float(msg.header["time_s"])
+            cam.stats.transport_s.append(now - exposed)
+            cam._push(int(msg.header["index"]), exposed - start, pois_from(msg))
         elif msg.kind == "preview":
             image = cv2.imdecode(np.frombuffer(msg.payload, np.uint8), cv2.IMREAD_GRAYSCALE)
             if image is None:
