@@ -73,9 +73,10 @@ def _run_studio(args: argparse.Namespace) -> int:
         from openmocap_studio.commands.capture import run
 
         return run(args)
+    from openmocap_studio.commands.capture import configure_studio_core
     from openmocap_studio.gui.app import main as gui_main
 
-    return gui_main(args)
+    return gui_main(args, lambda core: configure_studio_core(core, args))
 
 
 if __name__ == "__main__":

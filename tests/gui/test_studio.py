@@ -17,6 +17,7 @@ from PySide6.QtWidgets import QApplication, QPushButton, QSlider
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import WalkingScene
 from openmocap_studio.cameras.synth_take import render_take
+from openmocap_studio.commands.capture import configure_studio_core
 from openmocap_studio.gui.app import main as studio_main
 from openmocap_studio.gui.main_window import MainWindow
 from openmocap_studio.io.trc import read_trc
@@ -302,7 +303,7 @@ def test_app_main_runs_and_stops_cleanly(qtbot, tmp_path, monkeypatch):
         output=None,
         settings=None,
     )
-    assert studio_main(args) == 0
+    assert studio_main(args, lambda core: configure_studio_core(core, args)) == 0
     assert seen == {"cameras": ["cam0", "cam1"], "state": "live"}
     assert MocapCore.instance().state.value == "idle"
     assert (tmp_path / "config" / "openmocap-studio" / "settings.json").is_file()

@@ -7,7 +7,7 @@ is kept in QSettings.
 
 With ``--duration S -o OUT`` (or ``--take DIR -o OUT``: the whole take once) the
 window records that much, closes and exits by itself, printing what the headless
-capture prints (commands/capture.py ``ScriptedCapture``, spec §6). With ``-o``
+capture prints (runtime/scripted_capture.py ``ScriptedCapture``, spec §6). With ``-o``
 alone, OUT is where the Record action writes.
 """
 
@@ -17,66 +17,27 @@ import argparse
 import contextlib
 import gc
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication
 
-from openmocap_studio.commands.capture import (
-    CaptureSummary,
-    ScriptedCapture,
-    apply_detector_options,
-    is_scripted,
-    use_hub_from_args,
-)
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import icon, prepare_qt
 from openmocap_studio.gui.main_window import SETTINGS_APP, SETTINGS_ORG, MainWindow
-
-
-def _settings_path(args: argparse.Namespace) -> tuple[Path, bool]:
-    """The settings file to use and whether it must exist (given on the command line)."""
-    from openmocap_studio.runtime.settings import default_settings_path
-
-    given = getattr(args, "settings", None)
-    return (Path(given), True) if given else (default_settings_path(), False)
-
-
-def configure_core(core: object, args: argparse.Namespace) -> Path:
-    """Apply the settings file and open the source named by ``args`` (not started).
-    Returns the settings path to save to on exit."""
-    from openmocap_studio.runtime.settings import load_settings
-
-    path, required = _settings_path(args)
-    if required or path.is_file():
-        try:
-            core.apply_settings(load_settings(path))
-        except InputError:
-            if required:
-                raise
-            print(f"openmocap-studio: ignoring unreadable settings {path}", file=sys.stderr)
-    apply_detector_options(core, args)
-    take = getattr(args, "take", None)
-    if getattr(args, "hub", None):
-        use_hub_from_args(core, args)
-    elif take:
-        core.open_take(take)
-    else:
-        rig = core.settings().synthetic
-        core.use_synthetic_rig(
-            getattr(args, "cameras", None) or rig.cameras,
-            getattr(args, "scene", None) or rig.scene,
-            getattr(args, "fps", None) or rig.fps,
-        )
-    return path
-
+from openmocap_studio.runtime.scripted_capture import CaptureSummary, ScriptedCapture, is_scripted
 
 # How often the GUI thread collects garbage (ms): see main().
 GC_INTERVAL_MS = 2000
 
 
-def main(args: argparse.Namespace) -> int:
-    """Run the studio until its window closes; the core is stopped (threads joined)."""
+def main(args: argparse.Namespace, configure: Callable[[Any], Path]) -> int:
+    """Run the studio until its window closes; the core is stopped (threads joined).
+    ``configure(core)`` applies the command line's settings and source to the core
+    (commands/capture.py ``configure_studio_core``) and returns the settings file
+    to save to on exit."""
     from openmocap_studio.runtime.core import MocapCore
     from openmocap_studio.runtime.settings import save_settings
 
@@ -87,7 +48,7 @@ def main(args: argparse.Namespace) -> int:
     app.setApplicationDisplayName("OpenMoCap Studio")
     app.setWindowIcon(icon("studio"))
     core = MocapCore.instance()
-    settings_path = configure_core(core, args)
+    settings_path = configure(core)
     script: _Script | None = None
     try:
         capture = ScriptedCapture.from_args(core, args) if is_scripted(args) else None

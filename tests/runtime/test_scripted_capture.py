@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import time
 
-from openmocap_studio.commands.capture import CaptureSummary, ScriptedCapture
 from openmocap_studio.runtime import capture_controller
 from openmocap_studio.runtime.core import MocapCore
+from openmocap_studio.runtime.scripted_capture import CaptureSummary, ScriptedCapture
 
 
 def test_summary_lines_say_overloaded_before_the_summary_line() -> None:
@@ -20,9 +20,7 @@ def test_summary_lines_say_overloaded_before_the_summary_line() -> None:
     ]
 
 
-def test_a_capture_that_does_not_keep_up_is_summarised_as_overloaded(
-    tmp_path, monkeypatch
-) -> None:
+def test_a_capture_that_does_not_keep_up_is_summarised_as_overloaded(tmp_path, monkeypatch) -> None:
     real_finish = capture_controller.CaptureController._finish
 
     def slow_finish(self, fs, time_s, *, lockstep=False):
