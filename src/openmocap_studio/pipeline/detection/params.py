@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
-from typing import Any, Literal
+from typing import Literal
 
 from openmocap_studio.errors import InputError
-from openmocap_studio.pipeline.param_fields import AUTO, Auto
+from openmocap_studio.pipeline.param_fields import AUTO, Auto, is_int, is_number
 
 AreaUnit = Literal["percent", "px"]
 Backend = Literal["auto", "numba", "opencv"]
@@ -21,14 +20,6 @@ MAX_PAD_PX = 32
 
 #: Marks a field as one of the DETECTOR OPTIONS of every command that detects (spec §6).
 CLI = {"cli": True}
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,7 +54,7 @@ class ThresholdCCParams:
     def __post_init__(self) -> None:
         t = self.threshold
         if t != AUTO:
-            if not _is_int(t) or not 0 <= t <= 255:
+            if not is_int(t) or not 0 <= t <= 255:
                 raise InputError(
                     f"threshold must be an integer in 0-255 or 'auto', got {t!r}", "threshold"
                 )
@@ -72,7 +63,7 @@ class ThresholdCCParams:
             v = getattr(self, name)
             if v == AUTO:
                 continue
-            if not _is_number(v):
+            if not is_number(v):
                 raise InputError(f"{name} must be a number or 'auto', got {v!r}", name)
             if not math.isfinite(v) or v < 0:
                 raise InputError(f"{name} must be finite and >= 0, got {v!r}", name)
@@ -92,7 +83,7 @@ class ThresholdCCParams:
                 f"backend must be 'auto', 'numba' or 'opencv', got {self.backend!r}", "backend"
             )
         p = self.pad_px
-        if not _is_int(p) or not 0 <= p <= MAX_PAD_PX:
+        if not is_int(p) or not 0 <= p <= MAX_PAD_PX:
             raise InputError(f"pad_px must be an integer in 0-{MAX_PAD_PX}, got {p!r}", "pad_px")
         object.__setattr__(self, "pad_px", int(p))
 
