@@ -242,7 +242,8 @@ class WandParams:
             least this fraction of the image (it is unobservable without the
             corners and would bend the edges); else it stays at its start (0).
         outlier_px: observations further than this from the first solution
-            are dropped before the second pass.
+            (and than 5 sigma of the residuals' robust scale) are dropped before
+            the second pass.
         max_rms_px: a solution worse than this is an error (not converged).
     """
 

@@ -367,7 +367,11 @@ class WandCalibrator(AbstractCalibrator):
         )
         report(progress, 0.6, rms(res.reshape(-1, 2)))
         err = np.linalg.norm(res, axis=-1)
-        limit = max(p.outlier_px, 5.0 * rms(err.ravel()))
+        # 5 sigma of the residuals' robust scale (the median of a 2D Gaussian error's
+        # length is 1.177 sigma): the RMS, inflated by the outliers themselves, let
+        # outliers of 5-20 px through (2 % of them moved the cameras by 10-32 mm).
+        sigma = float(np.nanmedian(err)) / 1.1774 if np.isfinite(err).any() else 0.0
+        limit = max(p.outlier_px, 5.0 * sigma)
         obs[err > limit] = np.nan
         bundle, res = adjust(
             bundle,
