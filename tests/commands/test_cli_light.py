@@ -61,6 +61,8 @@ def _run(*argv: str) -> tuple[object, list[str], str]:
         ("calibrate", "chessboard", "--help"),
         ("clean", "--help"),
         ("export", "--help"),
+        ("node", "--help"),
+        ("keys", "--help"),
     ],
     ids=lambda a: " ".join(a) or "build_parser",
 )
