@@ -51,7 +51,12 @@ from openmocap_studio.pipeline.calibration.bundle_adjustment import (
 from openmocap_studio.pipeline.calibration.bundle_adjustment import adjust as ceres_adjust
 from openmocap_studio.pipeline.calibration.geometry import rotvec_to_matrix
 from openmocap_studio.pipeline.calibration.quality import image_coverage, rms
-from openmocap_studio.pipeline.calibration.wand import WandCalibrator, WandParams, WandSamples
+from openmocap_studio.pipeline.calibration.wand import (
+    WandCalibrator,
+    WandParams,
+    WandSamples,
+    outlier_limit,
+)
 
 SPACING = np.array([0.0, 150.0, 500.0])
 SIGMA_PX = 0.1  # detection noise of the wand tests
@@ -290,7 +295,7 @@ def two_passes(
     iterations.append(0)
     bundle, res = adjust(start, obs, fix_k2=fix_k2, max_nfev=50, on_iteration=count)
     err = np.linalg.norm(res, axis=-1)
-    limit = max(WandParams().outlier_px, 5.0 * rms(err.ravel()))
+    limit = outlier_limit(err, WandParams().outlier_px)
     kept = obs.copy()
     kept[err > limit] = np.nan
     iterations.append(0)

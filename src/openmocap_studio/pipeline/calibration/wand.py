@@ -60,6 +60,18 @@ from openmocap_studio.pipeline.reconstruction.triangulation import (
 )
 
 
+def outlier_limit(err: np.ndarray, outlier_px: float) -> float:
+    """The residual length (px) beyond which an observation is an outlier after the
+    first pass: ``outlier_px``, or 5 sigma of the residuals' robust scale when that
+    is larger (the median of a 2D Gaussian error's length is 1.177 sigma). Not 5x
+    their RMS: inflated by the outliers themselves (3.9 px against 0.15 px), it let
+    5-20 px outliers through, and 2 % of them moved the cameras by 10-32 mm.
+
+    ``err``: residual lengths px, any shape, NaN where unobserved."""
+    sigma = float(np.nanmedian(err)) / 1.1774 if np.isfinite(err).any() else 0.0
+    return max(float(outlier_px), 5.0 * sigma)
+
+
 @dataclass(frozen=True)
 class WandSamples:
     """The wand seen by C cameras over F frames.
@@ -367,12 +379,7 @@ class WandCalibrator(AbstractCalibrator):
         )
         report(progress, 0.6, rms(res.reshape(-1, 2)))
         err = np.linalg.norm(res, axis=-1)
-        # 5 sigma of the residuals' robust scale (the median of a 2D Gaussian error's
-        # length is 1.177 sigma): the RMS, inflated by the outliers themselves, let
-        # outliers of 5-20 px through (2 % of them moved the cameras by 10-32 mm).
-        sigma = float(np.nanmedian(err)) / 1.1774 if np.isfinite(err).any() else 0.0
-        limit = max(p.outlier_px, 5.0 * sigma)
-        obs[err > limit] = np.nan
+        obs[err > outlier_limit(err, p.outlier_px)] = np.nan
         bundle, res = adjust(
             bundle,
             obs,
