@@ -46,7 +46,7 @@ NODE_TIMEOUT_S = 1.5
 #: The session (frame 0 of every node) starts this long after every camera's node
 #: said hello, s; or, when some never come, WAIT_FOR_NODES_S after the first did
 #: (the others join the running session at the frame due then).
-START_DELAY_S = 0.5
+START_DELAY_S = 2.0
 WAIT_FOR_NODES_S = 10.0
 #: Frames a camera queue holds before it drops the oldest (s of frames at its rate).
 QUEUE_SECONDS = 2.0

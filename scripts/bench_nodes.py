@@ -1,0 +1,289 @@
+"""Camera nodes on this machine (loopback): what the hub records and sustains.
+
+Modes (each prints its numbers; docs/benchmarks.md quotes them):
+
+- ``take``: a rendered 4-camera walking take at 100 Hz is replayed by four node
+  processes (``openmocap-studio node --take DIR --id camK``) in real time to a
+  headless hub in this process; the hub's TRC is compared with ``process`` on the
+  same take (frames, marker cells filled, largest difference), with the camera
+  frames dropped and the latency: node exposure → hub (the network's share) and
+  hub frame → 3D, medians and p95.
+- ``synthetic``: N node processes (default 8), each one camera of the built-in
+  synthetic rig at 100 Hz, for S seconds: what the hub sustains (frame sets per
+  second, camera frames dropped by the nodes and the hub, overloaded share), POI
+  messages and bytes per second per node.
+- ``faults``: 4 synthetic nodes; one is killed after 3 s and started again 2 s
+  later, then the hub is restarted (the nodes reconnect by themselves): frames
+  the others lost, the killed node shown lost and used again.
+
+Usage::
+
+    python scripts/bench_nodes.py [take|synthetic|faults|all] [--nodes 8] [--seconds 10]
+        [--frames 1000] [--burn]
+
+``--burn`` runs a second process burning one core throughout (headroom).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from openmocap_studio.io.calibration_file import read_calibration, write_calibration
+from openmocap_studio.io.labels_file import read_labels
+from openmocap_studio.io.trc import read_trc
+from openmocap_studio.runtime.core import MocapCore
+from openmocap_studio.runtime.scripted_capture import ScriptedCapture
+
+CLI = [sys.executable, "-m", "openmocap_studio.cli"]
+
+
+def free_address() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+def _burn(stop) -> None:  # pragma: no cover - a busy loop in another process
+    x = 0
+    while not stop.is_set():
+        x += 1
+
+
+def start_node(address: str, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [*CLI, "node", "--hub", address, "-q", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def percentile(values, q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else float("nan")
+
+
+def hub_latencies(core: MocapCore) -> tuple[list[float], list[float]]:
+    """(hub frame → 3D ms per frame set, exposure → hub ms per node frame)."""
+    hub_ms = [fs.latency_ms for fs in core.stage_history(3600.0)]
+    transport = [1e3 * t for stats in core.node_stats().values() for t in stats.transport_s]
+    return hub_ms, transport
+
+
+# ---------------------------------------------------------------------- take
+def run_take(frames: int, work: Path) -> None:
+    take = work / "take"
+    subprocess.run(
+        [*CLI, "synth", "walking", str(take), "--cameras", "4", "--frames", str(frames),
+         "--fps", "100", "-q"], check=True, capture_output=True,
+    )  # fmt: skip
+    ref = work / "process.trc"
+    subprocess.run(
+        [*CLI, "process", str(take), "--calibration", str(take / "calibration.json"),
+         "--labels", str(take / "labels.json"), "-o", str(ref), "-q"],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    address = free_address()
+    core = MocapCore.instance()
+    try:
+        calibration = read_calibration(take / "calibration.json")
+        core.use_hub(address, calibration, labels=read_labels(take / "labels.json"))
+        out = work / "hub.trc"
+        capture = ScriptedCapture(core, output=out)
+        capture.start()
+        core.start()
+        nodes = [start_node(address, "--take", str(take), "--id", c) for c in calibration.ids]
+        while not capture.poll(progress=open("/dev/null", "w")):  # noqa: SIM115
+            time.sleep(0.05)
+        hub_ms, transport = hub_latencies(core)
+        stats = core.node_stats()
+        summary = capture.finish()
+    finally:
+        MocapCore.reset_instance()
+    for node in nodes:
+        node.wait(timeout=30)
+    a, b = read_trc(ref), read_trc(out)
+    n = min(len(a.xyz), len(b.xyz))
+    fa, fb = np.isfinite(a.xyz[:n]), np.isfinite(b.xyz[:n])
+    both = fa & fb
+    diff = float(np.abs(a.xyz[:n][both] - b.xyz[:n][both]).max()) if both.any() else float("nan")
+    same_rows = int(np.all((fa == fb).reshape(n, -1), axis=1).sum())
+    print(f"take: 4 nodes x 100 Hz replaying {frames} frames -> headless hub")
+    print(f"  hub summary: {summary.line}  (overloaded share {summary.overloaded_share})")
+    print(f"  TRC frames: process {len(a.xyz)} (first {a.first_frame}), hub {len(b.xyz)} "
+          f"(first {b.first_frame}); names equal: {a.names == b.names}")  # fmt: skip
+    print(f"  marker cells filled: process {fa.mean():.4f}, hub {fb.mean():.4f}; rows with "
+          f"the same cells {same_rows}/{n}; largest difference {diff:.6f} mm")  # fmt: skip
+    print(f"  latency ms: exposure->hub median {percentile(transport, 50):.2f} p95 "
+          f"{percentile(transport, 95):.2f}; hub frame->3D median {percentile(hub_ms, 50):.2f} "
+          f"p95 {percentile(hub_ms, 95):.2f}; sum of medians "
+          f"{percentile(transport, 50) + percentile(hub_ms, 50):.2f}")  # fmt: skip
+    for cid, s in stats.items():
+        print(f"  {cid}: {s.frames} frames, node dropped {s.node_dropped}, hub dropped "
+              f"{s.hub_dropped}")  # fmt: skip
+
+
+# ----------------------------------------------------------------- synthetic
+def synthetic_calibration(n: int, work: Path) -> Path:
+    """The calibration of the synthetic rig the nodes film (commands/node.py)."""
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import scene_from_name_or_file
+
+    scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
+    rig = SyntheticRig.around(scene, n, width=640, height=480, seed=0)
+    path = work / f"synthetic{n}.json"
+    write_calibration(rig.calibration, path)
+    return path
+
+
+def run_synthetic(n: int, seconds: float, work: Path) -> None:
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import scene_from_name_or_file
+    from openmocap_studio.cameras.synth_take import initial_labels
+
+    cal_path = synthetic_calibration(n, work)
+    calibration = read_calibration(cal_path)
+    scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
+    rig = SyntheticRig.around(scene, n, width=640, height=480, seed=0)
+    labels = initial_labels(rig.cameras(noise_sigma=2.0, seed=0, fps=100.0), 0)
+    address = free_address()
+    core = MocapCore.instance()
+    try:
+        core.use_hub(address, calibration, labels=labels)
+        out = work / f"synthetic{n}.trc"
+        capture = ScriptedCapture(core, output=out, duration_s=seconds)
+        nodes = [
+            start_node(address, "--camera", "synthetic", "--cameras", str(n), "--id", c)
+            for c in calibration.ids
+        ]
+        # Record from the moment every node delivers (they start in ~2 s).
+        core.start()
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not all(s.frames > 0 for s in core.node_stats().values()):
+            time.sleep(0.05)
+        capture.start()
+        t0 = time.monotonic()
+        while not capture.poll(progress=open("/dev/null", "w")):  # noqa: SIM115
+            time.sleep(0.05)
+        wall = time.monotonic() - t0
+        stats = core.node_stats()
+        hub_ms, transport = hub_latencies(core)
+        summary = capture.finish()
+    finally:
+        MocapCore.reset_instance()
+        for node in nodes:
+            node.terminate()
+        for node in nodes:
+            node.wait(timeout=10)
+    print(f"synthetic: {n} nodes x 100 Hz, {seconds:g} s recorded ({wall:.1f} s wall)")
+    print(f"  hub summary: {summary.line}  (overloaded share {summary.overloaded_share})")
+    print(f"  latency ms: exposure->hub median {percentile(transport, 50):.2f}; hub frame->3D "
+          f"median {percentile(hub_ms, 50):.2f} p95 {percentile(hub_ms, 95):.2f}")  # fmt: skip
+    for cid, s in stats.items():
+        print(f"  {cid}: {s.messages_per_s:.0f} msg/s, {s.bytes_per_s / 1e3:.1f} kB/s, "
+              f"node dropped {s.node_dropped}, hub dropped {s.hub_dropped}")  # fmt: skip
+
+
+# -------------------------------------------------------------------- faults
+def run_faults(work: Path) -> None:
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import scene_from_name_or_file
+    from openmocap_studio.cameras.synth_take import initial_labels
+
+    n = 4
+    calibration = read_calibration(synthetic_calibration(n, work))
+    scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
+    rig = SyntheticRig.around(scene, n, width=640, height=480, seed=0)
+    labels = initial_labels(rig.cameras(noise_sigma=2.0, seed=0, fps=100.0), 0)
+    address = free_address()
+
+    def node(cid: str) -> subprocess.Popen:
+        return start_node(address, "--camera", "synthetic", "--cameras", str(n), "--id", cid)
+
+    nodes = {c: node(c) for c in calibration.ids}
+    core = MocapCore.instance()
+    try:
+        core.use_hub(address, calibration, labels=labels)
+        core.start()
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not all(s.frames > 0 for s in core.node_stats().values()):
+            time.sleep(0.05)
+        time.sleep(3.0)
+        before = {c: core.latest_camera(c).dropped for c in calibration.ids}
+        nodes["cam2"].kill()
+        time.sleep(2.0)
+        lost = core.latest_camera("cam2").status
+        frames_down = core.node_stats()["cam2"].frames
+        nodes["cam2"] = node("cam2")
+        time.sleep(4.0)
+        back = core.latest_camera("cam2").status
+        used = core.node_stats()["cam2"].frames - frames_down
+        after = {c: core.latest_camera(c).dropped for c in calibration.ids}
+        others = {c: after[c] - before[c] for c in calibration.ids if c != "cam2"}
+        in_sets = sum("cam2" in fs.cameras for fs in core.stage_history(2.0))
+    finally:
+        MocapCore.reset_instance()
+    print("faults: 4 synthetic nodes; cam2 killed for 2 s, then started again")
+    print(f"  cam2 while killed: {lost}; after restart: {back}, {used} of its frames received, "
+          f"in {in_sets} of the last 2 s of frame sets")  # fmt: skip
+    print(f"  frames the others lost meanwhile: {others}")
+    # The hub restarted: the nodes reconnect by themselves.
+    core = MocapCore.instance()
+    try:
+        core.use_hub(address, calibration, labels=labels)
+        core.start()
+        end = time.monotonic() + 20
+        while time.monotonic() < end and not all(s.frames > 50 for s in core.node_stats().values()):
+            time.sleep(0.05)
+        reconnected = {c: s.frames for c, s in core.node_stats().items()}
+    finally:
+        MocapCore.reset_instance()
+        for p in nodes.values():
+            p.terminate()
+        for p in nodes.values():
+            p.wait(timeout=10)
+    print(f"  hub restarted: frames from each node since {reconnected}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "mode", nargs="?", default="all", choices=("take", "synthetic", "faults", "all")
+    )
+    ap.add_argument("--nodes", type=int, default=8)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--burn", action="store_true", help="a second process burns one core")
+    args = ap.parse_args(argv)
+    stop = multiprocessing.Event()
+    burner = None
+    if args.burn:
+        burner = multiprocessing.Process(target=_burn, args=(stop,), daemon=True)
+        burner.start()
+        print("(a second process burns one core)")
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench_nodes_") as tmp:
+            work = Path(tmp)
+            if args.mode in ("take", "all"):
+                run_take(args.frames, work)
+            if args.mode in ("synthetic", "all"):
+                run_synthetic(args.nodes, args.seconds, work)
+            if args.mode in ("faults", "all"):
+                run_faults(work)
+    finally:
+        stop.set()
+        if burner is not None:
+            burner.join(timeout=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
