@@ -226,11 +226,13 @@ def test_a_replayed_camera_sends_every_frame_on_the_hubs_schedule_then_end(take,
         k = message.header["index"]
         expected = reference.detect(reference_camera.read_index(k).image)
         sent = proto.pois_from(message)
+        # The detector's POIs at the wire's precision (whatever the protocol carries).
+        wire = proto.pois_from(proto.Message("pois", {}, proto.pois_payload(expected)))
         assert len(sent) == len(expected) == message.header["n"] > 0
-        f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731 - the wire's precision
-        assert np.array_equal(sent.xy, f32(expected.xy))
-        assert np.array_equal(sent.area, f32(expected.area))
-        assert np.array_equal(sent.peak, f32(expected.peak))
+        assert np.array_equal(sent.xy, wire.xy)
+        assert np.array_equal(sent.area, wire.area)
+        assert np.array_equal(sent.peak, wire.peak)
+        assert np.allclose(sent.xy, expected.xy, atol=1e-4, rtol=0)
         # The software trigger: frame k is exposed at start_at + k / fps (hub clock),
         assert message.header["time_s"] == pytest.approx(hub.start_at + k / fps, abs=1e-6)
         # never sent before its exposure, and timed on the node's clock too.
