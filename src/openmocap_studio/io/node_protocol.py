@@ -8,8 +8,9 @@ message is a ZeroMQ multipart message of two or three frames::
 
 - ``kind``: one of :data:`KINDS`, ASCII;
 - ``header``: a UTF-8 JSON object (at most :data:`MAX_HEADER_BYTES`);
-- ``payload``: binary, only for ``pois`` (little-endian float32 ``(N, 4)``
-  rows ``x, y, area, peak``; px, px, px, grey level) and ``preview`` (a JPEG or
+- ``payload``: binary, only for ``pois`` (little-endian float64 ``(N, 4)``
+  rows ``x, y, area, peak``; px, px, px, grey level: the detector's numbers
+  exactly, so the hub reconstructs what ``process`` does, 32 bytes a marker) and ``preview`` (a JPEG or
   PNG of the camera image, scaled down).
 
 Node → hub:
@@ -58,7 +59,7 @@ MAX_POIS = 4096
 MAX_PREVIEW_BYTES = 1 << 20
 #: Whatever the hub's socket accepts at most per message, bytes (ZMQ_MAXMSGSIZE).
 MAX_MESSAGE_BYTES = MAX_PREVIEW_BYTES + MAX_HEADER_BYTES
-_POI_DTYPE = np.dtype("<f4")
+_POI_DTYPE = np.dtype("<f8")
 
 
 class ProtocolError(ValueError):
@@ -110,7 +111,7 @@ def decode(frames: Sequence[bytes]) -> Message:
 
 # ------------------------------------------------------------------ the payloads
 def pois_payload(pois: POIs) -> bytes:
-    """``(N, 4)`` float32 rows ``x, y, area, peak``."""
+    """``(N, 4)`` float64 rows ``x, y, area, peak``."""
     rows = np.column_stack([pois.xy, pois.area, pois.peak]).astype(_POI_DTYPE)
     return rows.tobytes()
 
