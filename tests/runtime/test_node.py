@@ -9,7 +9,6 @@ instead of hanging.
 
 from __future__ import annotations
 
-import math
 import queue
 import threading
 import time
@@ -54,9 +53,11 @@ def wait_for(predicate: Callable[[], object], what: str, timeout: float = TIMEOU
 class FakeHub:
     """A ROUTER on loopback: records ``(identity, Message, hub time)``, answers pings.
 
-    ``pongs``: answer this many pings, then stop reading altogether (a hub that
-    hangs). ``keys_dir``: a CURVE server with the keys of ``openmocap-studio keys``,
-    accepting the clients in ``keys_dir/authorized``.
+    ``hang_on``: stop reading altogether after the first message of this kind (a
+    hub that hangs). ``hold_s``: the pings of the first ``hold_s`` s are answered only then,
+    all at once (a hub waiting for its other cameras). ``keys_dir``: a CURVE
+    server with the keys of ``openmocap-studio keys``, accepting the clients in
+    ``keys_dir/authorized``.
     """
 
     def __init__(
@@ -65,12 +66,16 @@ class FakeHub:
         *,
         start_in: float = 0.2,
         clock_shift: float = 0.0,
-        pongs: int | None = None,
+        hang_on: str | None = None,
         keys_dir: Path | None = None,
         rcvhwm: int = 1000,
         rcvbuf: int | None = None,
+        hold_s: float = 0.0,
     ) -> None:
         self.clock_shift = clock_shift
+        self.hold_s = hold_s
+        self._held: list[tuple[bytes, float]] = []  # pings not answered yet
+        self._release: float | None = None
         self.ctx = zmq.Context()
         self.auth: ThreadAuthenticator | None = None
         self.sock = self.ctx.socket(zmq.ROUTER)
@@ -101,7 +106,8 @@ class FakeHub:
         self.address = f"tcp://127.0.0.1:{self.port}"
         self.start_in = start_in
         self.start_at: float | None = None  # set by the first ping: its time + start_in
-        self.pongs_left = math.inf if pongs is None else pongs
+        self.hang_on = hang_on
+        self.hung = False
         self.received: list[tuple[bytes, proto.Message, float]] = []
         self._lock = threading.Lock()
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -114,25 +120,36 @@ class FakeHub:
 
     def _loop(self) -> None:
         while not self._stop.is_set():
-            if self.pongs_left <= 0:
+            if self.hung:
                 self._stop.wait(0.01)  # hung: reads nothing more
                 continue
             while not self._outbox.empty():
                 identity, kind, header = self._outbox.get()
                 self.sock.send_multipart([identity, *proto.encode(kind, header)])
+            if self._held and self.now() >= self._release:
+                held, self._held = self._held, []
+                for identity, t0 in held:
+                    self._pong(identity, t0)
             if not self.sock.poll(10):
                 continue
             identity, *frames = self.sock.recv_multipart()
             message = proto.decode(frames)
             with self._lock:
                 self.received.append((identity, message, self.now()))
+            self.hung = self.hung or message.kind == self.hang_on
             if message.kind == "ping":
-                t0 = message.header["t0"]
-                if self.start_at is None:
-                    self.start_at = self.now() + self.start_in
-                pong = {"t0": t0, "t_hub": self.now(), "start_at": self.start_at}
-                self.sock.send_multipart([identity, *proto.encode("pong", pong)])
-                self.pongs_left -= 1
+                if self._release is None:
+                    self._release = self.now() + self.hold_s
+                if self.now() < self._release:
+                    self._held.append((identity, message.header["t0"]))
+                else:
+                    self._pong(identity, message.header["t0"])
+
+    def _pong(self, identity: bytes, t0: float) -> None:
+        if self.start_at is None:
+            self.start_at = self.now() + self.start_in
+        pong = {"t0": t0, "t_hub": self.now(), "start_at": self.start_at}
+        self.sock.send_multipart([identity, *proto.encode("pong", pong)])
 
     def send(self, identity: bytes, kind: str, header: dict) -> None:
         self._outbox.put((identity, kind, header))
@@ -287,6 +304,17 @@ def test_a_node_that_starts_late_begins_at_the_frame_due_now(take, hubs, nodes):
     assert not late.messages("pois") and late.messages("end")
 
 
+def test_a_hub_that_answers_its_first_pings_late_does_not_skew_the_start(take, hubs, nodes):
+    # Half of a 1 s round trip would put the node's idea of the hub's clock 0.5 s
+    # ahead: past this 0.2 s take. It waits for a fresh round trip instead.
+    hub = hubs(hold_s=1.0)
+    runner = nodes(ReplayCamera(take, "cam0"), hub)
+    assert runner.join(TIMEOUT_S)
+    assert [m.header["index"] for _, m, _ in hub.messages("pois")] == list(range(FRAMES))
+    assert runner.stats.offset_s == pytest.approx(0.0, abs=0.05)
+    assert runner.stats.offset_error_s < 0.05
+
+
 # ---------------------------------------------------------------- flow control
 class BurstCamera(AbstractCamera):
     """A live camera far faster than any hub: the same frame of ~770 blobs, at once."""
@@ -319,7 +347,7 @@ class BurstCamera(AbstractCamera):
 
 
 def test_a_hub_that_stops_reading_never_blocks_the_camera_frames_are_dropped(hubs, nodes):
-    hub = hubs(pongs=1, rcvhwm=4, rcvbuf=4096)  # answers once, then hangs
+    hub = hubs(hang_on="pois", rcvhwm=4, rcvbuf=4096)
     camera = BurstCamera()
     settings = PipelineSettings(detector_params={"threshold": 200, "min_area": 2, "max_area": 50})
     runner = nodes(camera, hub, detector=settings.make_detector("burst"), send_hwm=8, sndbuf=4096)

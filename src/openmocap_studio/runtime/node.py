@@ -248,6 +248,9 @@ class NodeRunner:
         self._started = threading.Event()  # the first pong came
         self._stop = threading.Event()
         self._session = 0  # +1 per new start_at (a hub that restarted)
+        self._hub_start: float | None = None  # start_at of the latest pong
+        self._fresh_after = math.inf  # a ping sent after this (node time) is fresh
+        self._next_offset = proto.ClockOffset()  # the round trips of a session not used yet
         # Settings messages not applied yet, in order: (detector changes, camera controls).
         self._pending: list[tuple[dict[str, Any], dict[str, Any]]] = []
         self._error: BaseException | None = None
@@ -467,7 +470,8 @@ class NodeRunner:
             try:
                 message = proto.decode(frames)
                 if message.kind == "pong":
-                    self._on_pong(message, t1)
+                    if self._on_pong(message, t1):
+                        self._send(dealer, proto.encode("ping", {"t0": self.clock()}))
                 elif message.kind == "settings":
                     self._on_settings(message)
                 else:
@@ -479,31 +483,49 @@ class NodeRunner:
                 if first:
                     self._log(f"node {self.camera_id}: dropped a bad message from the hub: {exc}")
 
-    def _on_pong(self, message: proto.Message, t1: float) -> None:
+    def _on_pong(self, message: proto.Message, t1: float) -> bool:
+        """Keep the round trip; True when a fresh one is needed before frames go.
+
+        A session's schedule is used from the answer to a ping sent after the
+        session's first pong came: a hub that held the first pings (until its
+        cameras were all there) answers them late, and half such a round trip
+        would be the clock's error (seconds), making a late-joining replay skip
+        frames. The fresh ping is answered at once.
+        """
         h = message.header
-        start_at = float(h["start_at"])
+        t0, start_at = float(h["t0"]), float(h["start_at"])
         with self._lock:
-            new_session = self._stats.start_at != start_at
-            if new_session:
-                # Another session (a restarted hub, maybe on another clock): the
-                # old round trips say nothing about it.
-                self._offset = proto.ClockOffset()
-                self._session += 1
-            self._offset.add(float(h["t0"]), float(h["t_hub"]), t1)
             st = self._stats
             st.pongs += 1
-            st.start_at = start_at
+            if start_at == st.start_at:  # the session in use
+                self._offset.add(t0, float(h["t_hub"]), t1)
+                begin = pending = False
+            else:
+                if start_at != self._hub_start:
+                    # Another session (a restarted hub, maybe on another clock):
+                    # its own round trips, kept apart until it is used.
+                    self._hub_start = start_at
+                    self._next_offset = proto.ClockOffset()
+                    self._fresh_after = t1
+                self._next_offset.add(t0, float(h["t_hub"]), t1)
+                begin = t0 >= self._fresh_after
+                pending = not begin
+                if begin:
+                    self._offset = self._next_offset
+                    self._session += 1
+                    st.start_at = start_at
             st.offset_s = self._offset.offset_s
             st.offset_error_s = self._offset.error_s
             again = self._session > 1
-        if new_session:
+        if begin:
             hub_now = t1 + st.offset_s
             self._log(
                 f"node {self.camera_id}: {'a new session of ' if again else ''}the hub at "
                 f"{self.hub} answers; clock offset {st.offset_s * 1e3:+.3f} ms "
                 f"(± {st.offset_error_s * 1e3:.3f} ms), start {start_at - hub_now:+.3f} s from now"
             )
-        self._started.set()
+            self._started.set()
+        return pending
 
     def _on_settings(self, message: proto.Message) -> None:
         detector = message.header.get("detector") or {}
