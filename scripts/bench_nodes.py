@@ -19,7 +19,7 @@ Modes (each prints its numbers; docs/benchmarks.md quotes them):
 Usage::
 
     python scripts/bench_nodes.py [take|synthetic|faults|all] [--nodes 8] [--seconds 10]
-        [--frames 1000] [--burn]
+        [--frames 1000] [--fps 100] [--burn]
 
 ``--burn`` runs a second process burning one core throughout (headroom).
 """
@@ -132,43 +132,47 @@ def run_take(frames: int, work: Path) -> None:
 
 
 # ----------------------------------------------------------------- synthetic
-def synthetic_calibration(n: int, work: Path) -> Path:
-    """The calibration of the synthetic rig the nodes film (commands/node.py)."""
-    from openmocap_studio.cameras.rig import SyntheticRig
-    from openmocap_studio.cameras.scenes import scene_from_name_or_file
-
-    scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
-    rig = SyntheticRig.around(scene, n, width=640, height=480, seed=0)
-    path = work / f"synthetic{n}.json"
-    write_calibration(rig.calibration, path)
-    return path
-
-
-def run_synthetic(n: int, seconds: float, work: Path) -> None:
+def synthetic_rig(n: int, fps: float, work: Path):
+    """The synthetic rig the nodes film (commands/node.py): its calibration and the
+    true clicks at frame 0."""
     from openmocap_studio.cameras.rig import SyntheticRig
     from openmocap_studio.cameras.scenes import scene_from_name_or_file
     from openmocap_studio.cameras.synth_take import initial_labels
 
-    cal_path = synthetic_calibration(n, work)
-    calibration = read_calibration(cal_path)
-    scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
+    scene = scene_from_name_or_file("walking", rate_hz=fps, seed=0)
     rig = SyntheticRig.around(scene, n, width=640, height=480, seed=0)
-    labels = initial_labels(rig.cameras(noise_sigma=2.0, seed=0, fps=100.0), 0)
+    path = work / f"synthetic{n}.json"
+    write_calibration(rig.calibration, path)
+    labels = initial_labels(rig.cameras(noise_sigma=2.0, seed=0, fps=fps), 0)
+    return read_calibration(path), labels
+
+
+def synthetic_node(address: str, n: int, fps: float, cam_id: str) -> subprocess.Popen:
+    return start_node(
+        address, "--camera", "synthetic", "--cameras", str(n), "--fps", f"{fps:g}", "--id", cam_id
+    )
+
+
+def wait_for_frames(core: MocapCore, at_least: int = 1, timeout_s: float = 60.0) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and not all(
+        s.frames >= at_least for s in core.node_stats().values()
+    ):
+        time.sleep(0.05)
+
+
+def run_synthetic(n: int, fps: float, seconds: float, work: Path) -> None:
+    calibration, labels = synthetic_rig(n, fps, work)
     address = free_address()
     core = MocapCore.instance()
+    nodes: list[subprocess.Popen] = []
     try:
-        core.use_hub(address, calibration, labels=labels)
+        core.use_hub(address, calibration, labels=labels, fps=fps)
         out = work / f"synthetic{n}.trc"
         capture = ScriptedCapture(core, output=out, duration_s=seconds)
-        nodes = [
-            start_node(address, "--camera", "synthetic", "--cameras", str(n), "--id", c)
-            for c in calibration.ids
-        ]
-        # Record from the moment every node delivers (they start in ~2 s).
+        nodes = [synthetic_node(address, n, fps, c) for c in calibration.ids]
         core.start()
-        end = time.monotonic() + 60
-        while time.monotonic() < end and not all(s.frames > 0 for s in core.node_stats().values()):
-            time.sleep(0.05)
+        wait_for_frames(core)  # record from the moment every node delivers
         capture.start()
         t0 = time.monotonic()
         while not capture.poll(progress=open("/dev/null", "w")):  # noqa: SIM115
@@ -183,7 +187,7 @@ def run_synthetic(n: int, seconds: float, work: Path) -> None:
             node.terminate()
         for node in nodes:
             node.wait(timeout=10)
-    print(f"synthetic: {n} nodes x 100 Hz, {seconds:g} s recorded ({wall:.1f} s wall)")
+    print(f"synthetic: {n} nodes x {fps:g} Hz, {seconds:g} s recorded ({wall:.1f} s wall)")
     print(f"  hub summary: {summary.line}  (overloaded share {summary.overloaded_share})")
     print(f"  latency ms: exposure->hub median {percentile(transport, 50):.2f}; hub frame->3D "
           f"median {percentile(hub_ms, 50):.2f} p95 {percentile(hub_ms, 95):.2f}")  # fmt: skip
@@ -193,56 +197,54 @@ def run_synthetic(n: int, seconds: float, work: Path) -> None:
 
 
 # -------------------------------------------------------------------- faults
-def run_faults(work: Path) -> None:
-    from openmocap_studio.cameras.rig import SyntheticRig
-    from openmocap_studio.cameras.scenes import scene_from_name_or_file
-    from openmocap_studio.cameras.synth_take import initial_labels
-
+def run_faults(fps: float, work: Path) -> None:
     n = 4
-    calibration = read_calibration(synthetic_calibration(n, work))
-    scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
-    rig = SyntheticRig.around(scene, n, width=640, height=480, seed=0)
-    labels = initial_labels(rig.cameras(noise_sigma=2.0, seed=0, fps=100.0), 0)
+    calibration, labels = synthetic_rig(n, fps, work)
     address = free_address()
-
-    def node(cid: str) -> subprocess.Popen:
-        return start_node(address, "--camera", "synthetic", "--cameras", str(n), "--id", cid)
-
-    nodes = {c: node(c) for c in calibration.ids}
+    nodes = {c: synthetic_node(address, n, fps, c) for c in calibration.ids}
+    others = [c for c in calibration.ids if c != "cam2"]
     core = MocapCore.instance()
+
+    def dropped() -> dict[str, int]:
+        return {c: core.latest_camera(c).dropped for c in others}
+
+    def lost_since(before: dict[str, int]) -> dict[str, int]:
+        now = dropped()
+        return {c: now[c] - before[c] for c in others}
+
     try:
-        core.use_hub(address, calibration, labels=labels)
+        core.use_hub(address, calibration, labels=labels, fps=fps)
         core.start()
-        end = time.monotonic() + 60
-        while time.monotonic() < end and not all(s.frames > 0 for s in core.node_stats().values()):
-            time.sleep(0.05)
-        time.sleep(3.0)
-        before = {c: core.latest_camera(c).dropped for c in calibration.ids}
+        wait_for_frames(core)
+        time.sleep(2.0)
+        steady = dropped()
+        time.sleep(6.0)  # as long as the fault below: what the machine loses anyway
+        steady_loss = lost_since(steady)
+        before = dropped()
         nodes["cam2"].kill()
         time.sleep(2.0)
         lost = core.latest_camera("cam2").status
         frames_down = core.node_stats()["cam2"].frames
-        nodes["cam2"] = node("cam2")
+        nodes["cam2"] = synthetic_node(address, n, fps, "cam2")
         time.sleep(4.0)
         back = core.latest_camera("cam2").status
         used = core.node_stats()["cam2"].frames - frames_down
-        after = {c: core.latest_camera(c).dropped for c in calibration.ids}
-        others = {c: after[c] - before[c] for c in calibration.ids if c != "cam2"}
+        fault_loss = lost_since(before)
         in_sets = sum("cam2" in fs.cameras for fs in core.stage_history(2.0))
+        total_sets = len(core.stage_history(2.0))
     finally:
         MocapCore.reset_instance()
-    print("faults: 4 synthetic nodes; cam2 killed for 2 s, then started again")
+    print(f"faults: 4 synthetic nodes x {fps:g} Hz; cam2 killed for 2 s, then started again")
     print(f"  cam2 while killed: {lost}; after restart: {back}, {used} of its frames received, "
-          f"in {in_sets} of the last 2 s of frame sets")  # fmt: skip
-    print(f"  frames the others lost meanwhile: {others}")
+          f"in {in_sets} of the last {total_sets} frame sets")  # fmt: skip
+    print(f"  frames the others lost over the 6 s of the fault: {fault_loss} "
+          f"(over 6 s before it, with no fault: {steady_loss})")  # fmt: skip
     # The hub restarted: the nodes reconnect by themselves.
     core = MocapCore.instance()
     try:
-        core.use_hub(address, calibration, labels=labels)
+        core.use_hub(address, calibration, labels=labels, fps=fps)
         core.start()
-        end = time.monotonic() + 20
-        while time.monotonic() < end and not all(s.frames > 50 for s in core.node_stats().values()):
-            time.sleep(0.05)
+        wait_for_frames(core, at_least=50, timeout_s=20.0)
         reconnected = {c: s.frames for c, s in core.node_stats().items()}
     finally:
         MocapCore.reset_instance()
@@ -261,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nodes", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--fps", type=float, default=100.0, help="synthetic nodes' rate")
     ap.add_argument("--burn", action="store_true", help="a second process burns one core")
     args = ap.parse_args(argv)
     stop = multiprocessing.Event()
@@ -275,9 +278,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.mode in ("take", "all"):
                 run_take(args.frames, work)
             if args.mode in ("synthetic", "all"):
-                run_synthetic(args.nodes, args.seconds, work)
+                run_synthetic(args.nodes, args.fps, args.seconds, work)
             if args.mode in ("faults", "all"):
-                run_faults(work)
+                run_faults(args.fps, work)
     finally:
         stop.set()
         if burner is not None:
