@@ -393,6 +393,7 @@ def test_settings_from_the_hub_change_the_detector(hubs, nodes):
         lambda: hub.messages("hello")[-1][1].header["detector"]["threshold"] == 77,
         "a hello telling the new threshold",
     )
+    assert hub.messages("hello")[-1][1].header["clock_error_ms"] >= 0
     hub.send(identity, "settings", {"detector": {"threshold": 999}})
     hub.send(identity, "settings", {"detector": {"no_such_field": 1}})
     wait_for(lambda: runner.stats.refused_settings == 2, "bad settings refused")

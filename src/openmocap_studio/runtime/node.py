@@ -444,7 +444,10 @@ class NodeRunner:
                 # Beyond the protocol's fields, for the hub's camera list:
                 "frames_sent": st.frames_sent,
                 "bytes_per_s": round(st.bytes_per_s, 1),
-                "offset_error_s": st.offset_error_s if math.isfinite(st.offset_error_s) else None,
+                # The clock offset's error bound (File → Cameras… shows it), ms.
+                "clock_error_ms": (
+                    round(st.offset_error_s * 1e3, 3) if math.isfinite(st.offset_error_s) else None
+                ),
                 "detector": self._detector_params(),
             }
         if self._send(dealer, proto.encode("hello", header)):
