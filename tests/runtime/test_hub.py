@@ -215,3 +215,27 @@ def test_addresses_and_messages_are_checked() -> None:
     clock.add(10.0, 110.02, 10.05)  # a long round trip ...
     clock.add(20.0, 120.004, 20.01)  # ... and a short one: it wins
     assert clock.offset_s == pytest.approx(99.999) and clock.error_s == pytest.approx(0.005)
+
+
+def test_the_studio_uses_nodes_as_cameras_and_sends_them_detector_changes(ctx, tmp_path) -> None:
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import PendulumScene
+    from openmocap_studio.runtime.core import MocapCore
+
+    rig = SyntheticRig.around(PendulumScene(1), 2, width=64, height=48, seed=0)
+    address = free_address()
+    core = MocapCore.instance()
+    try:
+        core.use_hub(address, rig.calibration)
+        assert core.is_hub and core.camera_ids == ["cam0", "cam1"]
+        nodes = [FakeNode(ctx, address, c) for c in ("cam0", "cam1")]
+        for node in nodes:
+            node.hello()
+        wait(lambda: all(s.connected for s in core.node_stats().values()))
+        core.update_params("detector", threshold=150)
+        for node in nodes:
+            assert node.sock.poll(2000)
+            message = decode(node.sock.recv_multipart())
+            assert message.kind == "settings" and message.header["detector"]["threshold"] == 150
+    finally:
+        MocapCore.reset_instance()
