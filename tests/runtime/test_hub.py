@@ -56,10 +56,12 @@ class FakeNode:
         self.send("hello", {"version": 1, "id": self.cam_id, "width": 64, "height": 48,
                             "fps": 100.0, "frame_count": None, "source": "test"})  # fmt: skip
 
-    def ping(self) -> dict | None:
-        self.send("ping", {"t0": time.monotonic()})
-        if self.sock.poll(300):
-            return decode(self.sock.recv_multipart()).header
+    def ping(self, tries: int = 1) -> dict | None:
+        """A pong's header, or None when ``tries`` pings (300 ms each) got none."""
+        for _ in range(tries):
+            self.send("ping", {"t0": time.monotonic()})
+            if self.sock.poll(300):
+                return decode(self.sock.recv_multipart()).header
         return None
 
     def frame(self, index: int, xy: list[tuple[float, float]]) -> None:
@@ -92,7 +94,7 @@ def test_the_trigger_waits_for_every_node_then_frames_arrive_as_camera_frames(ct
         a.hello()
         assert a.ping() is None  # no pong before every camera's node is here
         b.hello()
-        pong = a.ping()
+        pong = a.ping(tries=10)
         assert pong is not None and pong["start_at"] > pong["t_hub"] - 1e-3
         cam = hub.cameras["cam0"]
         cam.open()
@@ -168,10 +170,10 @@ def test_garbage_oversized_and_unknown_messages_are_dropped_and_counted(ctx) -> 
         big.send_multipart(
             [b"preview", b'{"index": 0}', b"x" * (hub_module.MAX_MESSAGE_BYTES + 10)]
         )
-        good = FakeNode(ctx, address, "cam0")
+        good, other = FakeNode(ctx, address, "cam0"), FakeNode(ctx, address, "cam1")
         good.hello()
-        FakeNode(ctx, address, "cam1").hello()
-        assert good.ping() is not None  # still answering
+        other.hello()  # (kept referenced: a collected socket may never send)
+        assert good.ping(tries=10) is not None  # still answering
     finally:
         hub.close()
 
@@ -191,7 +193,7 @@ def test_with_keys_a_client_without_them_is_refused(ctx, tmp_path: Path) -> None
         assert not hub.stats()["cam0"].connected  # nothing of it got in
         friend = FakeNode(ctx, address, "cam0", keys=keys)
         friend.hello()
-        assert friend.ping() is not None
+        assert friend.ping(tries=10) is not None
         assert hub.stats()["cam0"].connected
     finally:
         hub.close()

@@ -55,6 +55,14 @@ class AbstractCamera(ABC):
         """Frames in a finite source (a take), None for a live camera."""
         return None
 
+    @property
+    def ready_when_open(self) -> bool:
+        """True when a successful ``open`` means frames are coming (a camera node
+        that is connected): a lost camera is then shown back at once, and frame
+        sets wait for it from its first frame. False (most cameras): back when a
+        frame has come."""
+        return False
+
     def tuning_frames(self) -> list:
         """Frames spread over a recorded source, ``(H, W)`` uint8 each, from which a
         detector's automatic settings are chosen before it runs (the frames

@@ -10,8 +10,8 @@ message is a ZeroMQ multipart message of two or three frames::
 - ``header``: a UTF-8 JSON object (at most :data:`MAX_HEADER_BYTES`);
 - ``payload``: binary, only for ``pois`` (little-endian float64 ``(N, 4)``
   rows ``x, y, area, peak``; px, px, px, grey level: the detector's numbers
-  exactly, so the hub reconstructs what ``process`` does, 32 bytes a marker) and ``preview`` (a JPEG or
-  PNG of the camera image, scaled down).
+  exactly, so the hub reconstructs what ``process`` does, 32 bytes a marker)
+  and ``preview`` (a JPEG or PNG of the camera image, scaled down).
 
 Node → hub:
 

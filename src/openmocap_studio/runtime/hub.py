@@ -144,6 +144,10 @@ class NodeCamera(AbstractCamera):
         return True  # a node never waits for the studio: it drops and counts
 
     @property
+    def ready_when_open(self) -> bool:
+        return True  # open() succeeds only while the node is connected
+
+    @property
     def source_name(self) -> str:
         """What File → Cameras… shows: the node's own source."""
         return f"node: {self.stats.source or '(not connected)'}"

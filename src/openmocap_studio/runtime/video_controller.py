@@ -246,7 +246,8 @@ class VideoController:
                 self._drain_after_end()
                 return
             self._first_frame = first
-            self._set_status("ok", f"{self.camera_id}: camera back")
+            if self.status != "ok":
+                self._set_status("ok", f"{self.camera_id}: camera back")
         try:
             if self.lockstep:
                 self._run_lockstep()
@@ -355,7 +356,8 @@ class VideoController:
                 if frame is None:
                     return
                 self._clock = None
-                self._set_status("ok", f"{self.camera_id}: camera back")
+                if self.status != "ok":
+                    self._set_status("ok", f"{self.camera_id}: camera back")
             if frame is None:
                 self._set_status("ended", f"{self.camera_id}: end of the source")
                 return
@@ -405,8 +407,14 @@ class VideoController:
                 return None
             try:
                 self.camera.open()
+                if self.camera.ready_when_open and self.status != "ok":
+                    # Back now (a camera node that says hello): frame sets wait for
+                    # it from its very first frame on.
+                    self._set_status("ok", f"{self.camera_id}: camera back")
                 frame = self.camera.read()
             except Exception:  # still unplugged (CameraError) or a driver's own error
+                if self.status == "ok" and self.camera.ready_when_open:
+                    self._lost(CameraError(f"{self.camera_id}: no frame after it came back"))
                 continue
             if frame is not None:
                 return frame
