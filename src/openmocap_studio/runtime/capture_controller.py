@@ -185,6 +185,8 @@ class CaptureController:
         self._take: Any = None  # the raw TakeRecorder
         self._on_take_done = on_take_done
         self._gone: set[str] = set()
+        #: Frame sets popped from the assembler and not yet processed (free-running).
+        self._outstanding = 0
         self.frame_sets = 0
         #: Free-running: leave out the oldest frame sets when behind (paced cameras);
         #: else the cameras wait (see VideoController ``busy``).
@@ -434,6 +436,8 @@ class CaptureController:
                 item = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
             except queue.Empty:
                 item = None
+            if item is not None:
+                self._outstanding = len(ready) + 1  # in hand: not drained
             while item is not None:  # everything that arrived, before deciding
                 self._handle(item)
                 try:
@@ -465,10 +469,19 @@ class CaptureController:
                         ready.appendleft(fs)
                         break
                     self._leave_out(fs)
+            self._outstanding = len(ready)
             if not ready:
                 continue
             fs = ready.popleft()
+            self._outstanding = len(ready) + 1
             self._finish(fs, fs.time_s)
+            self._outstanding = len(ready)
+
+    @property
+    def drained(self) -> bool:
+        """Nothing left to do (any thread): no report or command queued, no frame
+        set waiting for a camera, none ready or being processed."""
+        return self.inbox.qsize() == 0 and not self.assembler.pending and not self._outstanding
 
     def _leave_out(self, fs: FrameSet) -> None:
         """The capture is behind: frame set ``fs`` is dropped whole (counted per camera)."""

@@ -379,7 +379,7 @@ class MocapCore:
             return False
         if any(vc.status != "ended" for vc in self._vcs.values()):
             return False
-        return self._capture.backlog() == 0 and not self._capture.assembler.pending
+        return self._capture.drained
 
     def camera(self, camera_id: str) -> AbstractCamera:
         """The source's camera object (e.g. a SyntheticCamera, for its ground truth)."""

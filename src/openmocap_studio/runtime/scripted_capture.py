@@ -140,6 +140,7 @@ class ScriptedCapture:
                 self.frames = max(1, min(self.frames, round(duration_s * fps)))
             self.timeout_s = None  # a take replays at its own pace, as long as it takes
         self._replay = count is not None
+        self._ended_once = False
         self._started: float | None = None
         self._last_progress = 0.0
 
@@ -185,9 +186,14 @@ class ScriptedCapture:
         """Every recording has finished (N frame sets written, or the take ended;
         camera nodes: every node ended and the last frame set was written)."""
         core = self.core
-        if self.until_ended and core.cameras_ended:
-            core.stop_recording()
-            core.stop_take_recording()
+        if self.until_ended:
+            # Twice in a row, a poll apart: the capture thread may hold the last
+            # reports between its inbox and its frame sets for an instant.
+            ended = core.cameras_ended
+            if ended and self._ended_once:
+                core.stop_recording()
+                core.stop_take_recording()
+            self._ended_once = ended
         return core.recording_path is None and not core.is_recording_take
 
     def poll(self, progress: TextIO | None = None) -> bool:
