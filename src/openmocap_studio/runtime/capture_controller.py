@@ -29,7 +29,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import logging
-import math
 import queue
 import threading
 import time
@@ -422,9 +421,7 @@ class CaptureController:
         lags: collections.deque[float] = collections.deque(maxlen=LAG_EVIDENCE)
         # The first frame sets of a run are slow (every thread starts at once): nothing
         # is left out for START_GRACE_S.
-        # From the first frame set on, not the thread's start: camera nodes (or a
-        # camera plugged in late) may deliver their first frames long after it.
-        grace_until = math.inf
+        grace_until = time.perf_counter() + START_GRACE_S
         while not self._stop.is_set():
             deadline = self.assembler.next_deadline()
             timeout = POLL_S
@@ -450,8 +447,6 @@ class CaptureController:
                 # These waited for a late camera: catching up is not falling behind
                 # (until the backlog is worked off, for CATCH_UP_S at most).
                 self._catch_up_until = now + CATCH_UP_S
-            if new and grace_until == math.inf:
-                grace_until = now + START_GRACE_S
             ready.extend(new)
             if len(ready) <= MAX_BACKLOG:
                 self._catch_up_until = min(self._catch_up_until, now)
