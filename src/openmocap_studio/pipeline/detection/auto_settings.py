@@ -272,7 +272,7 @@ def _highest_safe_threshold(
     close together apart (their soft edges do not join); small or dim markers need
     a lower one. Never below ``low`` (the noise), never above 255."""
     levels = [
-        int(min(max(round(background + f * (marker_peak - background)), low), 255))
+        int(min(max(math.floor(background + f * (marker_peak - background)), low), 255))
         for f in PEAK_FRACTIONS
     ]
 
