@@ -132,12 +132,20 @@ class AutoChoice:
 def background_level(image: np.ndarray) -> tuple[float, float]:
     """``(median, sigma)`` grey levels of a ``(H, W)`` uint8 frame: sigma from the
     median absolute deviation (robust to the markers), at least 0.5. Subsampled
-    to about 40 000 pixels."""
+    to about 40 000 pixels, from a histogram (no sort)."""
     step = max(1, int(math.sqrt(image.size / 40_000)))
-    sub = image[::step, ::step]
-    median = float(np.median(sub))
-    mad = float(np.median(np.abs(sub.astype(np.float32) - median)))
-    return median, max(1.4826 * mad, 0.5)
+    counts = np.bincount(image[::step, ::step].ravel(), minlength=256)
+    median = _histogram_median(counts)
+    # |v - median| per grey level: the MAD from the same histogram.
+    spread = np.abs(np.arange(256) - round(median))
+    mad = _histogram_median(np.bincount(spread, weights=counts, minlength=256))
+    return float(median), max(1.4826 * mad, 0.5)
+
+
+def _histogram_median(counts: np.ndarray) -> float:
+    """The median value of a histogram (``counts[v]`` samples of value v)."""
+    cumulative = np.cumsum(counts)
+    return float(np.searchsorted(cumulative, 0.5 * cumulative[-1]))
 
 
 def measure(image: np.ndarray) -> FrameMeasure:
@@ -153,27 +161,24 @@ def measure(image: np.ndarray) -> FrameMeasure:
     n, labels, stats, centroids = cv2.connectedComponentsWithStats(binary, 8, cv2.CV_32S)
     giant = GIANT_SHARE * w * h
     blobs: list[Blob] = []
-    if n > 1:
-        ys, xs = np.nonzero(labels)
-        lab = labels[ys, xs]
-        order = np.argsort(lab, kind="stable")
-        values = image[ys[order], xs[order]]
-        starts = np.searchsorted(lab[order], np.arange(1, n + 1))
-        for c in range(1, n):
-            area = stats[c, cv2.CC_STAT_AREA]
-            if area > giant:
-                continue
-            v = values[starts[c - 1] : starts[c]]
-            blobs.append(
-                Blob(
-                    x=float(centroids[c, 0]),
-                    y=float(centroids[c, 1]),
-                    peak=float(v.max()),
-                    width=int(stats[c, cv2.CC_STAT_WIDTH]),
-                    height=int(stats[c, cv2.CC_STAT_HEIGHT]),
-                    values=v.copy(),
-                )
+    for c in range(1, n):
+        area = stats[c, cv2.CC_STAT_AREA]
+        if area > giant:
+            continue
+        x0, y0 = stats[c, cv2.CC_STAT_LEFT], stats[c, cv2.CC_STAT_TOP]
+        bw, bh = stats[c, cv2.CC_STAT_WIDTH], stats[c, cv2.CC_STAT_HEIGHT]
+        box = (slice(y0, y0 + bh), slice(x0, x0 + bw))
+        v = image[box][labels[box] == c]  # this blob's pixels (a bounding box at a time)
+        blobs.append(
+            Blob(
+                x=float(centroids[c, 0]),
+                y=float(centroids[c, 1]),
+                peak=float(v.max()),
+                width=int(bw),
+                height=int(bh),
+                values=v,
             )
+        )
     return FrameMeasure(w, h, background, noise, low, tuple(blobs))
 
 
