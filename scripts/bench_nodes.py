@@ -79,12 +79,21 @@ def hub_latencies(core: MocapCore) -> tuple[list[float], list[float]]:
 
 
 # ---------------------------------------------------------------------- take
-def run_take(frames: int, work: Path) -> None:
+def run_take(frames: int, work: Path, image_format: str = "png") -> None:
     take = work / "take"
-    subprocess.run(
-        [*CLI, "synth", "walking", str(take), "--cameras", "4", "--frames", str(frames),
-         "--fps", "100", "-q"], check=True, capture_output=True,
-    )  # fmt: skip
+    if image_format == "png":
+        subprocess.run(
+            [*CLI, "synth", "walking", str(take), "--cameras", "4", "--frames", str(frames),
+             "--fps", "100", "-q"], check=True, capture_output=True,
+        )  # fmt: skip
+    else:  # binary PGM (what a live recorder may write): no PNG decoding at the nodes
+        from openmocap_studio.cameras.rig import SyntheticRig
+        from openmocap_studio.cameras.scenes import scene_from_name_or_file
+        from openmocap_studio.cameras.synth_take import render_take
+
+        scene = scene_from_name_or_file("walking", rate_hz=100.0, seed=0)
+        rig = SyntheticRig.around(scene, 4, seed=0)
+        render_take(scene, rig, take, frames=frames, noise_sigma=2.0, image_format="pgm")
     ref = work / "process.trc"
     subprocess.run(
         [*CLI, "process", str(take), "--calibration", str(take / "calibration.json"),
@@ -116,7 +125,9 @@ def run_take(frames: int, work: Path) -> None:
     both = fa & fb
     diff = float(np.abs(a.xyz[:n][both] - b.xyz[:n][both]).max()) if both.any() else float("nan")
     same_rows = int(np.all((fa == fb).reshape(n, -1), axis=1).sum())
-    print(f"take: 4 nodes x 100 Hz replaying {frames} frames -> headless hub")
+    print(
+        f"take: 4 nodes x 100 Hz replaying {frames} {image_format.upper()} frames -> headless hub"
+    )
     print(f"  hub summary: {summary.line}  (overloaded share {summary.overloaded_share})")
     print(f"  TRC frames: process {len(a.xyz)} (first {a.first_frame}), hub {len(b.xyz)} "
           f"(first {b.first_frame}); names equal: {a.names == b.names}")  # fmt: skip
@@ -264,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--fps", type=float, default=100.0, help="synthetic nodes' rate")
+    ap.add_argument("--format", choices=("png", "pgm"), default="png", help="the take's frames")
     ap.add_argument("--burn", action="store_true", help="a second process burns one core")
     args = ap.parse_args(argv)
     stop = multiprocessing.Event()
@@ -276,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="bench_nodes_") as tmp:
             work = Path(tmp)
             if args.mode in ("take", "all"):
-                run_take(args.frames, work)
+                run_take(args.frames, work, args.format)
             if args.mode in ("synthetic", "all"):
                 run_synthetic(args.nodes, args.fps, args.seconds, work)
             if args.mode in ("faults", "all"):
