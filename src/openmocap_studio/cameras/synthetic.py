@@ -542,6 +542,16 @@ class SyntheticCamera(AbstractCamera):
         visible (M,) bool)`` of the scene's markers (:func:`project_markers`)."""
         return project_markers(self.model, self.positions(index), self.marker_radius_mm)
 
+    def tuning_frames(self) -> list:
+        """Frames spread over its first 10 s (or its whole scene): a synthetic camera
+        can render them ahead, so its detector chooses its automatic settings before
+        the capture starts, as for a take (no sampling on the camera thread)."""
+        from openmocap_studio.pipeline.detection.auto_settings import sample_indices
+
+        count = self.frame_count
+        span = int(10 * self.fps) if count is None else min(count, int(10 * self.fps))
+        return [self.render(i) for i in sample_indices(max(span, 1))]
+
     def render(self, index: int, out: np.ndarray | None = None) -> np.ndarray:
         """The ``(H, W)`` uint8 image of frame ``index`` (no pacing, no state change)."""
         centers, radii, visible = self.project(index)
