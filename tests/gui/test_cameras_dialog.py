@@ -77,3 +77,47 @@ def test_no_camera_found_says_so(qtbot) -> None:
     assert "No camera found" in dialog.message.text()
     dialog.close()
     MocapCore.reset_instance()
+
+
+def test_a_hub_lists_its_camera_nodes(qtbot) -> None:
+    import socket
+
+    import zmq
+
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import PendulumScene
+    from openmocap_studio.io.node_protocol import encode
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    rig = SyntheticRig.around(PendulumScene(1), 2, width=64, height=48, seed=0)
+    core = MocapCore.instance()
+    ctx = zmq.Context()
+    try:
+        core.use_hub(address, rig.calibration)
+        node = ctx.socket(zmq.DEALER)
+        node.setsockopt(zmq.LINGER, 0)
+        node.connect(address)
+        node.send_multipart(encode("hello", {"version": 1, "id": "cam1", "width": 64,
+                                             "height": 48, "fps": 100.0, "frame_count": None,
+                                             "source": "pi-3 ps3eye:0"}))  # fmt: skip
+        qtbot.waitUntil(lambda: core.node_stats()["cam1"].connected, timeout=5000)
+        dialog = CamerasDialog(core=core, discover=lambda: [])
+        qtbot.addWidget(dialog)
+        rows = {
+            dialog.table.item(r, 0).text(): [
+                dialog.table.item(r, c).text() for c in range(dialog.table.columnCount())
+            ]
+            for r in range(dialog.table.rowCount())
+        }
+        assert sorted(rows) == ["cam0", "cam1"]
+        status = module.SETTINGS_COLUMNS.index("Status")
+        source = module.SETTINGS_COLUMNS.index("Source")
+        assert "node connected" in rows["cam1"][status]
+        assert "node not connected" in rows["cam0"][status]
+        assert rows["cam1"][source] == "node: pi-3 ps3eye:0"
+        dialog.close()
+    finally:
+        MocapCore.reset_instance()
+        ctx.destroy(linger=0)
