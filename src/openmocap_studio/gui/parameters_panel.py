@@ -184,20 +184,7 @@ class StageForm(QGroupBox):
             spin.setKeyboardTracking(False)
             spin.valueChanged.connect(lambda v, n=name: self._edit(n, int(v)))
             self.editors[name] = spin
-            if name not in SLIDERS:
-                return spin
-            slider = QSlider(Qt.Orientation.Horizontal)
-            slider.setObjectName(f"{name}_slider")
-            slider.setRange(int(lo), int(hi))
-            slider.setValue(value)
-            slider.valueChanged.connect(spin.setValue)
-            spin.valueChanged.connect(slider.setValue)
-            row = QWidget()
-            lay = QHBoxLayout(row)
-            lay.setContentsMargins(0, 0, 0, 0)
-            lay.addWidget(slider, 1)
-            lay.addWidget(spin)
-            return row
+            return self._with_slider(name, spin, int(lo), int(hi)) if name in SLIDERS else spin
         if isinstance(value, float):
             lo, hi, decimals = KNOWN_RANGES.get(name, (-1e9, 1e9, 3))
             spin = QDoubleSpinBox()
@@ -241,9 +228,14 @@ class StageForm(QGroupBox):
         self.editors[name] = spin
         if name not in SLIDERS or kind is not int:
             return spin
+        return self._with_slider(name, spin, AUTO_VALUE, int(hi))
+
+    @staticmethod
+    def _with_slider(name: str, spin: QSpinBox, lo: int, hi: int) -> QWidget:
+        """``spin`` with a slider beside it over ``lo .. hi`` (kept in step both ways)."""
         slider = QSlider(Qt.Orientation.Horizontal)
         slider.setObjectName(f"{name}_slider")
-        slider.setRange(AUTO_VALUE, int(hi))
+        slider.setRange(lo, hi)
         slider.setValue(spin.value())
         slider.valueChanged.connect(spin.setValue)
         spin.valueChanged.connect(slider.setValue)
@@ -277,23 +269,17 @@ class StageForm(QGroupBox):
                 continue
             editor.blockSignals(True)
             try:
-                if editor.property("auto_field"):
-                    editor.setValue(AUTO_VALUE if value == AUTO else value)
-                    slider = self.findChild(QSlider, f"{name}_slider")
-                    if slider is not None:
-                        slider.blockSignals(True)
-                        slider.setValue(editor.value())
-                        slider.blockSignals(False)
-                elif isinstance(editor, QComboBox):
+                if isinstance(editor, QComboBox):
                     editor.setCurrentText(str(value))
                 elif isinstance(editor, QCheckBox):
                     editor.setChecked(bool(value))
                 else:
-                    editor.setValue(value)
+                    auto = editor.property("auto_field") and value == AUTO
+                    editor.setValue(AUTO_VALUE if auto else value)
                     slider = self.findChild(QSlider, f"{name}_slider")
                     if slider is not None:
                         slider.blockSignals(True)
-                        slider.setValue(int(value))
+                        slider.setValue(int(editor.value()))
                         slider.blockSignals(False)
             finally:
                 editor.blockSignals(False)
