@@ -109,6 +109,29 @@ def decode(frames: Sequence[bytes]) -> Message:
     return message
 
 
+def check_address(addr: str, *, bind: bool = False) -> str:
+    """``addr`` if it is ``tcp://HOST:PORT`` (HOST a name, an IPv4 address or
+    ``[IPv6]``, or ``*`` = every interface when ``bind``; PORT 1-65535), else
+    InputError naming ``--hub``."""
+    from openmocap_studio.errors import InputError
+
+    example = "tcp://127.0.0.1:5600"
+    text = str(addr).strip()
+    if not text.startswith("tcp://"):
+        raise InputError(f"{addr!r} is not tcp://HOST:PORT (e.g. {example})", "--hub")
+    host, sep, port = text[len("tcp://") :].rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"{addr!r} is not tcp://HOST:PORT with a port 1-65535", "--hub")
+    if bind and host == "*":
+        return text
+    bare = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    if host == "*" or not bare or any(c.isspace() or c in "/?#@" for c in bare):
+        raise InputError(f"{addr!r}: {host!r} is not a host to connect to", "--hub")
+    if ":" in bare and not host.startswith("["):
+        raise InputError(f"{addr!r}: write an IPv6 address in brackets, tcp://[::1]:PORT", "--hub")
+    return text
+
+
 # ------------------------------------------------------------------ the payloads
 def pois_payload(pois: POIs) -> bytes:
     """``(N, 4)`` float64 rows ``x, y, area, peak``."""

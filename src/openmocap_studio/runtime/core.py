@@ -517,12 +517,9 @@ class MocapCore:
         """The detector of one camera; a recorded source's camera chooses its
         automatic settings from frames spread over the take (as ``process`` does),
         a live one from its first frames."""
-        detector = ps.make_detector(camera.camera_id)
-        if getattr(detector.params, "automatic", False):
-            frames = camera.tuning_frames()
-            if frames:
-                detector.tune(frames)
-        return detector
+        from openmocap_studio.pipeline.detection.take_settings import detector_for_camera
+
+        return detector_for_camera(camera, ps)
 
     def _camera_stage(self, camera: AbstractCamera, ps: PipelineSettings) -> CameraStage:
         w, h = camera.resolution

@@ -18,7 +18,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import math
-import re
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -35,6 +34,7 @@ from openmocap_studio.errors import InputError
 from openmocap_studio.io.node_protocol import (
     MAX_MESSAGE_BYTES,
     ProtocolError,
+    check_address,
     decode,
     encode,
     pois_from,
@@ -52,15 +52,12 @@ WAIT_FOR_NODES_S = 10.0
 QUEUE_SECONDS = 2.0
 #: Messages the hub's socket queues (ZMQ_RCVHWM).
 RECEIVE_HWM = 10_000
-_ADDRESS = re.compile(r"^tcp://(?P<host>[^:/\s]+|\*):(?P<port>\d{1,5})$")
 
 
 def parse_address(address: str) -> str:
-    """``tcp://HOST:PORT`` checked (InputError naming ``--hub`` otherwise)."""
-    m = _ADDRESS.match(address.strip())
-    if not m or not 0 < int(m.group("port")) < 65536:
-        raise InputError(f"{address!r} is not tcp://HOST:PORT (e.g. tcp://127.0.0.1:5600)", "--hub")
-    return address.strip()
+    """``tcp://HOST:PORT`` to bind (``*``: every interface), checked
+    (io/node_protocol.py ``check_address``)."""
+    return check_address(address, bind=True)
 
 
 @dataclass

@@ -48,6 +48,7 @@ from openmocap_studio.cameras.base import AbstractCamera, CameraError
 from openmocap_studio.errors import InputError
 from openmocap_studio.io import node_protocol as proto
 from openmocap_studio.model.pois import POIs
+from openmocap_studio.pipeline.detection.take_settings import detector_for_camera
 
 #: hello + ping period, s (spec: every second).
 HELLO_INTERVAL_S = 1.0
@@ -123,34 +124,14 @@ class NodeStats:
 
 
 def make_node_detector(camera: AbstractCamera, settings: Any) -> Any:
-    """The detector of ``camera`` from ``settings`` (pipeline.runner.PipelineSettings),
-    as the studio makes it (runtime/core.py ``_make_detector``): a recorded source
-    chooses its automatic settings from frames spread over the take, a live one
-    from its first frames."""
-    detector = settings.make_detector(camera.camera_id)
-    if getattr(detector.params, "automatic", False):
-        frames = camera.tuning_frames()
-        if frames:
-            detector.tune(frames)
-    return detector
+    """The detector of ``camera`` from ``settings``, as the studio makes it
+    (pipeline/detection/take_settings.py ``detector_for_camera``)."""
+    return detector_for_camera(camera, settings)
 
 
 def check_hub_address(addr: str) -> str:
-    """``addr`` if it is ``tcp://HOST:PORT`` (HOST a name, an IPv4 address or
-    ``[IPv6]``; PORT 1-65535), else InputError naming ``--hub``."""
-    example = "tcp://127.0.0.1:5600"
-    text = str(addr).strip()
-    if not text.startswith("tcp://"):
-        raise InputError(f"{addr!r} is not tcp://HOST:PORT (e.g. {example})", "--hub")
-    host, sep, port = text[len("tcp://") :].rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise InputError(f"{addr!r} is not tcp://HOST:PORT with a port 1-65535", "--hub")
-    bare = host[1:-1] if host.startswith("[") and host.endswith("]") else host
-    if host == "*" or not bare or any(c.isspace() or c in "/?#@" for c in bare):
-        raise InputError(f"{addr!r}: {host!r} is not a host to connect to", "--hub")
-    if ":" in bare and not host.startswith("["):
-        raise InputError(f"{addr!r}: write an IPv6 address in brackets, tcp://[::1]:PORT", "--hub")
-    return text
+    """``addr`` if it is a hub to connect to (io/node_protocol.py ``check_address``)."""
+    return proto.check_address(addr)
 
 
 def _json_safe(value: Any) -> Any:

@@ -54,6 +54,20 @@ def recorded_camera_params(
     return out
 
 
+def detector_for_camera(camera: Any, settings: Any) -> AbstractPOIDetector:
+    """The detector of ``camera`` (an AbstractCamera) from ``settings``
+    (pipeline.runner.PipelineSettings), as the studio, a camera node and ``process``
+    make it: a source that can hand frames ahead (a take, a synthetic camera:
+    ``tuning_frames``) chooses its automatic settings from them now, a live camera
+    from its first frames as they come."""
+    detector = settings.make_detector(camera.camera_id)
+    if getattr(detector.params, "automatic", False):
+        frames = camera.tuning_frames()
+        if frames:
+            detector.tune(frames)
+    return detector
+
+
 def tune_for_take(
     take: TakeInfo,
     detectors: Mapping[str, AbstractPOIDetector],
