@@ -79,7 +79,9 @@ class NodeStats:
     #: Exposure → arrival at the hub of the last frames, s (the network's share of
     #: the node-frame → 3D latency; the studio's camera → 3D latency is the rest).
     transport_s: collections.deque = field(default_factory=lambda: collections.deque(maxlen=1000))
-    _window: collections.deque = field(default_factory=lambda: collections.deque(maxlen=400))
+    #: (time, bytes) of the last second's messages, and their byte sum.
+    _window: collections.deque = field(default_factory=collections.deque)
+    _window_bytes: int = 0
 
     def count(self, now: float, size: int) -> None:
         """One message of ``size`` bytes at hub time ``now``; the rates are over the
@@ -88,10 +90,11 @@ class NodeStats:
         self.bytes += size
         self.last_seen = now
         self._window.append((now, size))
+        self._window_bytes += size
         while now - self._window[0][0] > 1.0:
-            self._window.popleft()
+            self._window_bytes -= self._window.popleft()[1]
         self.messages_per_s = float(len(self._window))
-        self.bytes_per_s = float(sum(s for _, s in self._window))
+        self.bytes_per_s = float(self._window_bytes)
 
 
 class NodeCamera(AbstractCamera):
