@@ -3,6 +3,7 @@ free-running, labelled at frame 0) in the three modes the project needs.
 
     python scripts/bench_studio.py --mode headless|window|slow-gui|all
         [--seconds 60] [--cameras 4] [--fps 100] [--burn] [--no-offline] [--json OUT]
+        [--engine process|thread]
 
 Modes:
     headless   the core alone, no Qt application (the main thread sleeps).
@@ -13,6 +14,11 @@ Modes:
     slow-gui   the window plus a deliberately slow slot: every 100 ms a QTimer runs
                50 ms of pure-Python busy work on the GUI thread.
     all        the three in sequence, each in a fresh interpreter, one table.
+
+The window modes run the capture engine as the studio does: in a process of its
+own (``--engine process``, runtime/remote_core.py; the window reads the engine's
+published snapshots); ``--engine thread`` runs it in the window's process (the
+design before, for comparison). CPU is the window's process plus the engine's.
 
 ``--burn`` starts a second process that burns one core for the whole run (and
 stops it after): the studio on a machine that does something else too.
@@ -68,10 +74,22 @@ TARGETS = {
 
 
 # ------------------------------------------------------------------ measuring
+#: Another process whose CPU counts as this run's (the engine process), or None.
+ENGINE_PID: int | None = None
+
+
 def _cpu_s() -> float:
-    """User + system CPU seconds of this process (all its threads)."""
+    """User + system CPU seconds of this process (all its threads) and of the
+    engine process when there is one."""
     t = os.times()
-    return t.user + t.system
+    total = t.user + t.system
+    if ENGINE_PID is not None:
+        try:
+            fields = Path(f"/proc/{ENGINE_PID}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
 
 
 class FrameSets:
@@ -368,7 +386,15 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
 
             prepare_qt()
             app = QApplication.instance() or QApplication(sys.argv[:1])
-        core = MocapCore.instance()
+        remote = mode in WINDOW_MODES and args.engine == "process"
+        if remote:
+            from openmocap_studio.runtime.remote_core import RemoteCore
+
+            global ENGINE_PID
+            core = RemoteCore()
+            ENGINE_PID = core.engine_pid
+        else:
+            core = MocapCore.instance()
         core.use_synthetic_rig(args.cameras, args.scene, args.fps, realtime=True)
         sets = FrameSets(core)
         core.start()
@@ -408,6 +434,8 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
                 result["trc_vs_offline"] = (
                     result["trc_fill"] / off["offline_fill"] if off["offline_fill"] else 0.0
                 )
+        if remote:
+            core.close()
         MocapCore.reset_instance()
     finally:
         if collector is not None:
@@ -417,7 +445,9 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             burner.terminate()
             burner.wait()
         shutil.rmtree(out_dir, ignore_errors=True)
-    result.update(mode=mode, burn=bool(args.burn), fps=args.fps, load_before=load)
+    result.update(
+        mode=mode, burn=bool(args.burn), fps=args.fps, load_before=load, engine=args.engine
+    )
     return result
 
 
@@ -507,6 +537,7 @@ def _child_command(mode: str, args: argparse.Namespace, out: Path) -> list[str]:
         cmd.append("--no-offline")
     if not args.gl:
         cmd.append("--no-gl")
+    cmd += ["--engine", args.engine]
     return cmd
 
 
@@ -532,6 +563,12 @@ def main() -> int:
     )
     p.add_argument("--no-gl", dest="gl", action="store_false", help="window modes: no 3D view")
     p.add_argument("--json", type=Path, help="also write the results here (JSON)")
+    p.add_argument(
+        "--engine",
+        choices=("process", "thread"),
+        default="process",
+        help="window modes: the capture engine in its own process (the studio's default)",
+    )
     args = p.parse_args()
 
     if args.mode == "all":

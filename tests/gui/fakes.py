@@ -66,6 +66,9 @@ class FakeCore(QObject):
     is_recording_take = False  # raw take recording: not simulated here
     take_recorder = None
 
+    def take_stats(self) -> None:
+        return None
+
     def __init__(self) -> None:
         super().__init__()
         self._settings = PipelineSettings()

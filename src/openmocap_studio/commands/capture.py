@@ -66,6 +66,13 @@ def add_top_level_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--take-format", choices=("png", "pgm"), default="png", help="raw frame files (png)"
     )
+    g.add_argument(
+        "--engine",
+        choices=("process", "thread"),
+        default="process",
+        help="the window's capture engine: a process of its own, so drawing never "
+        "delays the capture (default), or threads of the window's process",
+    )
     add_detector_options(parser.add_argument_group("detector options (spec §6)"))
 
 

@@ -25,7 +25,7 @@ from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication
 
 from openmocap_studio.errors import InputError
-from openmocap_studio.gui.common import icon, prepare_qt
+from openmocap_studio.gui.common import icon, prepare_qt, use_studio_core
 from openmocap_studio.gui.main_window import SETTINGS_APP, SETTINGS_ORG, MainWindow
 from openmocap_studio.runtime.scripted_capture import CaptureSummary, ScriptedCapture, is_scripted
 
@@ -47,11 +47,28 @@ def main(args: argparse.Namespace, configure: Callable[[Any], Path]) -> int:
     app.setApplicationName(SETTINGS_APP)
     app.setApplicationDisplayName("OpenMoCap Studio")
     app.setWindowIcon(icon("studio"))
-    core = MocapCore.instance()
-    settings_path = configure(core)
+    remote = getattr(args, "engine", "process") == "process"
+    core: Any
+    if remote:
+        # The capture engine in a process of its own (runtime/remote_core.py): the
+        # window's drawing never shares an interpreter lock with the capture.
+        from openmocap_studio.runtime.remote_core import RemoteCore
+
+        core = RemoteCore()
+        use_studio_core(core)
+    else:
+        core = MocapCore.instance()
     script: _Script | None = None
+    settings_path: Path | None = None
     try:
-        capture = ScriptedCapture.from_args(core, args) if is_scripted(args) else None
+        settings_path = configure(core)
+        capture: Any = None
+        if is_scripted(args):
+            capture = (
+                core.scripted_capture(_script_args(args))
+                if remote
+                else ScriptedCapture.from_args(core, args)
+            )
         if capture is not None:
             capture.start()  # before the core: recorded from the first frame
         core.start()
@@ -83,17 +100,28 @@ def main(args: argparse.Namespace, configure: Callable[[Any], Path]) -> int:
         gc.enable()
         if script is not None:
             script.stop()
-        core.stop()
-        # A scripted capture (--duration / -o) is a one-off: its options (--cameras,
-        # --fps...) must not become the next studio's defaults.
-        if script is None:
-            try:
-                save_settings(core.settings(), settings_path)
-            except InputError as exc:
-                print(f"openmocap-studio: settings not saved: {exc}", file=sys.stderr)
+        try:
+            core.stop()
+            # A scripted capture (--duration / -o) is a one-off: its options
+            # (--cameras, --fps...) must not become the next studio's defaults.
+            if script is None and settings_path is not None:
+                try:
+                    save_settings(core.settings(), settings_path)
+                except InputError as exc:
+                    print(f"openmocap-studio: settings not saved: {exc}", file=sys.stderr)
+        finally:
+            if remote:
+                use_studio_core(None)
+                core.close()
     if script is not None and script.summary is not None:
         script.summary.print()  # after the settings note: the summary line is last
     return code
+
+
+def _script_args(args: argparse.Namespace) -> argparse.Namespace:
+    """The options a scripted capture reads (sent to the engine process)."""
+    keys = ("output", "record_take", "take_format", "duration")
+    return argparse.Namespace(**{k: getattr(args, k, None) for k in keys})
 
 
 # How often a scripted capture looks whether it has finished (ms).

@@ -297,7 +297,7 @@ class CamerasDialog(QDialog):
             self._fail(f"{camera_id}: no {name} control")
             return None
         try:
-            got = self._core.camera_call(camera_id, lambda c: c.set_control(name, value))
+            got = self._core.set_camera_control(camera_id, name, value)
         except Exception as exc:  # a driver's refusal is shown, not raised into Qt
             self._fail(f"{camera_id}: {name}: {exc}")
             return None

@@ -18,8 +18,22 @@ STAGES: tuple[tuple[str, str], ...] = (
 )
 
 
+_STUDIO_CORE: Any = None
+
+
+def use_studio_core(core: Any) -> None:
+    """Make ``core`` (the studio's RemoteCore, or None again) what widgets made
+    without one use."""
+    global _STUDIO_CORE
+    _STUDIO_CORE = core
+
+
 def default_core() -> Any:
-    """``MocapCore.instance()`` (imported here so the GUI modules load without the runtime)."""
+    """The studio's core: the one :func:`use_studio_core` set (the window's engine
+    process), else ``MocapCore.instance()`` (imported here so the GUI modules load
+    without the runtime)."""
+    if _STUDIO_CORE is not None:
+        return _STUDIO_CORE
     from openmocap_studio.runtime.core import MocapCore
 
     return MocapCore.instance()

@@ -753,9 +753,8 @@ class MainWindow(QMainWindow):
 
     def _on_take_recording_finished(self, path: str, frames: int) -> None:
         self.record_take_action.setText("Record &take…")
-        recorder = self._core.take_recorder
-        if recorder is not None:
-            stats = recorder.stats()
+        stats = self._core.take_stats()
+        if stats is not None:
             self._status_message(
                 f"take: {stats.total_frames} frames written to {stats.path}"
                 + (f", {stats.total_dropped} dropped" if stats.total_dropped else "")

@@ -398,6 +398,11 @@ class MocapCore:
             return fn(camera)
         return vc.submit(lambda v: fn(v.camera)).result(timeout)
 
+    def set_camera_control(self, camera_id: str, name: str, value: float) -> Any:
+        """Set a control of a camera (exposure, gain…) on its own thread; the value
+        the camera reads back."""
+        return self.camera_call(camera_id, lambda c: c.set_control(name, value))
+
     def set_calibration(self, calibration: Calibration) -> None:
         """Replace the calibration (it must cover every camera of the source)."""
         src = self._source
@@ -1210,6 +1215,12 @@ class MocapCore:
     def take_recorder(self) -> Any:
         """The raw TakeRecorder of the current (or last) take recording, or None."""
         return self._take_recorder
+
+    def take_stats(self) -> Any:
+        """The counts of the current (or last) raw take recording
+        (:class:`~openmocap_studio.runtime.take_recorder.RecorderStats`), or None."""
+        recorder = self._take_recorder
+        return recorder.stats() if recorder is not None else None
 
     @property
     def is_recording_take(self) -> bool:

@@ -1,0 +1,340 @@
+"""The capture engine in a process of its own: the child side.
+
+The studio window runs its :class:`~openmocap_studio.runtime.core.MocapCore` (the
+cameras' :class:`VideoController` threads, the :class:`CaptureController`, the
+writers) in a child process, so that the window's drawing never shares an
+interpreter lock, or a garbage collection, with the capture. The window's
+process holds a :class:`~openmocap_studio.runtime.remote_core.RemoteCore`, the
+same API as a façade. This module is what the child runs (:func:`serve`); it
+imports no Qt.
+
+The window starts the engine as ``python -c "...engine_host import main; main()"``
+(a fresh interpreter: no fork of a process that has Qt, and unlike
+multiprocessing's spawn it never re-runs the caller's ``__main__``) and listens on
+a local socket (Unix socket / named pipe) the engine connects to, authenticated
+by a random key given on the engine's stdin. Over that connection:
+
+* requests (window → engine): ``(call_id, op, name, args, kwargs)`` with ``op``
+  ``"call"`` (a core method), ``"get"`` (a core property), ``"host"`` (a scripted
+  capture run here: :class:`HostOps`) or ``"close"``;
+* messages (engine → window): ``("reply", call_id, ok, value)``,
+  ``("event", signal_name, args)`` (every core signal, as emitted) and
+  ``("bundle", Bundle)``: what the window draws, published :data:`PUBLISH_HZ`
+  times a second and once more before every reply (so a reply never overtakes
+  the state it changed: after ``seek`` the window already has the frame).
+
+A bundle carries only what changed since the last one: the camera snapshots of
+new frames (the image is the frame's own array: one copy through the pipe per
+displayed frame, never per captured one), every frame set published since (for
+the diagnostics history, small), and the core's status properties.
+
+When the window's process dies, the connection closes: the engine
+stops the core (finishing every recording: nothing captured is lost) and exits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import sys
+import threading
+import traceback
+from typing import Any
+
+from openmocap_studio.runtime.events import BoundSignal, Signal
+
+#: How often the engine publishes a bundle to the window, Hz (the display draws
+#: at most 60 fps, 30 by default).
+PUBLISH_HZ = 60.0
+
+#: Properties of the core the window reads from the latest bundle (no round trip:
+#: widgets read them every display tick).
+STATUS_PROPERTIES = (
+    "state",
+    "is_running",
+    "is_playing",
+    "position",
+    "frame_count",
+    "loop",
+    "camera_ids",
+    "source_kind",
+    "fps",
+    "names",
+    "bones",
+    "is_hub",
+    "is_recording_take",
+    "recording_path",
+    "recorded_frames",
+    "capture_time_s",
+    "stream_target",
+    "overloaded",
+    "was_overloaded",
+    "dropped_share",
+    "dropped_frames",
+    "frame_sets_processed",
+    "cameras_ended",
+)
+
+
+def signal_names(cls: type) -> list[str]:
+    """The names of the :class:`Signal` attributes declared on ``cls``."""
+    return [n for n in dir(cls) if isinstance(getattr(cls, n, None), Signal)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Bundle:
+    """What changed in the engine since the previous bundle.
+
+    Attributes:
+        status: every :data:`STATUS_PROPERTIES` value.
+        resolutions: camera id → (width, height) pixels of the source's cameras.
+        cameras: camera id → its latest CameraSnapshot (or None: none yet), only
+            for cameras whose snapshot changed.
+        frame_set: the latest FrameSetSnapshot (or None), when it changed;
+            ``frame_set_changed`` says whether it did.
+        frame_sets: every frame set published since the previous bundle, oldest
+            first (``history_reset``: the history starts again with these).
+    """
+
+    status: dict[str, Any]
+    resolutions: dict[str, tuple[int, int]]
+    cameras: dict[str, Any]
+    frame_set: Any
+    frame_set_changed: bool
+    frame_sets: list[Any]
+    history_reset: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class RemoteError:
+    """An exception raised in the engine, carried to the window (exceptions with
+    their own constructors do not all survive pickling).
+
+    Attributes:
+        kind: "input" (InputError: problem, source), "timeout" or "other".
+        message: ``str(exc)``; problem, source: an InputError's parts.
+        type_name: the exception's class name.
+    """
+
+    kind: str
+    message: str
+    type_name: str
+    problem: str = ""
+    source: str | None = None
+
+    @classmethod
+    def of(cls, exc: BaseException) -> RemoteError:
+        from concurrent.futures import TimeoutError as FutureTimeout
+
+        from openmocap_studio.errors import InputError
+
+        name = type(exc).__name__
+        if isinstance(exc, InputError):
+            return cls("input", str(exc), name, exc.problem, exc.source)
+        if isinstance(exc, FutureTimeout | TimeoutError):
+            return cls("timeout", str(exc), name)
+        return cls("other", str(exc), name)
+
+    def exception(self) -> BaseException:
+        """The exception to raise in the window's process."""
+        from concurrent.futures import TimeoutError as FutureTimeout
+
+        from openmocap_studio.errors import InputError
+
+        if self.kind == "input":
+            return InputError(self.problem, self.source)
+        if self.kind == "timeout":
+            return FutureTimeout(self.message)
+        return RuntimeError(f"capture engine: {self.type_name}: {self.message}")
+
+
+class Publisher:
+    """Builds and sends bundles (its thread at :data:`PUBLISH_HZ`, and on demand)."""
+
+    def __init__(self, core: Any, send: Any, hz: float = PUBLISH_HZ) -> None:
+        self.core = core
+        self.send = send
+        self.period_s = 1.0 / hz
+        self._lock = threading.Lock()
+        self._sent_cameras: dict[str, Any] = {}
+        self._sent_frame_set: Any = None
+        self._last_in_history: Any = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="EnginePublisher", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period_s):
+            try:
+                self.publish()
+            except (BrokenPipeError, EOFError, OSError):
+                return  # the window is gone: serve() sees it too
+
+    def publish(self) -> None:
+        with self._lock:
+            self.send(("bundle", self._bundle()))
+
+    def _bundle(self) -> Bundle:
+        core = self.core
+        status = {name: getattr(core, name) for name in STATUS_PROPERTIES}
+        ids = status["camera_ids"]
+        resolutions = {cid: tuple(core.camera_resolution(cid)) for cid in ids}
+        cameras = {}
+        for cid in ids:
+            snap = core.latest_camera(cid)
+            key = _snapshot_key(snap)
+            if self._sent_cameras.get(cid, _NEVER) != key:
+                cameras[cid] = snap
+                self._sent_cameras[cid] = key
+        for cid in list(self._sent_cameras):
+            if cid not in ids:
+                del self._sent_cameras[cid]
+        latest = core.latest_frame_set()
+        changed = latest is not self._sent_frame_set
+        self._sent_frame_set = latest
+        history = core.stage_history(3600.0)
+        new, reset = _after(history, self._last_in_history)
+        self._last_in_history = history[-1] if history else None
+        return Bundle(status, resolutions, cameras, latest, changed, new, reset)
+
+
+_NEVER = object()
+
+
+def _snapshot_key(snap: Any) -> Any:
+    """What makes a camera snapshot new to the window (the core hands out a fresh
+    object with the capture's skipped frames added, so identity is not it)."""
+    if snap is None:
+        return None
+    return (snap.index, snap.dropped, snap.status, id(snap.image), id(snap.tracked))
+
+
+def _after(history: list[Any], last: Any) -> tuple[list[Any], bool]:
+    """The entries of ``history`` after ``last`` (by identity), and whether the
+    history no longer holds ``last`` (it was cleared: a new run)."""
+    if last is None:
+        return list(history), True
+    for i in range(len(history) - 1, -1, -1):
+        if history[i] is last:
+            return history[i + 1 :], False
+    return list(history), True
+
+
+class HostOps:
+    """What the window asks the engine beyond the core's own API: a scripted
+    capture (``--duration S -o OUT``) run next to the core, so that it counts
+    what the core counts without a round trip per poll."""
+
+    def __init__(self, core: Any) -> None:
+        self.core = core
+        self.capture: Any = None
+
+    def script_start(self, args: Any) -> None:
+        from openmocap_studio.runtime.scripted_capture import ScriptedCapture
+
+        self.capture = ScriptedCapture.from_args(self.core, args)
+        self.capture.start()
+
+    def script_poll(self) -> bool:
+        return bool(self.capture.poll())
+
+    def script_finish(self) -> Any:
+        return self.capture.finish()
+
+    def script_frames(self) -> int | None:
+        return None if self.capture is None else self.capture.frames
+
+    def take_stats(self) -> Any:
+        return self.core.take_stats()
+
+    def pid(self) -> int:
+        import os
+
+        return os.getpid()
+
+
+def main() -> None:
+    """The engine process's entry: ``argv`` = [address, publish Hz], the key on stdin."""
+    from multiprocessing.connection import Client
+
+    address, hz = sys.argv[1], float(sys.argv[2])
+    authkey = bytes.fromhex(sys.stdin.readline().strip())
+    connection = Client(address, authkey=authkey)
+    serve(connection, connection, hz)
+
+
+def serve(requests: Any, messages: Any, publish_hz: float = PUBLISH_HZ) -> None:
+    """A MocapCore served over ``requests`` / ``messages`` (connections; the same
+    duplex one in the engine process) until the window closes it or goes away
+    (see the module docstring)."""
+    from openmocap_studio.runtime.core import MocapCore
+
+    core = MocapCore.instance()
+    lock = threading.Lock()
+
+    def send(message: Any) -> None:
+        with lock:
+            messages.send(message)
+
+    def forward(name: str, *args: Any) -> None:
+        try:
+            send(("event", name, args))
+        except (BrokenPipeError, EOFError, OSError):
+            pass  # the window is gone
+
+    for name in signal_names(MocapCore):
+        signal: BoundSignal = getattr(core, name)
+        signal.connect(functools.partial(forward, name))
+    publisher = Publisher(core, send, publish_hz)
+    host = HostOps(core)
+    publisher.start()
+    try:
+        _serve_requests(core, host, requests, send, publisher)
+    finally:
+        publisher.stop()
+        MocapCore.reset_instance()  # stops the threads, finishes every recording
+        with lock:
+            try:
+                messages.send(("closed", None))
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+            messages.close()
+
+
+def _serve_requests(core: Any, host: HostOps, requests: Any, send: Any, publisher: Any) -> None:
+    while True:
+        try:
+            call_id, op, name, args, kwargs = requests.recv()
+        except (EOFError, OSError):
+            return  # the window's process is gone
+        if op == "close":
+            core.stop()
+            send(("reply", call_id, True, None))
+            return
+        try:
+            if op == "get":
+                value = getattr(core, name)
+            elif op == "host":
+                value = getattr(host, name)(*args, **kwargs)
+            else:
+                value = getattr(core, name)(*args, **kwargs)
+            ok = True
+        except Exception as exc:  # carried to the caller, like a local call's
+            from openmocap_studio.errors import InputError
+
+            if not isinstance(exc, InputError):
+                traceback.print_exc(file=sys.stderr)
+            ok, value = False, RemoteError.of(exc)
+        try:
+            publisher.publish()
+            send(("reply", call_id, ok, value))
+        except (BrokenPipeError, EOFError, OSError):
+            return
+        except Exception as exc:  # a value that cannot be pickled
+            send(("reply", call_id, False, RemoteError.of(exc)))
