@@ -1,9 +1,11 @@
 """The 3D visualization window: floor grid (mm, Z up), markers, bones, camera frustums.
 
-pyqtgraph's GLViewWidget: items are updated with ``setData`` from the main
-window's poll timer (:meth:`VisualizationView.refresh`), never per camera frame,
-and only when the core has a new frame set: under Xvfb the GL is software
-(llvmpipe), so a frame drawn for nothing costs two cores' worth of threads.
+pyqtgraph's GL items, drawn off screen (gui/offscreen_gl.py: a QOpenGLWidget
+would make Qt compose the whole window through OpenGL on every camera pane's
+repaint); items are updated with ``setData`` from the main window's poll timer
+(:meth:`VisualizationView.refresh`), never per camera frame, and only when the
+core has a new frame set: under Xvfb the GL is software (llvmpipe), so a frame
+drawn for nothing costs two cores' worth of threads.
 Drag orbits, wheel zooms, right-click → "Reset view".
 """
 
@@ -13,11 +15,12 @@ from typing import Any
 
 import numpy as np
 import pyqtgraph.opengl as gl
-from PySide6.QtCore import Qt
-from PySide6.QtGui import QAction, QImage, QVector3D
+from PySide6.QtCore import QPointF, Qt
+from PySide6.QtGui import QAction, QColor, QImage, QPainter, QVector3D
 from PySide6.QtWidgets import QWidget
 
 from openmocap_studio.gui.common import default_core, safe_disconnect
+from openmocap_studio.gui.offscreen_gl import OffscreenGLView
 
 #: Marker colour (RGBA 0–1); nothing else in the scene uses it, so its pixels can be counted.
 MARKER_RGBA = (1.0, 0.55, 0.0, 1.0)
@@ -27,6 +30,7 @@ FRUSTUM_RGBA = (0.3, 0.75, 1.0, 0.9)
 MARKER_SIZE_PX = 9.0
 GRID_SPACING_MM = 500.0
 BACKGROUND = (24, 26, 30)
+CAMERA_LABEL_RGB = (120, 200, 255)
 
 
 def frustum_segments(calibration: Any, depth_mm: float) -> np.ndarray:
@@ -63,7 +67,7 @@ def count_colour_blobs(image: QImage, rgb: tuple[int, int, int], tolerance: int 
     return int(n - 1)
 
 
-class VisualizationView(gl.GLViewWidget):
+class VisualizationView(OffscreenGLView):
     """The core's latest reconstruction in 3D, with the rig that sees it."""
 
     def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
@@ -88,7 +92,8 @@ class VisualizationView(gl.GLViewWidget):
         self._markers.setGLOptions("opaque")
         self._markers.setVisible(False)
         self.addItem(self._markers)
-        self._labels: list[gl.GLTextItem] = []
+        #: (camera id, (3,) mm) of each camera's label, drawn over the scene
+        self._labels: list[tuple[str, np.ndarray]] = []
         self._shown: Any = None
         #: frames rendered (paintGL calls) and new frame sets drawn, for tests and benches
         self.paints = 0
@@ -111,8 +116,6 @@ class VisualizationView(gl.GLViewWidget):
 
     # --------------------------------------------------------------- the rig
     def _on_source_changed(self) -> None:
-        for item in self._labels:
-            self.removeItem(item)
         self._labels = []
         calibration = self._core.calibration
         if calibration is None or not len(calibration):
@@ -123,12 +126,10 @@ class VisualizationView(gl.GLViewWidget):
             depth = max(150.0, 0.12 * spread)
             self._frustums.setData(pos=frustum_segments(calibration, depth))
             self._frustums.setVisible(True)
-            for cam, c in zip(calibration.cameras, centres, strict=True):
-                label = gl.GLTextItem(
-                    pos=c + np.array([0.0, 0.0, 80.0]), text=cam.id, color=(120, 200, 255, 255)
-                )
-                self.addItem(label)
-                self._labels.append(label)
+            self._labels = [
+                (cam.id, c + np.array([0.0, 0.0, 80.0]))
+                for cam, c in zip(calibration.cameras, centres, strict=True)
+            ]
         self._shown = None
         self.reset_view()
 
@@ -159,6 +160,15 @@ class VisualizationView(gl.GLViewWidget):
     def paintGL(self, *args: Any, **kwargs: Any) -> None:
         self.paints += 1
         super().paintGL(*args, **kwargs)
+
+    def paint_overlay(self, painter: QPainter) -> None:
+        if not self._labels:
+            return
+        painter.setPen(QColor(*CAMERA_LABEL_RGB))
+        where = self.project(np.array([p for _, p in self._labels]))
+        for (name, _), (x, y) in zip(self._labels, where, strict=True):
+            if np.isfinite(x):
+                painter.drawText(QPointF(x, y), name)
 
     def refresh(self) -> bool:
         """Show the latest frame set and schedule one repaint, when it is a new one
