@@ -37,7 +37,6 @@ from PySide6.QtGui import (
 from PySide6.QtOpenGL import QOpenGLFramebufferObject
 from PySide6.QtWidgets import QWidget
 
-
 _SHARE_ROOT: QOpenGLContext | None = None
 
 

@@ -34,6 +34,7 @@ stops the core (finishing every recording: nothing captured is lost) and exits.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import sys
@@ -283,10 +284,8 @@ def serve(requests: Any, messages: Any, publish_hz: float = PUBLISH_HZ) -> None:
             messages.send(message)
 
     def forward(name: str, *args: Any) -> None:
-        try:
+        with contextlib.suppress(BrokenPipeError, EOFError, OSError):  # the window is gone
             send(("event", name, args))
-        except (BrokenPipeError, EOFError, OSError):
-            pass  # the window is gone
 
     for name in signal_names(MocapCore):
         signal: BoundSignal = getattr(core, name)
@@ -300,10 +299,8 @@ def serve(requests: Any, messages: Any, publish_hz: float = PUBLISH_HZ) -> None:
         publisher.stop()
         MocapCore.reset_instance()  # stops the threads, finishes every recording
         with lock:
-            try:
+            with contextlib.suppress(BrokenPipeError, EOFError, OSError):
                 messages.send(("closed", None))
-            except (BrokenPipeError, EOFError, OSError):
-                pass
             messages.close()
 
 

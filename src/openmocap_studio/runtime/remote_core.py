@@ -20,6 +20,7 @@ published, with no round trip. Values cross by pickling; a camera object
 from __future__ import annotations
 
 import collections
+import contextlib
 import itertools
 import os
 import subprocess
@@ -187,10 +188,8 @@ class RemoteCore:
         if self._gone:
             return
         self._closing = True
-        try:
+        with contextlib.suppress(EngineGone):
             self._request("close", "")
-        except EngineGone:
-            pass
         self._exit_code(CLOSE_TIMEOUT_S)
         self._receiver.join(5.0)
         self._terminate()
@@ -241,8 +240,7 @@ class RemoteCore:
 
     def camera_call(self, camera_id: str, fn: Any, timeout: float = 3.0) -> Any:
         raise RuntimeError(
-            "a function cannot be sent to the capture engine's process: "
-            "use set_camera_control"
+            "a function cannot be sent to the capture engine's process: use set_camera_control"
         )
 
     # ----------------------------------------------------- scripted capture
