@@ -32,9 +32,7 @@ class MarkerTrajectories:
         self.names = [str(n) for n in self.names]
         self.xyz = np.asarray(self.xyz, np.float64)
         if self.xyz.ndim != 3 or self.xyz.shape[1:] != (len(self.names), 3):
-            raise ValueError(
-                f"xyz must be (frames, {len(self.names)}, 3), got {self.xyz.shape}"
-            )
+            raise ValueError(f"xyz must be (frames, {len(self.names)}, 3), got {self.xyz.shape}")
         if not self.rate_hz > 0:
             raise ValueError(f"rate must be positive, got {self.rate_hz}")
         if self.time_s is None:
