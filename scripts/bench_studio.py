@@ -388,10 +388,11 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             app = QApplication.instance() or QApplication(sys.argv[:1])
         remote = mode in WINDOW_MODES and args.engine == "process"
         if remote:
-            from openmocap_studio.runtime.remote_core import RemoteCore
+            from openmocap_studio.runtime.remote_core import RemoteCore, yield_cpu_to_engine
 
             global ENGINE_PID
             core = RemoteCore()
+            yield_cpu_to_engine()  # as the studio's main()
             ENGINE_PID = core.engine_pid
         else:
             core = MocapCore.instance()
@@ -406,8 +407,11 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             window = MainWindow(core=core, settings=settings, gl_view=args.gl)
             window.error_dialogs = False
             window.show()
-            # As the studio's main(): garbage is collected on the GUI thread only.
+            # As the studio's main(): garbage is collected on the GUI thread only, and
+            # what exists once the window is up is kept out of every collection.
             gc.disable()
+            gc.collect()
+            gc.freeze()
             collector = QTimer()
             collector.timeout.connect(gc.collect)
             collector.start(2000)

@@ -130,11 +130,13 @@ def test_display_rate_default_clamp_and_kept(qtbot, fake_core, settings):
     win = MainWindow(core=fake_core, settings=settings)
     qtbot.addWidget(win)
     assert win.display_hz == DEFAULT_DISPLAY_HZ == 30.0
-    assert win._timer.interval() == 33
+    # The timer ticks at the top rate; the budget draws at the display rate.
+    assert win._timer.interval() == 16
+    assert win._budget.hz == 30.0
     win.set_display_rate(500.0)
-    assert win.display_hz == MAX_DISPLAY_HZ
+    assert win.display_hz == MAX_DISPLAY_HZ == win._budget.hz
     win.display_rate_actions[15.0].trigger()
-    assert win.display_hz == 15.0 and win._timer.interval() == 67
+    assert win.display_hz == 15.0 == win._budget.hz
     assert win.display_rate_actions[15.0].isChecked()
     win.close()
     again = MainWindow(core=fake_core, settings=settings)

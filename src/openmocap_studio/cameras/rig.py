@@ -8,7 +8,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from openmocap_studio.cameras.scenes import Scene, _box_corners, _v
-from openmocap_studio.cameras.synthetic import SyntheticCamera, _monotonic_radius, project_markers
+from openmocap_studio.cameras.synthetic import (
+    PacingClock,
+    SyntheticCamera,
+    _monotonic_radius,
+    project_markers,
+)
 from openmocap_studio.errors import InputError
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.camera_model import CameraModel
@@ -232,6 +237,7 @@ class SyntheticRig:
         radius = self._radius_for(scene)
         if radius is not None:
             options.setdefault("marker_radius_mm", radius)
+        options.setdefault("clock", PacingClock())  # one time base: a synced rig
         return [
             SyntheticCamera(model, scene, noise_sigma=noise_sigma, seed=seed, **options)  # type: ignore[arg-type]
             for model in self._calibration.cameras

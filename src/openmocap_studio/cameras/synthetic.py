@@ -35,8 +35,35 @@ from openmocap_studio.model.frame import Frame
 #: Standard deviation (px) of the blurred disk edge: a lens blur of ~0.47 px
 #: combined with the pixel's own box integration (variance 1/12 px²).
 EDGE_SIGMA_PX = 0.55
+#: A paced synthetic camera renders a frame this long before its time (s), at most
+#: this share of a frame period, and hands it over at its time.
+RENDER_AHEAD_S = 0.003
+RENDER_AHEAD_PERIODS = 0.3
 #: The detector defaults of the original OpenMoCap, used to size artefacts.
 DETECTOR_MAX_AREA_FRACTION = 0.004
+
+
+class PacingClock:
+    """The time base of a rig's paced cameras: synced cameras expose together, so
+    frame ``i`` is due at one time in all of them. Each camera anchors its pacing
+    here when it starts (the first anchors the rig; the others, starting within a
+    period, take its time base); an anchor more than a period in the past is from
+    an earlier run and is replaced."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._anchor: tuple[float, int] | None = None
+
+    def due(self, index: int, fps: float, now: float) -> float:
+        """When frame ``index`` is due (monotonic s) for a camera starting at ``now``."""
+        with self._lock:
+            anchor = self._anchor
+            if anchor is not None:
+                due = anchor[0] + (index - anchor[1]) / fps
+                if due >= now - 1.0 / fps:
+                    return due
+            self._anchor = (now, index)
+            return now
 
 
 def render_markers(
@@ -427,6 +454,7 @@ class SyntheticCamera(AbstractCamera):
         realtime: bool = False,
         background: float = 12.0,
         marker_peak: float = 255.0,
+        clock: PacingClock | None = None,
     ) -> None:
         source = f"synthetic camera {model.id!r}"
         fps = scene.rate_hz if fps is None else float(fps)
@@ -467,6 +495,9 @@ class SyntheticCamera(AbstractCamera):
         self._index = 0
         self._open = False
         self._clock: tuple[float, int] | None = None  # (monotonic time, index) of pacing start
+        #: The time base this camera shares with the rest of its rig (synced cameras
+        #: expose together), or its own.
+        self.pacing_clock = clock if clock is not None else PacingClock()
 
     # ----------------------------------------------------------- properties
     @property
@@ -582,10 +613,23 @@ class SyntheticCamera(AbstractCamera):
         if self.realtime:
             now = time.monotonic()
             if self._clock is None:
-                self._clock = (now, index)
+                self._clock = (self.pacing_clock.due(index, self._fps, now), index)
             due = self._clock[0] + (index - self._clock[1]) / self._fps
+            # Rendered shortly before its time, then handed over at its time, as a
+            # camera's sensor has the frame at its exposure: the render (~0.5 ms,
+            # mostly Python holding the interpreter) is this simulation's cost, not
+            # latency of the rig it stands for. Rendered at the due time, four
+            # cameras' renders queued behind one another and spread their frames'
+            # arrivals by 2 ms; rendered right after the previous frame, they
+            # competed with that frame set's processing.
+            ahead = min(RENDER_AHEAD_S, RENDER_AHEAD_PERIODS / self._fps)
+            if due - ahead > now:
+                time.sleep(due - ahead - now)
+            image = self.render(index)
+            now = time.monotonic()
             if due > now:
                 time.sleep(due - now)
-        image = self.render(index)
+        else:
+            image = self.render(index)
         self._index = index + 1
         return Frame(image, index, index / self._fps, self.camera_id)

@@ -52,9 +52,10 @@ def main(args: argparse.Namespace, configure: Callable[[Any], Path]) -> int:
     if remote:
         # The capture engine in a process of its own (runtime/remote_core.py): the
         # window's drawing never shares an interpreter lock with the capture.
-        from openmocap_studio.runtime.remote_core import RemoteCore
+        from openmocap_studio.runtime.remote_core import RemoteCore, yield_cpu_to_engine
 
         core = RemoteCore()
+        yield_cpu_to_engine()
         use_studio_core(core)
     else:
         core = MocapCore.instance()

@@ -1,8 +1,10 @@
 """The studio's main window: an MDI area with a pane per camera, the 3D view and
 diagnostics; menus, toolbar, status bar and the parameters dock.
 
-One QTimer polls the core at display rate (``display_hz``: 30 by default, at most
-60; the Windows menu's "Display rate" keeps a choice in QSettings). Each tick the
+One QTimer ticks at the top display rate (60 Hz) and draws at the display rate
+(``display_hz``: 30 by default, at most 60; the Windows menu's "Display rate"
+keeps a choice in QSettings) on average, making up after a stall the frames the
+busy GUI thread could not draw (gui/display_budget.py). Each drawing tick the
 camera panes and the 3D view compare the core's latest snapshots with the ones
 they show and repaint only a new one; the diagnostics and the status bar look
 every few ticks and also change only what changed. A tick that comes late (the
@@ -46,6 +48,7 @@ from openmocap_studio.gui.camera_view import CameraView
 from openmocap_studio.gui.common import STAGES, default_core, icon, safe_disconnect, state_name
 from openmocap_studio.gui.diagnostics import DiagnosticsView
 from openmocap_studio.gui.dialogs import SyntheticRigDialog
+from openmocap_studio.gui.display_budget import DisplayBudget
 from openmocap_studio.gui.parameters_panel import ParametersPanel
 
 SETTINGS_ORG = "OpenMoCap Studio"
@@ -60,6 +63,9 @@ DEFAULT_POLL_HZ = DEFAULT_DISPLAY_HZ  # the former name
 GL_MAX_HZ = 30.0
 #: While the capture is overloaded, the panes and the 3D view are drawn this often, Hz.
 OVERLOADED_DISPLAY_HZ = 5.0
+#: After a stall of the GUI thread, at most this many seconds' worth of frames
+#: are made up (one per tick at the top rate).
+CATCH_UP_S = 0.2
 #: Seconds between looks of the slower parts: the diagnostics plot is for reading,
 #: not watching.
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -163,7 +169,9 @@ class MainWindow(QMainWindow):
         self._timer = QTimer(self)
         self._timer.setObjectName("pollTimer")
         self._timer.setTimerType(Qt.TimerType.PreciseTimer)
-        self._timer.timeout.connect(self.poll)
+        self._timer.timeout.connect(self._tick)
+        self._timer.setInterval(math.floor(1000.0 / MAX_DISPLAY_HZ))
+        self._budget = DisplayBudget(DEFAULT_DISPLAY_HZ, DEFAULT_DISPLAY_HZ * CATCH_UP_S)
         if display_hz is None:
             display_hz = poll_hz
         if display_hz is None:
@@ -524,7 +532,7 @@ class MainWindow(QMainWindow):
         keeps it in the settings for the next start."""
         hz = min(max(float(hz), 1.0), MAX_DISPLAY_HZ)
         self._display_hz = hz
-        self._timer.setInterval(max(1, round(1000.0 / hz)))
+        self._budget = DisplayBudget(hz, hz * CATCH_UP_S)
         for rate, action in getattr(self, "display_rate_actions", {}).items():
             action.setChecked(rate == hz)
         if remember:
@@ -534,8 +542,13 @@ class MainWindow(QMainWindow):
         """Display rate of the panes (Hz); the former name of :meth:`set_display_rate`."""
         self.set_display_rate(hz, remember=False)
 
+    def _tick(self) -> None:
+        """The timer: a frame is drawn when the display's budget allows one."""
+        if self._budget.due(time.perf_counter()) and self.poll():
+            self._budget.spend()
+
     def poll(self) -> bool:
-        """One display tick: each pane compares the core's latest snapshot with the
+        """One display frame: each pane compares the core's latest snapshot with the
         one it shows and repaints only a new one. True when anything new was drawn.
 
         Nothing here waits or queues: a late tick (the GUI thread was busy) draws

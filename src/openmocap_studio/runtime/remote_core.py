@@ -45,6 +45,9 @@ from openmocap_studio.runtime.snapshots import CameraSnapshot, FrameSetSnapshot
 START_TIMEOUT_S = 120.0
 #: Frame sets kept for :meth:`RemoteCore.stage_history` (the engine's own length).
 HISTORY_LENGTH = 6000
+#: How much lower the window's scheduling priority is than its engine's (nice
+#: levels): when the machine is short of CPU the capture gets it first.
+WINDOW_NICENESS = 5
 #: How long closing waits for the engine to stop its threads and finish the
 #: recordings before it is terminated, s.
 CLOSE_TIMEOUT_S = 30.0
@@ -250,6 +253,23 @@ class RemoteCore:
 
     def _host(self, name: str, *args: Any) -> Any:
         return self._request("host", name, args)
+
+
+def yield_cpu_to_engine(niceness: int = WINDOW_NICENESS) -> bool:
+    """Lower the calling thread's scheduling priority (and that of every thread it
+    starts from now on: Linux keeps a nice value per thread) below the engine
+    process's, so that a busy window, its software OpenGL or a slow slot lose CPU
+    before the capture does. Call it on the GUI thread after the engine started
+    (the engine must not inherit it). True when done; False where the platform
+    has no nice levels."""
+    nice = getattr(os, "nice", None)
+    if nice is None:
+        return False
+    try:
+        nice(niceness)
+    except OSError:
+        return False
+    return True
 
 
 def _start_engine(publish_hz: float) -> tuple[subprocess.Popen, Any]:
