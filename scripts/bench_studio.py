@@ -404,7 +404,9 @@ def run_mode(args: argparse.Namespace) -> dict[str, Any]:
             from openmocap_studio.gui.main_window import MainWindow
 
             settings = QSettings(str(out_dir / "studio.ini"), QSettings.Format.IniFormat)
-            window = MainWindow(core=core, settings=settings, gl_view=args.gl)
+            window = MainWindow(
+                core=core, settings=settings, gl_view=args.gl, display_hz=args.display_hz
+            )
             window.error_dialogs = False
             window.show()
             # As the studio's main(): garbage is collected on the GUI thread only, and
@@ -542,6 +544,8 @@ def _child_command(mode: str, args: argparse.Namespace, out: Path) -> list[str]:
     if not args.gl:
         cmd.append("--no-gl")
     cmd += ["--engine", args.engine]
+    if args.display_hz is not None:
+        cmd += ["--display-hz", str(args.display_hz)]
     return cmd
 
 
@@ -567,6 +571,11 @@ def main() -> int:
     )
     p.add_argument("--no-gl", dest="gl", action="store_false", help="window modes: no 3D view")
     p.add_argument("--json", type=Path, help="also write the results here (JSON)")
+    p.add_argument(
+        "--display-hz",
+        type=float,
+        help="window modes: the display rate (default: the studio's, 30 Hz)",
+    )
     p.add_argument(
         "--engine",
         choices=("process", "thread"),

@@ -13,10 +13,9 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
-import pyqtgraph as pg
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import (
     QAction,
@@ -26,9 +25,9 @@ from PySide6.QtGui import (
     QImage,
     QMouseEvent,
     QPainter,
-    QPainterPath,
     QPaintEvent,
     QPen,
+    QPixmap,
     QResizeEvent,
     QStaticText,
     QWheelEvent,
@@ -47,26 +46,34 @@ PICK_RADIUS_WIDGET_PX = 14.0
 MIN_PICK_RADIUS_IMAGE_PX = 6.0
 ZOOM_STEP = 1.25
 MAX_ZOOM = 40.0
-_RING_SEGMENTS = 20
-_RING = np.exp(2j * np.pi * np.arange(_RING_SEGMENTS + 1) / _RING_SEGMENTS)
+#: Rings are drawn as cached sprites of whole-pixel radii (a blit per marker costs
+#: ~2 µs; an antialiased path of 18 rings cost 0.2 ms, three per pane per frame).
+_MAX_SPRITES = 256
 
 
-def _rings(centres: np.ndarray, radii: np.ndarray, cross: float = 0.0) -> QPainterPath:
-    """One path of circles ``(N, 2)`` paint px with radii ``(N,)`` (and a small cross at
-    each centre when ``cross`` > 0), built from arrays in a single call."""
-    n = len(centres)
-    if not n:
-        return QPainterPath()
-    pts = centres[:, None, :] + radii[:, None, None] * np.stack([_RING.real, _RING.imag], -1)
-    connect = np.ones((n, _RING_SEGMENTS + 1), np.int32)
-    connect[:, -1] = 0  # the last point of a ring does not join the next ring
+def _ring_sprite(colour: QColor, width: float, radius: int, *, cross: float = 0.0,
+                 dashed: bool = False, dpr: float = 1.0) -> QPixmap:  # fmt: skip
+    """A transparent pixmap with one antialiased ring of ``radius`` px (and a small
+    cross at its centre when ``cross`` > 0), centred in a square of side
+    ``2 * (radius + 2) + 1`` px (device-independent)."""
+    half = radius + 2
+    side = 2 * half + 1
+    pixmap = QPixmap(max(1, round(side * dpr)), max(1, round(side * dpr)))
+    pixmap.setDevicePixelRatio(dpr)
+    pixmap.fill(Qt.GlobalColor.transparent)
+    painter = QPainter(pixmap)
+    painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+    pen = QPen(colour, width)
+    if dashed:
+        pen.setStyle(Qt.PenStyle.DashLine)
+    painter.setPen(pen)
+    centre = QPointF(half + 0.5, half + 0.5)
+    painter.drawEllipse(centre, radius, radius)
     if cross > 0:
-        arms = np.array([[-cross, 0], [cross, 0], [0, -cross], [0, cross]])
-        ticks = centres[:, None, :] + arms[None]
-        tick_connect = np.tile(np.array([1, 0, 1, 0], np.int32), (n, 1))
-        pts = np.concatenate([pts, ticks], axis=1)
-        connect = np.concatenate([connect, tick_connect], axis=1)
-    return pg.arrayToQPath(pts[..., 0].ravel(), pts[..., 1].ravel(), connect=connect.ravel())
+        painter.drawLine(centre - QPointF(cross, 0), centre + QPointF(cross, 0))
+        painter.drawLine(centre - QPointF(0, cross), centre + QPointF(0, cross))
+    painter.end()
+    return pixmap
 
 
 class CameraView(QWidget):
@@ -116,6 +123,7 @@ class CameraView(QWidget):
         # placed by their top-left corner: baseline minus the ascent.
         self._ascent = QFontMetricsF(self._label_font).ascent()
         self._static_texts: dict[str, QStaticText] = {}
+        self._sprites: dict[tuple[str, int, float], QPixmap] = {}
         self._fit_key: tuple[int, int, int, int] | None = None
         w, h = self._resolution()
         self.setToolTip(f"{camera_id} ({w}x{h}): click a marker to name it, wheel to zoom")
@@ -300,27 +308,54 @@ class CameraView(QWidget):
         meas_w = self._to_widget(tracked.xy[measured])
         coast_w = self._to_widget(tracked.xy[coasting])
         r_coast = np.full(len(coast_w), max(5.0, 4.0 * s + 3.0))
-        painter.setBrush(Qt.BrushStyle.NoBrush)
+        self._draw_rings(painter, "free", free_w, r_free)
         painter.setPen(QPen(UNLABELLED, 1.5))
-        painter.drawPath(_rings(free_w, r_free))
         for (x, y), (wx, wy), r in zip(pois.xy[free], free_w, r_free, strict=True):
             painter.drawText(QPointF(wx + r + 2, wy - r), f"({x:.1f}, {y:.1f})")
+        self._draw_rings(painter, "labelled", meas_w, r_meas)
         painter.setPen(QPen(LABELLED, 2.0))
-        painter.drawPath(_rings(meas_w, r_meas, cross=3.0))
         names = [n for n, ok in zip(tracked.names, measured, strict=True) if ok]
         ascent = self._ascent
         for name, (wx, wy), r in zip(names, meas_w, r_meas, strict=True):
             painter.drawStaticText(QPointF(wx + r + 2, wy - r - ascent), self._static_text(name))
         if len(coast_w):
-            pen = QPen(COASTING, 1.5)
-            pen.setStyle(Qt.PenStyle.DashLine)
-            painter.setPen(pen)
-            painter.drawPath(_rings(coast_w, r_coast))
+            self._draw_rings(painter, "coasting", coast_w, r_coast)
+            painter.setPen(QPen(COASTING, 1.5))
             names = [n for n, ok in zip(tracked.names, coasting, strict=True) if ok]
             for name, (wx, wy), r in zip(names, coast_w, r_coast, strict=True):
                 painter.drawStaticText(
                     QPointF(wx + r + 2, wy - r - ascent), self._static_text(f"{name} ?")
                 )
+
+    #: kind → (colour, pen width, cross arm px, dashed) of its rings
+    _RING_STYLES: ClassVar[dict[str, tuple[QColor, float, float, bool]]] = {
+        "free": (UNLABELLED, 1.5, 0.0, False),
+        "labelled": (LABELLED, 2.0, 3.0, False),
+        "coasting": (COASTING, 1.5, 0.0, True),
+    }
+
+    def _draw_rings(
+        self, painter: QPainter, kind: str, centres: np.ndarray, radii: np.ndarray
+    ) -> None:
+        """One ring sprite per marker: ``centres`` ``(N, 2)`` paint px, ``radii`` ``(N,)`` px."""
+        if not len(centres):
+            return
+        colour, width, cross, dashed = self._RING_STYLES[kind]
+        dpr = self.devicePixelRatioF()
+        cache = self._sprites
+        corners = np.floor(centres).astype(np.int64)
+        for (x, y), r in zip(
+            corners.tolist(), np.rint(radii).astype(np.int64).tolist(), strict=True
+        ):
+            key = (kind, r, dpr)
+            sprite = cache.get(key)
+            if sprite is None:
+                if len(cache) > _MAX_SPRITES:
+                    cache.clear()
+                sprite = cache[key] = _ring_sprite(
+                    colour, width, r, cross=cross, dashed=dashed, dpr=dpr
+                )
+            painter.drawPixmap(x - r - 2, y - r - 2, sprite)
 
     def _static_text(self, text: str) -> QStaticText:
         cache = self._static_texts
