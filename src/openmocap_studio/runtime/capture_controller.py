@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import itertools
 import logging
 import queue
 import threading
@@ -263,6 +264,17 @@ class CaptureController:
             return []
         end = items[-1].time_s
         return [s for s in items if 0.0 <= end - s.time_s <= seconds]
+
+    def history_after(self, count: int) -> tuple[int, list[FrameSetSnapshot]]:
+        """``(frame sets so far, the ones published after the first count)``: what a
+        reader that had ``count`` of them has not seen (the history's last part;
+        cheaper than :meth:`history` for one that reads often)."""
+        with self._lock:
+            total = self.frame_sets
+            new = min(max(total - count, 0), len(self._history))
+            items = list(itertools.islice(reversed(self._history), new))
+        items.reverse()
+        return total, items
 
     @property
     def stage(self) -> CaptureStage:
@@ -682,7 +694,7 @@ class CaptureController:
         with self._lock:
             self._latest = snap
             self._history.append(snap)
-        self.frame_sets += 1
+            self.frame_sets += 1
         if self._on_frame_set is not None:
             self._on_frame_set(snap)
 

@@ -1263,6 +1263,13 @@ class MocapCore:
         capture = self._capture
         return capture.history(seconds) if capture is not None else []
 
+    def frame_sets_after(self, count: int) -> tuple[int, list[FrameSetSnapshot]]:
+        """``(frame sets published by this run so far, those after the first
+        count)``, oldest first: for a reader that follows every frame set (the
+        window's engine process). A new run counts from 0 again."""
+        capture = self._capture
+        return capture.history_after(count) if capture is not None else (0, [])
+
     @property
     def overloaded(self) -> bool:
         """The capture did not keep up with the cameras in the last seconds (they

@@ -159,7 +159,7 @@ class Publisher:
         self._lock = threading.Lock()
         self._sent_cameras: dict[str, Any] = {}
         self._sent_frame_set: Any = None
-        self._last_in_history: Any = None
+        self._history_count = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="EnginePublisher", daemon=True)
 
@@ -199,9 +199,11 @@ class Publisher:
         latest = core.latest_frame_set()
         changed = latest is not self._sent_frame_set
         self._sent_frame_set = latest
-        history = core.stage_history(3600.0)
-        new, reset = _after(history, self._last_in_history)
-        self._last_in_history = history[-1] if history else None
+        count, new = core.frame_sets_after(self._history_count)
+        reset = count < self._history_count  # a new run counts from 0
+        if reset:
+            count, new = core.frame_sets_after(0)
+        self._history_count = count
         return Bundle(status, resolutions, cameras, latest, changed, new, reset)
 
 
@@ -214,17 +216,6 @@ def _snapshot_key(snap: Any) -> Any:
     if snap is None:
         return None
     return (snap.index, snap.dropped, snap.status, id(snap.image), id(snap.tracked))
-
-
-def _after(history: list[Any], last: Any) -> tuple[list[Any], bool]:
-    """The entries of ``history`` after ``last`` (by identity), and whether the
-    history no longer holds ``last`` (it was cleared: a new run)."""
-    if last is None:
-        return list(history), True
-    for i in range(len(history) - 1, -1, -1):
-        if history[i] is last:
-            return history[i + 1 :], False
-    return list(history), True
 
 
 class HostOps:
