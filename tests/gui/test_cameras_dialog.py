@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from tests.cameras.ps3eye.fake_usb import FakeBackend, FakePS3Eye
 
+import openmocap_studio.cameras.discovery as discovery
 import openmocap_studio.gui.cameras_dialog as module
 from openmocap_studio.cameras.discovery import CameraInfo, open_camera
 from openmocap_studio.cameras.ps3eye import registers as R
@@ -42,7 +43,8 @@ def test_cameras_dialog_opens_cameras_and_sets_controls(qtbot, tmp_path, monkeyp
             settings.update(backend=backend, sleep=lambda s: None)
         return open_camera(info, **settings)
 
-    monkeypatch.setattr(module, "open_camera", fake_open)
+    # The core opens the cameras (where the capture runs).
+    monkeypatch.setattr(discovery, "open_camera", fake_open)
     dialog = CamerasDialog(core=core, discover=lambda: found)
     qtbot.addWidget(dialog)
     try:
@@ -66,8 +68,8 @@ def test_cameras_dialog_opens_cameras_and_sets_controls(qtbot, tmp_path, monkeyp
         assert eye.sensor[R.SENSOR_EXPOSURE_LOW] == 100
     finally:
         dialog.close()
-        for cam in dialog.opened:
-            cam.close()
+        for camera_id in dialog.opened:
+            core.camera(camera_id).close()
         MocapCore.reset_instance()
 
 

@@ -48,6 +48,8 @@ def test_calls_properties_errors_and_signals_cross(remote: RemoteCore, take_dir:
     assert remote.source_kind is SourceKind.TAKE
     assert remote.camera_ids == ["cam0", "cam1", "cam2"]
     assert remote.camera_resolution("cam1") == (320, 240)
+    # Cameras live in the engine: what they report comes over (the Cameras dialog).
+    assert remote.camera_settings("cam1")["Size"] == "320x240"
     assert remote.frame_count == FRAMES
     assert remote.state is CoreState.IDLE
     # The engine's signal came through (its receiver thread; no Qt here).

@@ -13,6 +13,7 @@ OpenCV indices 0..``max_index`` are probed by opening them.
 from __future__ import annotations
 
 import contextlib
+import math
 import re
 import sys
 from dataclasses import dataclass
@@ -104,3 +105,40 @@ def open_camera(info: CameraInfo, **settings: Any) -> AbstractCamera:
 
         return PS3EyeCamera(info.source, **settings)
     raise InputError(f"unknown camera kind {info.kind!r}", "camera")
+
+
+def _number(value: Any) -> str:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return "–"
+    return "–" if math.isnan(value) else f"{value:g}"
+
+
+def describe_camera(camera: Any) -> dict[str, str]:
+    """What an open camera reports about itself, as short texts: "Size", "fps",
+    "Exposure", "Gain", "Source" and "Link" (a camera node's connection and rates;
+    "" for a local camera). Read in the process that owns the camera."""
+    w, h = camera.resolution
+    actual = getattr(camera, "actual", None)
+    exposure = getattr(actual, "exposure", getattr(camera, "exposure", math.nan))
+    gain = getattr(actual, "gain", getattr(camera, "gain", math.nan))
+    source = getattr(camera, "source_name", None) or type(camera).__name__
+    link = ""
+    node = getattr(camera, "stats", None)
+    if node is not None and hasattr(node, "bytes_per_s"):  # a camera node
+        state = "connected" if node.connected else "not connected"
+        clock = "" if node.clock_error_ms == math.inf else f", clock ±{node.clock_error_ms:.1f} ms"
+        link = (
+            f"node {state}, {node.messages_per_s:.0f} msg/s, "
+            f"{node.bytes_per_s / 1e3:.1f} kB/s, dropped {node.node_dropped}"
+            f"+{node.hub_dropped}{clock}"
+        )
+    return {
+        "Size": f"{w}x{h}",
+        "fps": _number(camera.fps),
+        "Exposure": _number(exposure),
+        "Gain": _number(gain),
+        "Source": str(source),
+        "Link": link,
+    }

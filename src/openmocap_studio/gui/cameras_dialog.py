@@ -15,7 +15,6 @@ and exposure / gain edits go to the cameras live (on their own threads).
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,37 +40,13 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from openmocap_studio.cameras.discovery import CameraInfo, discover_cameras, open_camera
+from openmocap_studio.cameras.discovery import CameraInfo, discover_cameras
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import default_core
 
 SETTINGS_COLUMNS = ("Camera", "Source", "Size", "fps", "Exposure", "Gain", "Status")
 REFRESH_MS = 500
 RESOLUTIONS = ("640x480", "320x240", "1280x720")
-
-
-def _number(value: Any) -> str:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        return "–"
-    return "–" if math.isnan(value) else f"{value:g}"
-
-
-def camera_settings(camera: Any) -> dict[str, str]:
-    """What a camera reports about itself, as table cells."""
-    w, h = camera.resolution
-    actual = getattr(camera, "actual", None)
-    exposure = getattr(actual, "exposure", getattr(camera, "exposure", math.nan))
-    gain = getattr(actual, "gain", getattr(camera, "gain", math.nan))
-    source = getattr(camera, "source_name", None) or type(camera).__name__
-    return {
-        "Size": f"{w}x{h}",
-        "fps": _number(camera.fps),
-        "Exposure": _number(exposure),
-        "Gain": _number(gain),
-        "Source": str(source),
-    }
 
 
 class CamerasDialog(QDialog):
@@ -150,7 +125,7 @@ class CamerasDialog(QDialog):
         self.refresh()
         if getattr(self._core, "is_hub", False):
             # The studio is the hub of camera nodes: they are its open cameras.
-            self.opened = [self._core.camera(cid) for cid in self._core.camera_ids]
+            self.opened = list(self._core.camera_ids)
             self.refresh_settings()
             self._timer.start()
 
@@ -207,29 +182,23 @@ class CamerasDialog(QDialog):
         if not chosen:
             self._fail("check the cameras to open first")
             return False
-        cameras: list[Any] = []
         try:
-            for info in chosen:
-                cam = open_camera(info, **self._settings_for(info))
-                cam.camera_id = f"cam{len(cameras)}"
-                cam.open()  # fails here, with the driver's message, not in a thread
-                cameras.append(cam)
             calibration = None
             if self.calibration.text().strip():
                 from openmocap_studio.io.calibration_file import read_calibration
 
                 calibration = read_calibration(Path(self.calibration.text().strip()))
-            self._core.use_cameras(cameras, calibration, sync="timestamp")
+            # Opened where the capture runs (the engine's process): a driver's
+            # handle cannot move between processes.
+            specs = [(info, self._settings_for(info)) for info in chosen]
+            self._core.open_cameras(specs, calibration, sync="timestamp")
             if calibration is not None:
                 self._core.start()
         except (InputError, RuntimeError) as exc:
-            for cam in cameras:
-                with contextlib.suppress(Exception):
-                    cam.close()
             self._fail(str(exc))
             return False
-        self.opened = cameras
-        self.message.setText(f"{len(cameras)} camera(s) open")
+        self.opened = list(self._core.camera_ids)
+        self.message.setText(f"{len(self.opened)} camera(s) open")
         self.refresh_settings()
         self._timer.start()
         return True
@@ -243,26 +212,17 @@ class CamerasDialog(QDialog):
         self.table.blockSignals(True)
         try:
             self.table.setRowCount(len(self.opened))
-            for row, cam in enumerate(self.opened):
-                cells = camera_settings(cam)
-                cells["Camera"] = cam.camera_id
+            for row, camera_id in enumerate(self.opened):
+                cells = {key: "–" for key in SETTINGS_COLUMNS}
+                with contextlib.suppress(InputError, RuntimeError):  # a camera just gone
+                    cells.update(self._core.camera_settings(camera_id))
+                cells["Camera"] = camera_id
                 snap = None
                 with contextlib.suppress(Exception):
-                    snap = self._core.latest_camera(cam.camera_id)
+                    snap = self._core.latest_camera(camera_id)
                 cells["Status"] = snap.status if snap is not None else "open"
-                node = getattr(cam, "stats", None)
-                if node is not None and hasattr(node, "bytes_per_s"):  # a camera node
-                    link = "connected" if node.connected else "not connected"
-                    clock = (
-                        ""
-                        if node.clock_error_ms == math.inf
-                        else (f", clock ±{node.clock_error_ms:.1f} ms")
-                    )
-                    cells["Status"] = (
-                        f"{cells['Status']} — node {link}, {node.messages_per_s:.0f} msg/s, "
-                        f"{node.bytes_per_s / 1e3:.1f} kB/s, dropped {node.node_dropped}"
-                        f"+{node.hub_dropped}{clock}"
-                    )
+                if cells.get("Link"):
+                    cells["Status"] = f"{cells['Status']} — {cells['Link']}"
                 for col, key in enumerate(SETTINGS_COLUMNS):
                     item = self.table.item(row, col)
                     if item is None:
@@ -282,18 +242,17 @@ class CamerasDialog(QDialog):
         key = SETTINGS_COLUMNS[item.column()]
         if key not in ("Exposure", "Gain") or item.row() >= len(self.opened):
             return
-        cam = self.opened[item.row()]
+        camera_id = self.opened[item.row()]
         try:
             value = float(item.text())
         except ValueError:
             self._fail(f"{key}: {item.text()!r} is not a number")
             return
-        self.set_control(cam.camera_id, key.lower(), value)
+        self.set_control(camera_id, key.lower(), value)
 
     def set_control(self, camera_id: str, name: str, value: float) -> float | None:
         """Set a control of an open camera (on its thread); the value read back."""
-        cam = next((c for c in self.opened if c.camera_id == camera_id), None)
-        if cam is None or not hasattr(cam, "set_control"):
+        if camera_id not in self.opened:
             self._fail(f"{camera_id}: no {name} control")
             return None
         try:
@@ -301,7 +260,11 @@ class CamerasDialog(QDialog):
         except Exception as exc:  # a driver's refusal is shown, not raised into Qt
             self._fail(f"{camera_id}: {name}: {exc}")
             return None
-        self.message.setText(f"{camera_id}: {name} = {_number(got)}")
+        self.message.setText(
+            f"{camera_id}: {name} = {float(got):g}"
+            if isinstance(got, int | float)
+            else f"{camera_id}: {name} = {got}"
+        )
         self.refresh_settings()
         return got
 

@@ -400,8 +400,44 @@ class MocapCore:
 
     def set_camera_control(self, camera_id: str, name: str, value: float) -> Any:
         """Set a control of a camera (exposure, gain…) on its own thread; the value
-        the camera reads back."""
+        the camera reads back. InputError for a camera without controls."""
+        if not hasattr(self.camera(camera_id), "set_control"):
+            raise InputError(f"{camera_id}: no {name} control")
         return self.camera_call(camera_id, lambda c: c.set_control(name, value))
+
+    def camera_settings(self, camera_id: str) -> dict[str, str]:
+        """What camera ``camera_id`` reports about itself (size, fps, exposure,
+        gain, source, a node's link: cameras/discovery.py describe_camera)."""
+        from openmocap_studio.cameras.discovery import describe_camera
+
+        return describe_camera(self.camera(camera_id))
+
+    def open_cameras(
+        self,
+        specs: Sequence[tuple[Any, dict[str, Any]]],
+        calibration: Calibration | None = None,
+        *,
+        sync: str = "index",
+    ) -> None:
+        """Open the cameras ``specs`` names (``(CameraInfo, settings)`` pairs, ids
+        "cam0", "cam1"... in that order) here, in the engine's process, and use them
+        (:meth:`use_cameras`). A camera that cannot be opened raises with the
+        driver's message, and the ones already opened are closed again."""
+        from openmocap_studio.cameras import discovery
+
+        cameras: list[AbstractCamera] = []
+        try:
+            for info, settings in specs:
+                cam = discovery.open_camera(info, **settings)
+                cam.camera_id = f"cam{len(cameras)}"
+                cam.open()  # fails here, with the driver's message, not in a thread
+                cameras.append(cam)
+            self.use_cameras(cameras, calibration, sync=sync)
+        except BaseException:
+            for cam in cameras:
+                with contextlib.suppress(Exception):
+                    cam.close()
+            raise
 
     def set_calibration(self, calibration: Calibration) -> None:
         """Replace the calibration (it must cover every camera of the source)."""
