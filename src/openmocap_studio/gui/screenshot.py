@@ -44,12 +44,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from openmocap_studio.gui.main_window import MainWindow
-    from openmocap_studio.runtime.core import MocapCore
+    from openmocap_studio.runtime.remote_core import RemoteCore, yield_cpu_to_engine
     from openmocap_studio.runtime.semantics import default_skeleton_path
 
     prepare_qt()
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    core = MocapCore.instance()
+    core = RemoteCore()  # the engine in its own process, as the studio runs it
+    yield_cpu_to_engine()
     if args.take:
         core.open_take(args.take)
     else:
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.chooser is not None:
         ok = _chooser_shot(app, window, core, args.chooser) and ok
     window.close()
-    core.stop()
+    core.close()
     settings_file = args.output.with_suffix(".ini")
     settings_file.unlink(missing_ok=True)
     return 0 if ok else 1
