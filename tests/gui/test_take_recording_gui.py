@@ -42,7 +42,7 @@ def test_record_take_action_writes_a_take(qtbot, settings, tmp_path) -> None:
 
 
 def test_a_lost_camera_is_shown_lost_then_back(qtbot, settings, monkeypatch) -> None:
-    import openmocap_studio.runtime.core as core_module
+    import openmocap_studio.runtime.core.session as core_module
 
     monkeypatch.setattr(core_module, "MIN_BUDGET_S", 0.6)
     MocapCore.reset_instance()

@@ -29,7 +29,7 @@ FRAMES = 150
 def test_faults_during_a_take_recording(
     core: MocapCore, tmp_path: Path, monkeypatch, qtbot
 ) -> None:
-    import openmocap_studio.runtime.core as core_module
+    import openmocap_studio.runtime.core.session as core_module
 
     # A long latency budget, so a machine busy with other work does not push a
     # healthy camera past it; the late frame (0.8 s) is later still.
@@ -111,7 +111,7 @@ def test_fault_validation() -> None:
 
 
 def test_a_camera_missing_at_the_start_is_waited_for(core: MocapCore, monkeypatch) -> None:
-    import openmocap_studio.runtime.core as core_module
+    import openmocap_studio.runtime.core.session as core_module
 
     monkeypatch.setattr(core_module, "MIN_BUDGET_S", 0.6)
     rig = SyntheticRig.around(WalkingScene(rate_hz=FPS), 3, width=320, height=240)

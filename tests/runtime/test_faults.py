@@ -62,7 +62,7 @@ class FaultyCamera(AbstractCamera):
 
 @pytest.mark.parametrize("mode", ["stall", "raise"])
 def test_a_dead_camera_costs_the_others_no_frame(mode: str, qtbot, monkeypatch) -> None:
-    import openmocap_studio.runtime.core as core_module
+    import openmocap_studio.runtime.core.session as core_module
 
     # A long budget, so a machine busy with other work does not starve a healthy
     # camera past it (which would count as a drop); the dead one costs it once.

@@ -55,6 +55,7 @@ def test_calls_properties_errors_and_signals_cross(remote: RemoteCore, take_dir:
     # The engine's signal came through (its receiver thread; no Qt here).
     deadline = time.monotonic() + 5
     while not changes and time.monotonic() < deadline:
+        _process_qt_events()  # with a Qt app, main-thread slots run on its loop
         time.sleep(0.01)
     assert changes == ["source"]
     # An InputError raised in the engine is an InputError here, same message.
@@ -136,6 +137,7 @@ def test_an_engine_that_dies_is_reported_and_then_refused(tmp_path: Path) -> Non
     os.kill(core.engine_pid, signal.SIGKILL)
     deadline = time.monotonic() + 10
     while not errors and time.monotonic() < deadline:
+        _process_qt_events()
         time.sleep(0.02)
     assert errors and "stopped unexpectedly" in errors[0]
     with pytest.raises(EngineGone, match="not running"):
@@ -177,6 +179,14 @@ def test_the_window_process_dying_keeps_the_recording(tmp_path: Path) -> None:
     assert not _alive(engine_pid)
     trc = read_trc(out)
     assert len(trc.xyz) >= 25  # every frame recorded until then, with a true header
+
+
+def _process_qt_events() -> None:
+    """Run the Qt event loop once when this process has a Qt application (another
+    test made one): the signals' main-thread slots are queued to it then."""
+    qtcore = sys.modules.get("PySide6.QtCore")
+    if qtcore is not None and qtcore.QCoreApplication.instance() is not None:
+        qtcore.QCoreApplication.processEvents()
 
 
 def _alive(pid: int) -> bool:

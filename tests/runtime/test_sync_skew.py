@@ -23,7 +23,7 @@ BASES = (0, 100, 5000)  # no shared frame numbers
 def test_timestamp_sync_groups_records_and_measures_skew(
     core: MocapCore, tmp_path: Path, monkeypatch
 ) -> None:
-    import openmocap_studio.runtime.core as core_module
+    import openmocap_studio.runtime.core.session as core_module
 
     monkeypatch.setattr(core_module, "MIN_BUDGET_S", 0.6)
     rig = SyntheticRig.around(WalkingScene(rate_hz=FPS), 3, width=320, height=240)

@@ -88,7 +88,7 @@ def _warn_damaged(error: Any) -> None:
 
 
 def _synthetic_camera(args: argparse.Namespace) -> tuple[Any, str]:
-    """Camera ``--id`` of the studio's default synthetic rig (runtime/core.py
+    """Camera ``--id`` of the studio's default synthetic rig (runtime/core/sources.py
     ``use_synthetic_rig``: the walker, 640x480, seed 0), rendering frame k on demand."""
     from openmocap_studio.cameras.rig import SyntheticRig
     from openmocap_studio.cameras.scenes import scene_from_name_or_file

@@ -361,7 +361,10 @@ def _build() -> None:
         signal = Signal(*getattr(MocapCore, name).types)
         signal.__set_name__(RemoteCore, name)
         setattr(RemoteCore, name, signal)
-    for name, member in vars(MocapCore).items():
+    members: dict[str, Any] = {}
+    for klass in reversed(MocapCore.__mro__[:-1]):  # the façade's parts, then itself
+        members.update(vars(klass))
+    for name, member in members.items():
         if name.startswith("_") or name in local or name in ("instance", "reset_instance"):
             continue
         if isinstance(member, property):
