@@ -12,6 +12,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+#: Stop criteria of the iterative undistortion (``cv2.undistortPoints``): shared by
+#: :meth:`CameraModel.normalize` and the batched normalisation of a rig, which must
+#: give the same numbers.
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
+
 
 def _as_matrix(value: object, shape: tuple[int, ...], name: str) -> np.ndarray:
     try:
@@ -154,7 +159,7 @@ class CameraModel:
                 pixels[ok].reshape(-1, 1, 2),
                 self.K,
                 self.dist,
-                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12),
+                criteria=UNDISTORT_CRITERIA,
             )
             out[ok] = und.reshape(-1, 2)
         else:

@@ -9,6 +9,8 @@ centroid can be split back into the markers' centres.
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
 
 # Gap between a blob's edge and another marker's predicted centre below which the
@@ -16,6 +18,13 @@ import numpy as np
 MERGE_MARGIN_PX = 1.5
 # A blob this many times its marker's usual area holds more than one marker.
 MERGE_AREA_RATIO = 1.3
+
+
+def _kernels() -> ModuleType:
+    """The compiled capture kernels (numba imported on first use, not at import)."""
+    from openmocap_studio.pipeline.capture import _kernels as kernels
+
+    return kernels
 
 
 def blob_radius(area: np.ndarray) -> np.ndarray:
@@ -44,27 +53,17 @@ def merged_views(
     inside it (within its radius plus a margin) and m' is not measured on a POI
     nearer to its prediction.
     """
-    with np.errstate(invalid="ignore"):
-        out = area > area_ratio * area_ref
-    have = np.all(np.isfinite(points), axis=2)  # (C, M)
-    pred_ok = np.all(np.isfinite(predicted), axis=2)  # (C, M)
-    cams = np.flatnonzero(np.any(have, axis=1) & np.any(pred_ok, axis=1))
-    if not len(cams):
-        return out
-    # All cameras at once: d[c, m, k], from m's blob centre to k's predicted position.
-    pts, pred = points[cams], predicted[cams]
-    d = np.linalg.norm(pts[:, :, None, :] - pred[:, None, :, :], axis=3)
-    own = np.linalg.norm(pts - pred, axis=2)  # (c, k): k's blob to k's prediction
-    m = d.shape[1]
-    d[:, np.arange(m), np.arange(m)] = np.inf
-    radius = blob_radius(area[cams])
-    hv, po = have[cams], pred_ok[cams]
-    with np.errstate(invalid="ignore"):
-        inside = d < (radius + MERGE_MARGIN_PX)[:, :, None]
-        elsewhere = hv[:, None, :] & (own[:, None, :] <= d)
-    inside &= po[:, None, :] & ~elsewhere
-    out[cams] |= hv & np.any(inside, axis=2)
-    return out
+    # One compiled pass over every (camera, marker, other marker): no (C, M, M)
+    # temporaries.
+    # (C-contiguous float64 arrays: the types warm_up compiled for.)
+    return _kernels().merged_views(
+        np.ascontiguousarray(points, np.float64),
+        np.ascontiguousarray(area, np.float64),
+        np.ascontiguousarray(area_ref, np.float64),
+        np.ascontiguousarray(predicted, np.float64),
+        float(area_ratio),
+        MERGE_MARGIN_PX,
+    )
 
 
 def split_merged_blobs(
@@ -128,13 +127,9 @@ def coincident_markers(
     coincide when they reproject within ``tolerance_px`` of each other in every
     camera that sees both (and at least two do). Two labels on one point mean one
     of them is on the wrong marker."""
-    idx = np.flatnonzero(valid)
-    if len(idx) < 2:
-        return []
-    p = projected[:, idx]  # (C, V, 2)
-    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)  # (C, V, V)
-    seen = np.isfinite(d)
-    with np.errstate(invalid="ignore"):
-        close = np.where(seen, d < tolerance_px, True).all(axis=0) & (seen.sum(axis=0) >= 2)
-    i, j = np.nonzero(np.triu(close, 1))
-    return [(int(idx[a]), int(idx[b])) for a, b in zip(i, j, strict=True)]
+    pairs = _kernels().coincident_markers(
+        np.ascontiguousarray(projected, np.float64),
+        np.ascontiguousarray(valid, np.bool_),
+        float(tolerance_px),
+    )
+    return [(int(a), int(b)) for a, b in pairs]

@@ -24,9 +24,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+import cv2
 import numpy as np
 
-from openmocap_studio.model.camera_model import CameraModel
+from openmocap_studio.model.camera_model import UNDISTORT_CRITERIA, CameraModel
 
 # |w| of the homogeneous solution below this (in the normalised world frame,
 # where the cameras are ~1 unit apart) means rays (nearly) parallel: a point at
@@ -267,6 +268,17 @@ class CameraArrays:
         self.focal_px = 0.5 * (self.K[:, 0, 0] + self.K[:, 1, 1])
         self.pairs = camera_pairs(C)
         self._has_distortion = bool(np.any(self.dist != 0.0))
+        self._distorted = [bool(np.any(c.dist != 0.0)) for c in self.cameras]
+        # Per-frame constants of project(), as (C, 1) columns (the same numbers the
+        # expressions would slice out each call; 2 p1 and 2 p2 are the products the
+        # lens model forms first).
+        self._R_T = self.poses[:, :, :3].transpose(0, 2, 1)
+        self._t = self.poses[:, None, :, 3]
+        k1, k2, p1, p2, k3 = (self.dist[:, i : i + 1] for i in range(5))
+        self._lens = (k1, k2, p1, p2, k3, 2.0 * p1, 2.0 * p2)
+        self._intrinsics = tuple(
+            self.K[:, i, j, None] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2))
+        )
         if C:
             self._norm_poses, self._center, self._scale = _world_normalisation(self.poses)
 
@@ -280,8 +292,28 @@ class CameraArrays:
         return points
 
     def normalize(self, points_px: np.ndarray) -> np.ndarray:
-        """Distorted pixels ``(C, M, 2)`` → undistorted normalized ``(C, M, 2)``."""
-        return normalize_points(self.cameras, self._check(points_px, "points_px"))
+        """Distorted pixels ``(C, M, 2)`` → undistorted normalized ``(C, M, 2)`` (NaN rows
+        stay NaN): :meth:`CameraModel.normalize` of each camera, the same numbers,
+        without its per-call checks."""
+        points_px = self._check(points_px, "points_px")
+        out = np.full(points_px.shape, np.nan)
+        ok = np.isfinite(points_px[:, :, 0]) & np.isfinite(points_px[:, :, 1])  # (C, M)
+        for c, cam in enumerate(self.cameras):
+            keep = ok[c]
+            if not keep.any():
+                continue
+            px = points_px[c, keep]
+            if self._distorted[c]:
+                und = cv2.undistortPoints(
+                    px.reshape(-1, 1, 2), cam.K, cam.dist, criteria=UNDISTORT_CRITERIA
+                )
+                out[c, keep] = und.reshape(-1, 2)
+            else:
+                K = cam.K
+                y = (px[:, 1] - K[1, 2]) / K[1, 1]
+                out[c, keep, 0] = (px[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+                out[c, keep, 1] = y
+        return out
 
     def triangulate(self, points_norm: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
         """:func:`triangulate_dlt` with these cameras' poses: ``(C, M, 2)`` → ``(M, 3)``."""
@@ -316,25 +348,52 @@ class CameraArrays:
         for NaN points and points at or behind a camera. Same model and numbers as
         :meth:`CameraModel.project` (pinned by the tests)."""
         xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
-        R, t = self.poses[:, :, :3], self.poses[:, :, 3]
-        pc = np.matmul(xyz, R.transpose(0, 2, 1)) + t[:, None, :]  # (C, M, 3)
+        pc = np.matmul(xyz, self._R_T)
+        pc += self._t  # (C, M, 3)
         z = pc[:, :, 2]
         # NaN depth for points behind: they come out NaN without a warning.
         z = np.where(z > 1e-9, z, np.nan)
         x = pc[:, :, 0] / z
         y = pc[:, :, 1] / z
         if self._has_distortion:
-            k1, k2, p1, p2, k3 = (self.dist[:, i : i + 1] for i in range(5))
-            r2 = x * x + y * y
-            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            x, y = (
-                x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
-                y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
-            )
-        K = self.K
+            # The lens model of CameraModel.distort_normalized, operation by operation
+            # (in place where a temporary is not needed again).
+            k1, k2, p1, p2, k3, p1x2, p2x2 = self._lens
+            xx, yy, xy = x * x, y * y, p1x2 * x
+            xy *= y  # 2 p1 x y
+            r2 = xx + yy
+            radial = r2 * k3
+            radial += k2
+            radial *= r2
+            radial += k1
+            radial *= r2
+            radial += 1.0
+            xx = 2.0 * x
+            xx *= x  # (2 x) x, as the model's 2.0 * x * x
+            xx += r2
+            xx *= p2
+            yy = 2.0 * y
+            yy *= y
+            yy += r2
+            yy *= p1
+            x_d = x * radial
+            x_d += xy
+            x_d += xx
+            y_d = y * radial
+            y_d += yy
+            x *= p2x2
+            x *= y  # 2 p2 x y
+            y_d += x
+            x, y = x_d, y_d
+        fx, s, cx, fy, cy = self._intrinsics
         out = np.empty((*pc.shape[:2], 2))
-        out[:, :, 0] = K[:, 0, 0, None] * x + K[:, 0, 1, None] * y + K[:, 0, 2, None]
-        out[:, :, 1] = K[:, 1, 1, None] * y + K[:, 1, 2, None]
+        u = fx * x
+        u += s * y
+        u += cx
+        out[:, :, 0] = u
+        v = fy * y
+        v += cy
+        out[:, :, 1] = v
         return out
 
 

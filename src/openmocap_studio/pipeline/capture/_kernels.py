@@ -1,0 +1,114 @@
+"""Compiled inner loops of the capture stage: the pairwise px distances behind the
+merged-blob and coincident-marker tests (``C x M x M`` of them per frame set, which
+numpy builds as several ``(C, M, M)`` temporaries).
+
+Imported lazily (importing numba costs about half a second). The kernels are
+``nogil`` and ``cache=True`` (compiled once per machine); :func:`warm_up` runs each
+with the argument types of the hot path (pipeline/tracking/warm_up.py calls it).
+
+Every float is computed with the same IEEE operations in the same order as the
+numpy expressions these loops replace (``np.linalg.norm`` of a 2-vector is
+``sqrt(dx * dx + dy * dy)``; ``np.nan_to_num`` maps NaN and ±inf as below; no
+fastmath, so no fused multiply-add), and the kernels return booleans and
+indices, so the stage's decisions are the same bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_BIG = np.finfo(np.float64).max  # np.nan_to_num's value for +inf
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _nan_to_num(value: float, nan: float) -> float:
+    """``np.nan_to_num(value, nan=nan)`` of one float."""
+    if math.isnan(value):
+        return nan
+    if math.isinf(value):
+        return _BIG if value > 0.0 else -_BIG
+    return value
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def merged_views(
+    points: np.ndarray,
+    area: np.ndarray,
+    area_ref: np.ndarray,
+    predicted: np.ndarray,
+    area_ratio: float,
+    margin_px: float,
+) -> np.ndarray:
+    """:func:`openmocap_studio.pipeline.merged_blobs.merged_views` (see there):
+    ``points``, ``predicted`` ``(C, M, 2)`` px, ``area``, ``area_ref`` ``(C, M)`` px →
+    ``(C, M)`` bool. ``margin_px``: the merge margin."""
+    n_cams, n_markers = area.shape
+    out = np.zeros((n_cams, n_markers), np.bool_)
+    have = np.empty(n_markers, np.bool_)
+    pred_ok = np.empty(n_markers, np.bool_)
+    own = np.empty(n_markers)
+    for c in range(n_cams):
+        for m in range(n_markers):
+            out[c, m] = area[c, m] > area_ratio * area_ref[c, m]
+            have[m] = np.isfinite(points[c, m, 0]) and np.isfinite(points[c, m, 1])
+            pred_ok[m] = np.isfinite(predicted[c, m, 0]) and np.isfinite(predicted[c, m, 1])
+            dx = points[c, m, 0] - predicted[c, m, 0]
+            dy = points[c, m, 1] - predicted[c, m, 1]
+            own[m] = math.sqrt(dx * dx + dy * dy)  # m's blob to m's prediction
+        for m in range(n_markers):
+            if out[c, m] or not have[m]:
+                continue
+            # Another marker k predicted inside m's blob, not measured nearer its own.
+            reach = math.sqrt(_nan_to_num(area[c, m], 1.0) / np.pi) + margin_px
+            for k in range(n_markers):
+                if k == m or not pred_ok[k]:
+                    continue
+                dx = points[c, m, 0] - predicted[c, k, 0]
+                dy = points[c, m, 1] - predicted[c, k, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < reach and not (have[k] and own[k] <= d):
+                    out[c, m] = True
+                    break
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def coincident_markers(projected: np.ndarray, valid: np.ndarray, tolerance_px: float) -> np.ndarray:
+    """:func:`openmocap_studio.pipeline.merged_blobs.coincident_markers` (see there):
+    ``projected`` ``(C, M, 2)`` px, ``valid`` ``(M,)`` → ``(P, 2)`` int64 marker pairs
+    ``a < b``, in the order of ``np.nonzero`` of the upper triangle."""
+    n_cams = projected.shape[0]
+    idx = np.flatnonzero(valid)
+    n = len(idx)
+    out = np.empty((max(n * (n - 1) // 2, 0), 2), np.int64)
+    count = 0
+    for i in range(n):
+        a = idx[i]
+        for j in range(i + 1, n):
+            b = idx[j]
+            seen = 0
+            close = True
+            for c in range(n_cams):
+                dx = projected[c, a, 0] - projected[c, b, 0]
+                dy = projected[c, a, 1] - projected[c, b, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                if np.isfinite(d):
+                    seen += 1
+                    if not d < tolerance_px:
+                        close = False
+                        break
+            if close and seen >= 2:
+                out[count, 0] = a
+                out[count, 1] = b
+                count += 1
+    return out[:count]
+
+
+def warm_up() -> None:
+    """Run every kernel once with the argument types of the capture stage."""
+    pts = np.array([[[10.0, 10.0], [11.0, 10.0], [np.nan, np.nan]]])
+    area = np.array([[20.0, np.nan, np.nan]])
+    merged_views(pts, area, area * 0.5, pts + 0.5, 1.3, 1.5)
+    coincident_markers(np.concatenate([pts, pts]), np.array([True, True, False]), 2.0)
