@@ -40,6 +40,7 @@ from openmocap_studio.pipeline.runner import (
 from openmocap_studio.pipeline.tracking import TRACKERS
 from openmocap_studio.runtime.core import CoreState, SourceKind
 from openmocap_studio.runtime.semantics import read_skeleton
+from openmocap_studio.runtime.settings import StudioSettings
 from openmocap_studio.runtime.snapshots import CameraSnapshot, FrameSetSnapshot
 
 _REGISTRIES = {
@@ -443,3 +444,46 @@ class FakeCore(QObject):
             return []
         last = self._history[-1].time_s
         return [s for s in self._history if s.time_s >= last - seconds]
+
+    @property
+    def dropped_share(self) -> float:
+        return 0.0  # a synchronous stand-in never drops a frame
+
+    @property
+    def cameras_ended(self) -> bool:
+        return self._frame_count is not None and self._position >= self._frame_count - 1
+
+    @property
+    def fps(self) -> float | None:
+        return self._fps if self._kind is not None else None
+
+    # ------------------------------------------ not simulated by the stand-in
+    def settings(self) -> StudioSettings:
+        return StudioSettings()
+
+    def camera_settings(self, camera_id: str) -> dict[str, str]:
+        w, h = self.camera_resolution(camera_id)
+        return {"Size": f"{w}x{h}", "fps": f"{self._fps:g}", "Exposure": "–", "Gain": "–",
+                "Source": "stand-in", "Link": ""}  # fmt: skip
+
+    def open_cameras(self, specs, calibration=None, *, sync: str = "index") -> None:
+        raise InputError("the GUI tests' stand-in has no live cameras", "cameras")
+
+    def set_camera_control(self, camera_id: str, name: str, value: float) -> float:
+        raise InputError(f"{camera_id}: no {name} control")
+
+    def start_stream(self, target: str = "127.0.0.1:9000") -> None:
+        self._stream_target = target
+
+    def stop_stream(self) -> None:
+        self._stream_target = None
+
+    @property
+    def stream_target(self) -> str | None:
+        return getattr(self, "_stream_target", None)
+
+    def start_take_recording(self, path, **options) -> None:
+        raise InputError("the GUI tests' stand-in records no raw takes", str(path))
+
+    def stop_take_recording(self) -> None:
+        return None

@@ -26,7 +26,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from os import PathLike
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyqtgraph as pg
@@ -79,6 +79,9 @@ from openmocap_studio.pipeline.calibration.take_samples import (
     lframe_views,
 )
 from openmocap_studio.pipeline.calibration.wand_floor import calibrate_wand_floor
+
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
 
 #: Live polling interval, ms (faster than any camera, so no frame set is missed twice).
 POLL_MS = 20
@@ -133,7 +136,7 @@ class CalibrationDialog(QDialog):
     #: emitted when a worker (take detection or calibration) ends: its status
     jobFinished = Signal(str)
 
-    def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
+    def __init__(self, parent: QWidget | None = None, core: StudioCore | None = None) -> None:
         super().__init__(parent)
         if core is None:
             from openmocap_studio.gui.common import default_core

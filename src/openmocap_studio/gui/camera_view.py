@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt, QTimer, Signal
@@ -35,6 +35,9 @@ from PySide6.QtGui import (
 from PySide6.QtWidgets import QFileDialog, QInputDialog, QMenu, QSizePolicy, QWidget
 
 from openmocap_studio.gui.common import default_core, safe_disconnect
+
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
 
 UNLABELLED = QColor(235, 60, 50)
 LABELLED = QColor(60, 220, 90)
@@ -89,7 +92,9 @@ class CameraView(QWidget):
     labelChosen = Signal(str, float, float)
     labelCancelled = Signal(float, float)
 
-    def __init__(self, camera_id: str, parent: QWidget | None = None, core: Any = None) -> None:
+    def __init__(
+        self, camera_id: str, parent: QWidget | None = None, core: StudioCore | None = None
+    ) -> None:
         super().__init__(parent)
         self.camera_id = camera_id
         self._core = core if core is not None else default_core()

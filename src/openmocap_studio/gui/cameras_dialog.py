@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (
@@ -44,6 +44,9 @@ from openmocap_studio.cameras.discovery import CameraInfo, discover_cameras
 from openmocap_studio.errors import InputError
 from openmocap_studio.gui.common import default_core
 
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
+
 SETTINGS_COLUMNS = ("Camera", "Source", "Size", "fps", "Exposure", "Gain", "Status")
 REFRESH_MS = 500
 RESOLUTIONS = ("640x480", "320x240", "1280x720")
@@ -56,7 +59,7 @@ class CamerasDialog(QDialog):
     def __init__(
         self,
         parent: QWidget | None = None,
-        core: Any = None,
+        core: StudioCore | None = None,
         discover: Callable[[], Sequence[CameraInfo]] = discover_cameras,
     ) -> None:
         super().__init__(parent)

@@ -11,7 +11,7 @@ at a fraction of the cost)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyqtgraph as pg
@@ -27,6 +27,9 @@ from PySide6.QtWidgets import (
 )
 
 from openmocap_studio.gui.common import default_core
+
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
 
 #: Stage order of the stack (bottom first) and colours; other keys follow in order seen.
 STAGE_ORDER = ("detect", "track", "reconstruct", "write")
@@ -96,7 +99,7 @@ def sync_skew_text(history: list[Any]) -> str:
 class DiagnosticsView(QWidget):
     """Live stage-time plot and per-camera table (refreshed by the main window's timer)."""
 
-    def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
+    def __init__(self, parent: QWidget | None = None, core: StudioCore | None = None) -> None:
         super().__init__(parent)
         self._core = core if core is not None else default_core()
         self.plot = pg.PlotWidget(background=PLOT_BACKGROUND)

@@ -12,7 +12,7 @@ Signals:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from PySide6.QtCore import Signal
 from PySide6.QtWidgets import (
@@ -34,6 +34,9 @@ from PySide6.QtWidgets import (
 from openmocap_studio.gui.worker import Worker, raising_progress
 from openmocap_studio.pipeline.export import ExportResult, export_take
 
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
+
 #: Output types offered, in the combo's order.
 FORMATS = ("trc", "c3d", "csv", "bvh")
 
@@ -45,7 +48,7 @@ class ExportDialog(QDialog):
     exportFinished = Signal(str)
     exportFailed = Signal(str)
 
-    def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
+    def __init__(self, parent: QWidget | None = None, core: StudioCore | None = None) -> None:
         super().__init__(parent)
         self.setWindowTitle("Export take")
         self._core = core
@@ -245,7 +248,7 @@ class ExportDialog(QDialog):
         super().done(r)
 
 
-def open_export_dialog(window: QWidget, core: Any = None) -> ExportDialog:
+def open_export_dialog(window: QWidget, core: StudioCore | None = None) -> ExportDialog:
     """File → Export take…: show the window's one (non-modal) export dialog."""
     dialog = window.findChild(ExportDialog)
     if dialog is None:

@@ -11,7 +11,7 @@ Drag orbits, wheel zooms, right-click → "Reset view".
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyqtgraph.opengl as gl
@@ -21,6 +21,9 @@ from PySide6.QtWidgets import QWidget
 
 from openmocap_studio.gui.common import default_core, safe_disconnect
 from openmocap_studio.gui.offscreen_gl import OffscreenGLView
+
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
 
 #: Marker colour (RGBA 0–1); nothing else in the scene uses it, so its pixels can be counted.
 MARKER_RGBA = (1.0, 0.55, 0.0, 1.0)
@@ -70,7 +73,7 @@ def count_colour_blobs(image: QImage, rgb: tuple[int, int, int], tolerance: int 
 class VisualizationView(OffscreenGLView):
     """The core's latest reconstruction in 3D, with the rig that sees it."""
 
-    def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
+    def __init__(self, parent: QWidget | None = None, core: StudioCore | None = None) -> None:
         super().__init__(parent)
         self._core = core if core is not None else default_core()
         self.setBackgroundColor(BACKGROUND)

@@ -23,7 +23,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from PySide6.QtCore import QByteArray, QRect, QSettings, Qt, QTimer
 from PySide6.QtGui import QAction, QActionGroup, QCloseEvent, QKeySequence, QShowEvent
@@ -50,6 +50,9 @@ from openmocap_studio.gui.diagnostics import DiagnosticsView
 from openmocap_studio.gui.dialogs import SyntheticRigDialog
 from openmocap_studio.gui.display_budget import DisplayBudget
 from openmocap_studio.gui.parameters_panel import ParametersPanel
+
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
 
 SETTINGS_ORG = "OpenMoCap Studio"
 SETTINGS_APP = "studio"
@@ -125,7 +128,7 @@ class MainWindow(QMainWindow):
     def __init__(
         self,
         parent: QWidget | None = None,
-        core: Any = None,
+        core: StudioCore | None = None,
         *,
         settings: QSettings | None = None,
         display_hz: float | None = None,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
@@ -39,6 +39,9 @@ from openmocap_studio.pipeline.param_fields import (
     field_types,
     value_kind,
 )
+
+if TYPE_CHECKING:
+    from openmocap_studio.runtime.core_api import StudioCore
 
 #: The spin-box value that stands for "auto" in a field that may be chosen automatically.
 AUTO_VALUE = -1
@@ -290,7 +293,7 @@ class ParametersPanel(QDockWidget):
 
     edited = Signal(str)
 
-    def __init__(self, parent: QWidget | None = None, core: Any = None) -> None:
+    def __init__(self, parent: QWidget | None = None, core: StudioCore | None = None) -> None:
         super().__init__("Parameters", parent)
         self.setObjectName("parametersDock")
         self._core = core if core is not None else default_core()
