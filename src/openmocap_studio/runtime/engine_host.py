@@ -160,6 +160,9 @@ class Publisher:
         self._sent_cameras: dict[str, Any] = {}
         self._sent_frame_set: Any = None
         self._history_count = 0
+        self._sent_status: dict[str, Any] | None = None
+        self._sent_resolutions: dict[str, tuple[int, int]] | None = None
+        self._sent_any = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="EnginePublisher", daemon=True)
 
@@ -178,8 +181,22 @@ class Publisher:
                 return  # the window is gone: serve() sees it too
 
     def publish(self) -> None:
+        """Send what changed since the last bundle (nothing when nothing did: an
+        idle studio costs no traffic; the window's first bundle is always sent)."""
         with self._lock:
-            self.send(("bundle", self._bundle()))
+            bundle = self._bundle()
+            idle = (
+                not bundle.cameras
+                and not bundle.frame_set_changed
+                and not bundle.frame_sets
+                and bundle.status == self._sent_status
+                and bundle.resolutions == self._sent_resolutions
+            )
+            if idle and self._sent_any:
+                return
+            self._sent_status, self._sent_resolutions = bundle.status, bundle.resolutions
+            self._sent_any = True
+            self.send(("bundle", bundle))
 
     def _bundle(self) -> Bundle:
         core = self.core
