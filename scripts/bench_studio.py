@@ -14,6 +14,9 @@ Modes:
     slow-gui   the window plus a deliberately slow slot: every 100 ms a QTimer runs
                50 ms of pure-Python busy work on the GUI thread.
     all        the three in sequence, each in a fresh interpreter, one table.
+    idle       the window (engine in its own process) on a rendered take played
+               to its end, then left alone: CPU of the window's and the engine's
+               processes over ``--seconds`` (target: <= 5 % of one core).
 
 The window modes run the capture engine as the studio does: in a process of its
 own (``--engine process``, runtime/remote_core.py; the window reads the engine's
@@ -355,6 +358,69 @@ def offline_fill(
     return {"offline_fill": float(filled.mean()), "offline_s": time.perf_counter() - start}
 
 
+# ----------------------------------------------------------------------- idle
+def run_idle(args: argparse.Namespace) -> dict[str, Any]:
+    """The studio as a user leaves it: a take played to its end, nothing playing."""
+    from PySide6.QtCore import QSettings, QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import WalkingScene
+    from openmocap_studio.cameras.synth_take import render_take
+    from openmocap_studio.gui.common import prepare_qt
+    from openmocap_studio.gui.main_window import MainWindow
+    from openmocap_studio.runtime.remote_core import RemoteCore, yield_cpu_to_engine
+
+    global ENGINE_PID
+    out_dir = Path(tempfile.mkdtemp(prefix="bench_idle_"))
+    try:
+        scene = WalkingScene()
+        take = out_dir / "take"
+        render_take(scene, SyntheticRig.around(scene, args.cameras, seed=0), take, frames=100)
+        prepare_qt()
+        app = QApplication.instance() or QApplication(sys.argv[:1])
+        core = RemoteCore()
+        yield_cpu_to_engine()
+        ENGINE_PID = core.engine_pid
+        core.open_take(take)
+        core.start()
+        settings = QSettings(str(out_dir / "studio.ini"), QSettings.Format.IniFormat)
+        window = MainWindow(core=core, settings=settings, gl_view=args.gl)
+        window.error_dialogs = False
+        window.show()
+        core.play()
+        result: dict[str, Any] = {}
+        state = {"phase": "playing", "t0": 0.0, "cpu0": 0.0, "drawn": 0}
+
+        def tick() -> None:
+            now = time.perf_counter()
+            if state["phase"] == "playing" and not core.is_playing:
+                state.update(phase="settle", t0=now)
+            elif state["phase"] == "settle" and now - state["t0"] > SETTLE_S:
+                state.update(phase="measure", t0=now, cpu0=_cpu_s(), drawn=window.frames_drawn)
+            elif state["phase"] == "measure" and now - state["t0"] >= args.seconds:
+                elapsed = now - state["t0"]
+                result.update(
+                    idle_cpu_cores=(_cpu_s() - state["cpu0"]) / elapsed,
+                    idle_frames_drawn=window.frames_drawn - state["drawn"],
+                    idle_s=elapsed,
+                    position=core.position,
+                    frame_count=core.frame_count,
+                )
+                app.exit(0)
+
+        timer = QTimer()
+        timer.timeout.connect(tick)
+        timer.start(100)
+        app.exec()
+        timer.stop()
+        window.close()
+        core.close()
+    finally:
+        shutil.rmtree(out_dir, ignore_errors=True)
+    return result
+
+
 # ----------------------------------------------------------------------- modes
 def _burner() -> subprocess.Popen:
     """A second process burning one core until terminated."""
@@ -560,7 +626,7 @@ def _with_display(cmd: list[str]) -> list[str]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--mode", choices=[*MODES, "all"], default="headless")
+    p.add_argument("--mode", choices=[*MODES, "all", "idle"], default="headless")
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--cameras", type=int, default=4)
     p.add_argument("--fps", type=float, default=100.0)
@@ -605,6 +671,22 @@ def main() -> int:
             args.json.write_text(json.dumps(results, indent=1))
         return 0
 
+    if args.mode == "idle":
+        if not os.environ.get("DISPLAY"):
+            cmd = _with_display([sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]])
+            return subprocess.call(cmd)
+        os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
+        r = run_idle(args)
+        print(
+            f"idle studio (take of {r['frame_count']} frames played to frame {r['position']}, "
+            f"nothing playing), {r['idle_s']:.0f} s: window + engine processes "
+            f"{100 * r['idle_cpu_cores']:.1f} % of one core (target <= 5 %), "
+            f"{r['idle_frames_drawn']} frames drawn"
+        )
+        if args.json:
+            args.json.write_text(json.dumps(r, indent=1))
+        sys.stdout.flush()
+        os._exit(0)
     if args.mode in WINDOW_MODES and not os.environ.get("DISPLAY"):
         cmd = _with_display([sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]])
         return subprocess.call(cmd)
