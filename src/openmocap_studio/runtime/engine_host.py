@@ -23,10 +23,11 @@ by a random key given on the engine's stdin. Over that connection:
   times a second and once more before every reply (so a reply never overtakes
   the state it changed: after ``seek`` the window already has the frame).
 
-A bundle carries only what changed since the last one: the camera snapshots of
-new frames (the image is the frame's own array: one copy through the pipe per
-displayed frame, never per captured one), every frame set published since (for
-the diagnostics history, small), and the core's status properties.
+A bundle carries only what changed since the last one: each camera's latest
+snapshot when it is new (so an image crosses at most PUBLISH_HZ times a second
+per camera, not once per captured frame), every frame set published since (for
+the diagnostics history, small) and the core's status properties; when nothing
+changed, nothing is sent.
 
 When the window's process dies, the connection closes: the engine
 stops the core (finishing every recording: nothing captured is lost) and exits.
