@@ -76,3 +76,22 @@ def test_take_is_recorded_once_then_exits(qapp, studio_config, tmp_path, capsys)
     assert frames == 15
     assert read_trc(out).xyz.shape[0] == 15
     assert _no_window_left()
+
+
+def test_an_engine_process_that_cannot_start_falls_back_to_threads(
+    qapp, studio_config, tmp_path, capsys, monkeypatch
+):
+    from openmocap_studio.runtime import remote_core
+
+    def refuse(*args, **kwargs):
+        raise remote_core.EngineGone("the capture engine did not start: exit code 1")
+
+    monkeypatch.setattr(remote_core, "RemoteCore", refuse)
+    out = tmp_path / "fallback.trc"
+    code = main(["--synthetic", "--duration", "1", "--cameras", "2", "--fps", "20",
+                 "-o", str(out)])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "running it in the window's process" in captured.err
+    _, frames = _summary(captured.out)
+    assert frames == 20 and read_trc(out).xyz.shape[0] == 20

@@ -52,12 +52,18 @@ def main(args: argparse.Namespace, configure: Callable[[Any], Path]) -> int:
     if remote:
         # The capture engine in a process of its own (runtime/remote_core.py): the
         # window's drawing never shares an interpreter lock with the capture.
-        from openmocap_studio.runtime.remote_core import RemoteCore, yield_cpu_to_engine
+        from openmocap_studio.runtime.remote_core import EngineGone, RemoteCore, yield_cpu_to_engine
 
-        core = RemoteCore()
-        yield_cpu_to_engine()
-        use_studio_core(core)
-    else:
+        try:
+            core = RemoteCore()
+        except EngineGone as exc:
+            # Still a studio: the engine runs in this process's threads instead.
+            print(f"openmocap-studio: {exc}; running it in the window's process", file=sys.stderr)
+            remote = False
+        else:
+            yield_cpu_to_engine()
+            use_studio_core(core)
+    if not remote:
         core = MocapCore.instance()
     script: _Script | None = None
     settings_path: Path | None = None
