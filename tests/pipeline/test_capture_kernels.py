@@ -10,6 +10,7 @@ from openmocap_studio.pipeline.merged_blobs import (
     blob_radius,
     coincident_markers,
     merged_views,
+    split_merged_blobs,
 )
 
 
@@ -52,6 +53,54 @@ def _coincident_numpy(projected: np.ndarray, valid: np.ndarray, tol: float) -> l
     return [(int(idx[a]), int(idx[b])) for a, b in zip(i, j, strict=True)]
 
 
+def _split_numpy(
+    poi_xy: list, poi_area: list, predicted: np.ndarray, area_ref: np.ndarray, wanted: np.ndarray
+) -> np.ndarray:
+    n_cams, n_markers = wanted.shape
+    out = np.full((n_cams, n_markers, 2), np.nan)
+    pred_ok = np.all(np.isfinite(predicted), axis=2)
+    for c in np.flatnonzero(np.any(wanted & pred_ok, axis=1)):
+        if len(poi_xy[c]) == 0:
+            continue
+        pred = predicted[c]
+        ok = pred_ok[c]
+        d = np.linalg.norm(pred[ok][:, None, :] - poi_xy[c][None, :, :], axis=2)
+        inside = d < (blob_radius(poi_area[c]) + MERGE_MARGIN_PX)[None, :]
+        d[~inside] = np.inf
+        nearest = np.argmin(d, axis=1)
+        held = np.isfinite(d[np.arange(len(nearest)), nearest])
+        blob_of = np.full(n_markers, -1)
+        blob_of[np.flatnonzero(ok)[held]] = nearest[held]
+        weights = np.nan_to_num(area_ref[c], nan=1.0)
+        for m in np.flatnonzero(wanted[c] & (blob_of >= 0)):
+            members = np.flatnonzero(blob_of == blob_of[m])
+            w = weights[members]
+            known = np.all(np.isfinite(area_ref[c, members]))
+            if known and poi_area[c][blob_of[m]] > 1.3 * w.sum():
+                continue
+            mean_pred = (w[:, None] * pred[members]).sum(0) / w.sum()
+            out[c, m] = pred[m] + (poi_xy[c][blob_of[m]] - mean_pred)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_split_merged_blobs_is_the_numpy_rule(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_cams, n = int(rng.integers(1, 6)), int(rng.integers(0, 30))
+    # Blobs big enough to hold up to a dozen predictions (the pairwise sum of numpy).
+    predicted = rng.uniform(0, 30, (n_cams, n, 2))
+    predicted[rng.random((n_cams, n)) < 0.2] = np.nan
+    area_ref = rng.uniform(1, 40, (n_cams, n)) * 10.0 ** rng.integers(-3, 4, (n_cams, n))
+    area_ref[rng.random((n_cams, n)) < 0.3] = np.nan
+    poi_xy = [rng.uniform(0, 30, (int(rng.integers(0, 8)), 2)) for _ in range(n_cams)]
+    poi_area = [rng.uniform(1, 400, len(xy)) for xy in poi_xy]
+    wanted = rng.random((n_cams, n)) < 0.7
+    got = split_merged_blobs(poi_xy, poi_area, predicted, area_ref, wanted, 1.3)
+    want = _split_numpy(poi_xy, poi_area, predicted, area_ref, wanted)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.isfinite(got).any() or not np.isfinite(want).any()
+
+
 @pytest.mark.parametrize("seed", range(20))
 def test_merged_views_is_the_numpy_rule(seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -79,3 +128,18 @@ def test_coincident_markers_is_the_numpy_rule(seed: int) -> None:
     got = coincident_markers(projected, valid, 2.0)
     assert got == _coincident_numpy(projected, valid, 2.0)
     assert all(isinstance(a, int) and isinstance(b, int) for a, b in got)
+
+
+@pytest.mark.parametrize("members", [2, 7, 8, 13, 40])
+def test_split_of_a_crowded_blob_sums_as_numpy(members: int) -> None:
+    """One blob holding many predictions: the weights' sum in numpy's (pairwise) order."""
+    rng = np.random.default_rng(members)
+    predicted = rng.uniform(95, 105, (1, members, 2))
+    area_ref = rng.uniform(1, 9, (1, members)) * 10.0 ** rng.integers(-8, 9, (1, members))
+    area_ref[0, 1] = np.nan  # a member of unknown size: the blob may be split
+    poi_xy, poi_area = [np.array([[100.0, 100.0]])], [np.array([1e12])]
+    wanted = np.ones((1, members), bool)
+    got = split_merged_blobs(poi_xy, poi_area, predicted, area_ref, wanted, 1.3)
+    want = _split_numpy(poi_xy, poi_area, predicted, area_ref, wanted)
+    assert np.isfinite(want).all()
+    assert np.array_equal(got, want)

@@ -46,7 +46,7 @@ class Reconstruction:
     @property
     def valid(self) -> np.ndarray:
         """``(M,)`` bool: the marker has a 3D position."""
-        return np.all(np.isfinite(self.xyz), axis=1)
+        return np.isfinite(self.xyz).all(axis=1)
 
     @property
     def n_cameras(self) -> np.ndarray:

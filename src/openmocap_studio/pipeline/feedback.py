@@ -31,8 +31,7 @@ def project_markers(cameras: Calibration | CameraArrays, xyz: np.ndarray) -> np.
     :class:`CameraArrays` on hot paths."""
     arrays = cameras if isinstance(cameras, CameraArrays) else CameraArrays(cameras)
     out = arrays.project(xyz)
-    w = np.array([c.width for c in arrays.cameras], np.float64)[:, None]
-    h = np.array([c.height for c in arrays.cameras], np.float64)[:, None]
+    w, h = arrays.width_px, arrays.height_px  # (C, 1) each
     with np.errstate(invalid="ignore"):
         inside = (
             (out[:, :, 0] >= -0.5)
@@ -102,7 +101,7 @@ class MarkerPredictor:
         """Feed frame ``index``'s ``(M, 3)`` result (NaN = not reconstructed); without
         an index, the frame after the last one."""
         index = self._current + 1 if index is None else int(index)
-        valid = np.all(np.isfinite(xyz), axis=1)
+        valid = np.isfinite(xyz).all(axis=1)
         dt = index - self._last_index
         # Seen in the previous frame set: the velocity is the motion per frame since
         # (more than one frame when whole frame sets were dropped in between).
@@ -127,7 +126,10 @@ class MarkerPredictor:
     def predict(self, index: int | None = None) -> np.ndarray:
         """``(M, 3)`` expected positions at frame ``index`` (default: the next one),
         NaN where unknown."""
-        return self.snapshot().at(index)
+        # The state itself, not a snapshot's copies: ``at`` only reads it.
+        return Prediction(
+            self._last, self._velocity, self._last_index, self._moving, self._current, self.max_gap
+        ).at(index)
 
     def frames_ahead(self, index: int) -> np.ndarray:
         """``(M,)`` int: how many frames a prediction for frame ``index`` reaches past

@@ -90,33 +90,24 @@ def split_merged_blobs(
     much larger than its known members together also holds an unnamed marker: no
     estimate from it.
     """
-    n_cams, n_markers = wanted.shape
-    out = np.full((n_cams, n_markers, 2), np.nan)
-    pred_ok = np.all(np.isfinite(predicted), axis=2)  # (C, M)
-    # Only a marker predicted in a view can be found in one of its blobs.
-    for c in np.flatnonzero(np.any(wanted & pred_ok, axis=1)):
-        if len(poi_xy[c]) == 0:
-            continue
-        pred = predicted[c]
-        ok = pred_ok[c]
-        # Which blob holds each predicted marker (nearest blob whose disk contains it).
-        d = np.linalg.norm(pred[ok][:, None, :] - poi_xy[c][None, :, :], axis=2)
-        inside = d < (blob_radius(poi_area[c]) + MERGE_MARGIN_PX)[None, :]
-        d[~inside] = np.inf
-        nearest = np.argmin(d, axis=1)
-        held = np.isfinite(d[np.arange(len(nearest)), nearest])
-        blob_of = np.full(n_markers, -1)
-        blob_of[np.flatnonzero(ok)[held]] = nearest[held]
-        weights = np.nan_to_num(area_ref[c], nan=1.0)
-        for m in np.flatnonzero(wanted[c] & (blob_of >= 0)):
-            members = np.flatnonzero(blob_of == blob_of[m])
-            w = weights[members]
-            known = np.all(np.isfinite(area_ref[c, members]))
-            if known and poi_area[c][blob_of[m]] > area_ratio * w.sum():
-                continue  # the blob holds a marker nobody named: it cannot be split
-            mean_pred = (w[:, None] * pred[members]).sum(0) / w.sum()
-            out[c, m] = pred[m] + (poi_xy[c][blob_of[m]] - mean_pred)
-    return out
+    if not len(poi_xy):
+        return np.full((*np.shape(wanted), 2), np.nan)
+    # One compiled pass (pipeline/capture/_kernels.py) over every camera's POIs,
+    # stacked: rows start[c]:start[c + 1] are camera c's.
+    start = np.zeros(len(poi_xy) + 1, np.int64)
+    np.cumsum([len(xy) for xy in poi_xy], out=start[1:])
+    all_xy = np.concatenate([np.asarray(xy, np.float64).reshape(-1, 2) for xy in poi_xy])
+    all_area = np.concatenate([np.asarray(a, np.float64).reshape(-1) for a in poi_area])
+    return _kernels().split_merged_blobs(
+        np.ascontiguousarray(all_xy),
+        np.ascontiguousarray(all_area),
+        start,
+        np.ascontiguousarray(predicted, np.float64),
+        np.ascontiguousarray(area_ref, np.float64),
+        np.ascontiguousarray(wanted, np.bool_),
+        float(area_ratio),
+        MERGE_MARGIN_PX,
+    )
 
 
 def coincident_markers(

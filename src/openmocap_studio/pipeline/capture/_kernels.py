@@ -1,6 +1,7 @@
 """Compiled inner loops of the capture stage: the pairwise px distances behind the
 merged-blob and coincident-marker tests (``C x M x M`` of them per frame set, which
-numpy builds as several ``(C, M, M)`` temporaries).
+numpy builds as several ``(C, M, M)`` temporaries) and the split of merged blobs
+(a Python loop over cameras and markers in numpy).
 
 Imported lazily (importing numba costs about half a second). The kernels are
 ``nogil`` and ``cache=True`` (compiled once per machine); :func:`warm_up` runs each
@@ -8,9 +9,10 @@ with the argument types of the hot path (pipeline/tracking/warm_up.py calls it).
 
 Every float is computed with the same IEEE operations in the same order as the
 numpy expressions these loops replace (``np.linalg.norm`` of a 2-vector is
-``sqrt(dx * dx + dy * dy)``; ``np.nan_to_num`` maps NaN and ±inf as below; no
-fastmath, so no fused multiply-add), and the kernels return booleans and
-indices, so the stage's decisions are the same bit for bit."""
+``sqrt(dx * dx + dy * dy)``; ``np.nan_to_num`` maps NaN and ±inf as below; a sum
+is numpy's: sequential along an axis, pairwise for a whole 1D array, see
+:func:`_numpy_sum`; no fastmath, so no fused multiply-add): the stage's decisions
+and the split positions are the same bit for bit."""
 
 from __future__ import annotations
 
@@ -30,6 +32,33 @@ def _nan_to_num(value: float, nan: float) -> float:
     if math.isinf(value):
         return _BIG if value > 0.0 else -_BIG
     return value
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _numpy_sum(a: np.ndarray) -> float:
+    """``a.sum()`` of a 1D float64 array, summed as numpy does (pairwise: runs of
+    fewer than 8 in order, blocks of up to 128 with 8 interleaved partial sums)."""
+    n = len(a)
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r = a[:8].copy()
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                r[j] += a[i + j]
+            i += 8
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+    half = n // 2
+    half -= half % 8
+    return _numpy_sum(a[:half]) + _numpy_sum(a[half:])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -106,9 +135,96 @@ def coincident_markers(projected: np.ndarray, valid: np.ndarray, tolerance_px: f
     return out[:count]
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def split_merged_blobs(
+    poi_xy: np.ndarray,
+    poi_area: np.ndarray,
+    poi_start: np.ndarray,
+    predicted: np.ndarray,
+    area_ref: np.ndarray,
+    wanted: np.ndarray,
+    area_ratio: float,
+    margin_px: float,
+) -> np.ndarray:
+    """:func:`openmocap_studio.pipeline.merged_blobs.split_merged_blobs` (see there),
+    every camera's POIs in one array: camera c's are rows ``poi_start[c]`` to
+    ``poi_start[c + 1]`` of ``poi_xy`` ``(N, 2)`` px and ``poi_area`` ``(N,)`` px.
+    ``predicted`` ``(C, M, 2)`` px, ``area_ref`` ``(C, M)`` px, ``wanted`` ``(C, M)``
+    bool → ``(C, M, 2)`` px, NaN where no blob holds the marker's prediction."""
+    n_cams, n_markers = wanted.shape
+    out = np.full((n_cams, n_markers, 2), np.nan)
+    blob_of = np.empty(n_markers, np.int64)
+    weights = np.empty(n_markers)
+    members = np.empty(n_markers, np.int64)
+    reach = np.empty(len(poi_area))  # each blob's radius plus the margin, px
+    for j in range(len(poi_area)):
+        reach[j] = math.sqrt(_nan_to_num(poi_area[j], 1.0) / np.pi) + margin_px
+    for c in range(n_cams):
+        first, stop = poi_start[c], poi_start[c + 1]
+        if stop == first:
+            continue
+        needed = False
+        for m in range(n_markers):
+            ok = np.isfinite(predicted[c, m, 0]) and np.isfinite(predicted[c, m, 1])
+            blob_of[m] = -1
+            if not ok:
+                continue
+            needed |= wanted[c, m]
+            # The nearest blob whose disk (plus the margin) holds m's prediction.
+            best = np.inf
+            for j in range(first, stop):
+                dx = predicted[c, m, 0] - poi_xy[j, 0]
+                dy = predicted[c, m, 1] - poi_xy[j, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < reach[j] and d < best:
+                    best = d
+                    blob_of[m] = j
+        if not needed:
+            continue
+        for m in range(n_markers):
+            weights[m] = _nan_to_num(area_ref[c, m], 1.0)
+        for m in range(n_markers):
+            b = blob_of[m]
+            if not wanted[c, m] or b < 0:
+                continue
+            n = 0
+            known = True
+            for k in range(n_markers):
+                if blob_of[k] == b:
+                    members[n] = k
+                    n += 1
+                    known &= np.isfinite(area_ref[c, k])
+            w = weights[members[:n]]
+            total = _numpy_sum(w)
+            if known and poi_area[b] > area_ratio * total:
+                continue  # the blob holds a marker nobody named: it cannot be split
+            k0 = members[0]
+            sx = w[0] * predicted[c, k0, 0]
+            sy = w[0] * predicted[c, k0, 1]
+            for i in range(1, n):
+                k = members[i]
+                sx += w[i] * predicted[c, k, 0]
+                sy += w[i] * predicted[c, k, 1]
+            out[c, m, 0] = predicted[c, m, 0] + (poi_xy[b, 0] - sx / total)
+            out[c, m, 1] = predicted[c, m, 1] + (poi_xy[b, 1] - sy / total)
+    return out
+
+
 def warm_up() -> None:
     """Run every kernel once with the argument types of the capture stage."""
     pts = np.array([[[10.0, 10.0], [11.0, 10.0], [np.nan, np.nan]]])
     area = np.array([[20.0, np.nan, np.nan]])
     merged_views(pts, area, area * 0.5, pts + 0.5, 1.3, 1.5)
     coincident_markers(np.concatenate([pts, pts]), np.array([True, True, False]), 2.0)
+    blobs = np.array([[10.5, 10.0], [50.0, 50.0]])
+    split_merged_blobs(
+        blobs,
+        np.array([40.0, 9.0]),
+        np.array([0, 2], np.int64),
+        pts,
+        area,
+        np.array([[True, True, True]]),
+        1.3,
+        1.5,
+    )
+    _numpy_sum(np.ones(200))

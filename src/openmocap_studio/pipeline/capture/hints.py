@@ -28,8 +28,12 @@ def hints_from(
     was, and a fast marker is out of a sure hint's narrow gate."""
     names = tuple(names)
     radius = np.where(moving, np.nan, float(unsure_radius_px))
+    inside = np.isfinite(projected[..., 0]) & np.isfinite(projected[..., 1])  # (C, M)
     out: dict[str, HintArray] = {}
-    for cam, px in zip(cameras.cameras, projected, strict=True):
-        ok = np.flatnonzero(np.all(np.isfinite(px), axis=1))
-        out[cam.id] = HintArray(tuple(names[m] for m in ok), px[ok], radius[ok])
+    for cam, px, ok in zip(cameras.cameras, projected, inside, strict=True):
+        if ok.all():
+            out[cam.id] = HintArray(names, px.copy(), radius.copy())
+            continue
+        idx = np.flatnonzero(ok)
+        out[cam.id] = HintArray(tuple([names[m] for m in idx.tolist()]), px[idx], radius[idx])
     return out

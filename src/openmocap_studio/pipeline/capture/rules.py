@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from openmocap_studio.model.reconstruction import Reconstruction
+from openmocap_studio.pipeline.reconstruction.triangulation import pixel_distances
 
 #: "Never confirmed": the frame-set count of a label that coasted off its marker.
 NEVER = np.iinfo(np.int64).max // 4
@@ -18,10 +19,16 @@ NEVER = np.iinfo(np.int64).max // 4
 MAX_GATE_FRAMES = 3
 
 
+def finite_px(points: np.ndarray) -> np.ndarray:
+    """``(...)`` bool: both coordinates of each ``(..., 2)`` point are finite (what
+    ``np.all(np.isfinite(points), axis=-1)`` says, without a reduction's overhead)."""
+    return np.isfinite(points[..., 0]) & np.isfinite(points[..., 1])
+
+
 def lost_markers(predicted: np.ndarray) -> np.ndarray:
     """``(M,)`` bool: markers with a 3D prediction in no camera (new, or lost).
     ``predicted``: ``(C, M, 2)`` px, NaN where none."""
-    return ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
+    return ~finite_px(predicted).any(axis=0)
 
 
 def trusted_views(
@@ -66,7 +73,7 @@ def jumped_views(
     if frames_ahead is not None:
         gate = gate * np.minimum(frames_ahead, MAX_GATE_FRAMES) ** 2
     with np.errstate(invalid="ignore"):
-        return np.linalg.norm(points - predicted, axis=2) > gate[None, :]
+        return pixel_distances(points, predicted) > gate[None, :]
 
 
 def clean_views(
@@ -82,7 +89,7 @@ def clean_views(
     it or from three untrusted views that agree (two labels that coasted off it
     can settle on one wrong marker together); a marker lost after it was seen
     only from three views (two wrong labels always meet along their epipolar lines)."""
-    clean = np.all(np.isfinite(points), axis=2) & ~merged & ~jumped
+    clean = finite_px(points) & ~merged & ~jumped
     untrusted = clean & ~trusted & lost[None, :]
     clean &= ~(untrusted & (untrusted.sum(axis=0) < 3)[None, :])
     relost = lost & ever_valid & (clean.sum(axis=0) < 3)

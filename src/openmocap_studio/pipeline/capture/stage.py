@@ -27,7 +27,7 @@ from openmocap_studio.pipeline.merged_blobs import (
     split_merged_blobs,
 )
 from openmocap_studio.pipeline.reconstruction import AbstractReconstructor
-from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
 from openmocap_studio.pipeline.stage import Stage
 from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.pipeline.tracking.base import HintArray
@@ -182,17 +182,20 @@ class CaptureStage(Stage):
                 free_area.append(np.zeros(0))
                 continue
             tracked = result.tracked
+            pois = tracked.pois
             slots = self._slots_of(tracked.names)  # (L,) marker of each label, -1 none
             mine = slots >= 0
             held[c, slots[mine]] = True
             on_poi = mine & (tracked.poi_index >= 0)
-            points[c, slots[on_poi]] = tracked.xy[on_poi]
-            area[c, slots[on_poi]] = tracked.pois.area[tracked.poi_index[on_poi]]
-            poi_xy.append(tracked.pois.xy)
-            poi_area.append(tracked.pois.area)
-            free.append(tracked.pois.xy[tracked.unlabelled])
-            free_area.append(tracked.pois.area[tracked.unlabelled])
-        measured = np.all(np.isfinite(points), axis=2)
+            at = slots[on_poi]
+            points[c, at] = tracked.xy[on_poi]
+            area[c, at] = pois.area[tracked.poi_index[on_poi]]
+            poi_xy.append(pois.xy)
+            poi_area.append(pois.area)
+            unlabelled = tracked.unlabelled
+            free.append(pois.xy[unlabelled])
+            free_area.append(pois.area[unlabelled])
+        measured = rules.finite_px(points)
         self._unconfirmed = rules.update_unconfirmed(self._unconfirmed, held, self._held, measured)
         self._held = held
         repairs: dict[str, Repairs] = {}
@@ -202,17 +205,21 @@ class CaptureStage(Stage):
                 prediction, predicted = self._predicted_px(index)
                 self._frame_index = index
                 area_ref = self._expected_area(prediction)
-                observed = self._select_views(points, area, area_ref, predicted, poi_xy, poi_area)
+                # Both fixed until this frame set's result is in: computed once.
+                lost = rules.lost_markers(predicted)
+                trusted = self._trusted()
+                observed = self._select_views(
+                    points, area, area_ref, predicted, poi_xy, poi_area, lost, trusted
+                )
             rec = self.reconstructor.reconstruct(
                 observed, self.calibration, self.names, index=index, time_s=time_s
             )
             if self.feedback:
-                lost = rules.lost_markers(predicted)
                 rec = rules.require_views_when_lost(rec, lost, self._ever_valid)
                 rec = self._resolve_duplicates(rec, predicted, repairs)
                 # The markers' size first: it tells a spread through a merged blob.
                 self._learn_areas(area, points, observed, rec)
-                rec = self._propagate(rec, observed, free, free_area, area, repairs)
+                rec = self._propagate(rec, observed, free, free_area, area, repairs, lost, trusted)
         self._predictor.observe(rec.xyz, index)
         self._prediction = None
         self._ever_valid |= rec.valid
@@ -234,9 +241,12 @@ class CaptureStage(Stage):
         predicted: np.ndarray,
         poi_xy: list[np.ndarray],
         poi_area: list[np.ndarray],
+        lost: np.ndarray,
+        trusted: np.ndarray,
     ) -> np.ndarray:
         """Step 1: clean views (not merged, near the prediction) where a marker has two;
-        otherwise its blobs, split."""
+        otherwise its blobs, split. ``lost``: :func:`rules.lost_markers` of
+        ``predicted``; ``trusted``: :meth:`_trusted`."""
         p = self.params
         merged = merged_views(points, area, area_ref, predicted, p.merge_area_ratio)
         jumped = rules.jumped_views(
@@ -249,8 +259,7 @@ class CaptureStage(Stage):
             if self._frame_index is not None
             else None,
         )
-        lost = rules.lost_markers(predicted)
-        clean = rules.clean_views(points, merged, jumped, self._trusted(), lost, self._ever_valid)
+        clean = rules.clean_views(points, merged, jumped, trusted, lost, self._ever_valid)
         observed = np.where(clean[:, :, None], points, np.nan)
         weak = clean.sum(axis=0) < 2
         if np.any(weak):
@@ -258,7 +267,7 @@ class CaptureStage(Stage):
             split = split_merged_blobs(
                 poi_xy, poi_area, predicted, area_ref, wanted, p.merge_area_ratio
             )
-            fill = wanted & np.all(np.isfinite(split), axis=2)
+            fill = wanted & rules.finite_px(split)
             fill, self._leaning = rules.limit_leaning(
                 clean, fill, self._leaning, p.max_leaning_frames
             )
@@ -303,14 +312,15 @@ class CaptureStage(Stage):
         free_area: list[np.ndarray],
         area: np.ndarray,
         repairs: dict[str, Repairs],
+        lost: np.ndarray,
+        trusted: np.ndarray,
     ) -> Reconstruction:
         """Step 4: place markers named in one (trusted) view only, never through a
-        blob that holds two markers (it would place the point off by a few px)."""
-        single = ~rec.valid & (np.all(np.isfinite(points), axis=2).sum(axis=0) == 1)
-        predicted = self._predicted_px(self._frame_index)[1]
-        single &= ~np.any(np.all(np.isfinite(predicted), axis=2), axis=0)
-        untrusted = np.all(np.isfinite(points), axis=2) & ~self._trusted()
-        single &= ~np.any(untrusted, axis=0)
+        blob that holds two markers (it would place the point off by a few px).
+        ``lost``: the markers with no prediction; ``trusted``: :meth:`_trusted`."""
+        seen = rules.finite_px(points)  # (C, M)
+        single = ~rec.valid & (seen.sum(axis=0) == 1) & lost
+        single &= ~(seen & ~trusted).any(axis=0)
         candidates = np.flatnonzero(single)
         if not len(candidates) or not any(len(f) for f in free):
             return rec
@@ -331,7 +341,7 @@ class CaptureStage(Stage):
                     continue
             projected = self._arrays.project(p.xyz[None])[:, 0]  # (C, 2)
             others = self._arrays.project(xyz)  # the points placed so far
-            d = np.linalg.norm(others - projected[:, None, :], axis=2)  # (C, M)
+            d = pixel_distances(others, projected[:, None, :])  # (C, M)
             seen = np.isfinite(d)
             same = np.where(seen, d < tol, True).all(axis=0) & (seen.sum(axis=0) >= 2)
             if np.any(same):
@@ -359,7 +369,8 @@ class CaptureStage(Stage):
     ) -> None:
         """Learn the markers' common size from this frame's clean views (used as
         measured, not rejected): a blob much larger than that holds two markers."""
-        clean = np.isfinite(area) & np.all(observed == points, axis=2)
+        clean = (observed[..., 0] == points[..., 0]) & (observed[..., 1] == points[..., 1])
+        clean &= np.isfinite(area)
         clean &= rec.used.T & rec.valid[None, :]
         if not np.any(clean):
             return

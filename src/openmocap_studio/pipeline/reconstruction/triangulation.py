@@ -255,8 +255,9 @@ class CameraArrays:
     vectorised pass (instead of C calls, each with its own Python overhead).
 
     Attributes: ``cameras`` (tuple), ``poses`` ``(C, 3, 4)`` ``[R | t]``, ``K``
-    ``(C, 3, 3)``, ``dist`` ``(C, 5)``, ``focal_px`` ``(C,)`` mean of fx, fy. Build
-    once per calibration (cameras are immutable) and reuse.
+    ``(C, 3, 3)``, ``dist`` ``(C, 5)``, ``focal_px`` ``(C,)`` mean of fx, fy,
+    ``width_px``, ``height_px`` ``(C, 1)`` image sizes. Build once per calibration
+    (cameras are immutable) and reuse.
     """
 
     def __init__(self, cameras: Iterable[CameraModel]) -> None:
@@ -266,6 +267,9 @@ class CameraArrays:
         self.K = np.stack([c.K for c in self.cameras]) if C else np.zeros((0, 3, 3))
         self.dist = np.stack([c.dist for c in self.cameras]) if C else np.zeros((0, 5))
         self.focal_px = 0.5 * (self.K[:, 0, 0] + self.K[:, 1, 1])
+        # Image sizes px as (C, 1) columns (what an in-image test compares with).
+        self.width_px = np.array([c.width for c in self.cameras], np.float64)[:, None]
+        self.height_px = np.array([c.height for c in self.cameras], np.float64)[:, None]
         self.pairs = camera_pairs(C)
         self._has_distortion = bool(np.any(self.dist != 0.0))
         self._distorted = [bool(np.any(c.dist != 0.0)) for c in self.cameras]
