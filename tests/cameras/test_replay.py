@@ -146,7 +146,9 @@ def test_damaged_frame_is_counted_as_dropped_by_the_camera_thread(take_dir: Path
     vc.start()
     for i in range(6):
         vc.process(i)
-    for _ in range(1000):  # until every frame is reported (or the thread died)
+    # Until every frame is reported (or the thread died); generous: on a fresh
+    # clone the detector's kernel compiles on the camera thread's first frame.
+    for _ in range(6000):
         if len(reports) == 6 or not vc.is_alive():
             break
         time.sleep(0.01)
