@@ -43,7 +43,9 @@ def remote_studio(qtbot, settings) -> Iterator[tuple[MainWindow, RemoteCore, lis
 
 
 def _step(qtbot, window: MainWindow, core: RemoteCore) -> int:
-    target = core.position + 1
+    # From the frame shown (a bundle's position may be read an instant before the
+    # engine moved it to the frame its cameras already show).
+    target = max(core.latest_camera(c).index for c in core.camera_ids) + 1
     window.step_action.trigger()
     qtbot.waitUntil(
         lambda: all(core.latest_camera(c).index == target for c in core.camera_ids),
