@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
-from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
 
 
 @dataclass(frozen=True)
@@ -57,13 +57,15 @@ def propagate_single_view_labels(
     n_cams = len(calibration)
     taken: list[set[int]] = [set() for _ in range(n_cams)]
     placed: list[PropagatedLabel] = []
+    # Every marker pairs with the same free POIs: undistort them once.
+    free_norm = normalize_free(arrays, free_px)
     for m in markers:
-        seen = np.flatnonzero(np.all(np.isfinite(points_px[:, m]), axis=1))
+        seen = np.flatnonzero(np.isfinite(points_px[:, m]).all(axis=1))
         if len(seen) != 1:
             continue
         source = int(seen[0])
         best = find_point_through(
-            arrays, points_px[source, m], source, free_px, taken, tolerance_px
+            arrays, points_px[source, m], source, free_px, taken, tolerance_px, free_norm
         )
         if best is None:
             continue
@@ -89,6 +91,18 @@ def propagate_single_view_labels(
     return placed
 
 
+def normalize_free(arrays: CameraArrays, free_px: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Each camera's free POIs ``(N_c, 2)`` px undistorted to normalized coordinates
+    (:meth:`CameraArrays.normalize`, one call for every camera: a point's numbers do
+    not depend on the others undistorted with it)."""
+    counts = [len(f) for f in free_px]
+    padded = np.full((len(arrays), max(counts, default=0), 2), np.nan)
+    for c, f in enumerate(free_px):
+        padded[c, : counts[c]] = f
+    norm = arrays.normalize(padded)
+    return [norm[c, :n] for c, n in enumerate(counts)]
+
+
 def find_point_through(
     arrays: CameraArrays,
     source_px: np.ndarray,
@@ -96,37 +110,51 @@ def find_point_through(
     free_px: Sequence[np.ndarray],
     taken: Sequence[set[int]],
     tolerance_px: float,
+    free_norm: Sequence[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict[int, int]] | None:
     """The unique best-supported 3D point through ``source_px`` (2,) of camera
     ``source``, made of free POIs (``free_px[c]`` ``(N_c, 2)``, minus the indices in
     ``taken[c]``) of the other cameras: ``(xyz (3,), {camera: POI index})`` with -1
-    for the source view, or None when there is none or two points tie."""
+    for the source view, or None when there is none or two points tie.
+    ``free_norm``: :func:`normalize_free` of ``free_px``, when the caller has it."""
     n_cams = len(arrays)
+    if free_norm is None:
+        free_norm = normalize_free(arrays, free_px)
+    probe = np.full((n_cams, 1, 2), np.nan)
+    probe[source, 0] = source_px
+    source_norm = arrays.normalize(probe)[source, 0]
     candidates: list[tuple[np.ndarray, dict[int, int]]] = []
     for c2 in range(n_cams):
         if c2 == source or len(free_px[c2]) == 0:
             continue
         free = free_px[c2]
         k_count = len(free)
-        points = np.full((n_cams, k_count, 2), np.nan)
-        points[source] = source_px
-        points[c2] = free
-        xyz = arrays.triangulate(arrays.normalize(points))  # (K, 3), NaN with < 2 views
+        norm = np.full((n_cams, k_count, 2), np.nan)
+        norm[source] = source_norm
+        norm[c2] = free_norm[c2]
+        xyz = arrays.triangulate(norm)  # (K, 3), NaN with < 2 views
         projected = arrays.project(xyz)  # (C, K, 2)
-        err_source = np.linalg.norm(projected[source] - source_px, axis=1)
-        err_c2 = np.linalg.norm(projected[c2] - free, axis=1)
+        err_source = pixel_distances(projected[source], source_px)
+        err_c2 = pixel_distances(projected[c2], free)
         with np.errstate(invalid="ignore"):
-            ok = (err_source < tolerance_px) & (err_c2 < tolerance_px)
-        for k in np.flatnonzero(ok):
+            ok = np.flatnonzero((err_source < tolerance_px) & (err_c2 < tolerance_px))
+        if not len(ok):
+            continue
+        # Each candidate's nearest free POI in every other camera, all at once.
+        nearest: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for c3 in range(n_cams):
+            if c3 in (source, c2) or len(free_px[c3]) == 0:
+                continue
+            d = pixel_distances(free_px[c3][None, :, :], projected[c3, ok][:, None, :])
+            j = np.argmin(d, axis=1)  # (K,)
+            nearest[c3] = (j, d[np.arange(len(ok)), j])
+        for i, k in enumerate(ok.tolist()):
             if k in taken[c2]:
                 continue
-            views = {source: -1, c2: int(k)}
-            for c3 in range(n_cams):
-                if c3 in views or len(free_px[c3]) == 0:
-                    continue
-                d = np.linalg.norm(free_px[c3] - projected[c3, k], axis=1)
-                j = int(np.argmin(d))
-                if d[j] < tolerance_px and j not in taken[c3]:
+            views = {source: -1, c2: k}
+            for c3, (js, ds) in nearest.items():
+                j = int(js[i])
+                if ds[i] < tolerance_px and j not in taken[c3]:
                     views[c3] = j
             candidates.append((xyz[k], views))
     if not candidates:
@@ -140,11 +168,11 @@ def find_point_through(
     if any(not _same_point(arrays, xyz, x, tolerance_px) for x, _ in rivals):
         return None  # two different points explain the view equally well
     # Re-triangulate from every view that agrees.
-    points = np.full((n_cams, 1, 2), np.nan)
+    norm = np.full((n_cams, 1, 2), np.nan)
     for c, k in views.items():
-        points[c, 0] = source_px if k < 0 else free_px[c][k]
-    refined = arrays.triangulate(arrays.normalize(points))[0]
-    if np.all(np.isfinite(refined)):
+        norm[c, 0] = source_norm if k < 0 else free_norm[c][k]
+    refined = arrays.triangulate(norm)[0]
+    if np.isfinite(refined).all():
         xyz = refined
     return xyz, views
 
@@ -152,6 +180,6 @@ def find_point_through(
 def _same_point(arrays: CameraArrays, a: np.ndarray, b: np.ndarray, tolerance_px: float) -> bool:
     """Two 3D points are one marker when they reproject within tolerance in every
     camera that sees both (unit-free: works for "unitless" calibrations)."""
-    d = np.linalg.norm(arrays.project(a[None])[:, 0] - arrays.project(b[None])[:, 0], axis=1)
+    d = pixel_distances(arrays.project(a[None])[:, 0], arrays.project(b[None])[:, 0])
     d = d[np.isfinite(d)]
     return bool(len(d) and np.all(d < tolerance_px))

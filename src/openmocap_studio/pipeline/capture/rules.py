@@ -172,5 +172,13 @@ def measured_marker_size(
     if not np.any(clean):
         return float("nan")
     with np.errstate(invalid="ignore"):
-        sizes = np.sqrt(area) * depth / focal_px[:, None]
-    return float(np.median(sizes[clean]))
+        sizes = np.sort(np.sqrt(area[clean]) * depth[clean] / focal_px[np.nonzero(clean)[0]])
+    # np.median's numbers without its overhead: the middle value, or the mean
+    # (a + b) / 2 of the middle two; NaN if any is NaN (sorted last).
+    n = len(sizes)
+    if np.isnan(sizes[-1]):
+        return float("nan")
+    mid = n // 2
+    if n % 2:
+        return float(sizes[mid])
+    return float((sizes[mid - 1] + sizes[mid]) / 2.0)

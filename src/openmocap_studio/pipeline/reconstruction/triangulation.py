@@ -121,7 +121,9 @@ def _solve(
     # A relative ridge keeps an exactly consistent (noise-free) system regular; it
     # shifts the eigenvalue by ~1e-14 of the largest, not the eigenvector. The floor
     # keeps a view-less (all-zero) system regular (NaN anyway): N is O(1) per view.
-    N[:, _DIAG, _DIAG] += (1e-14 * np.trace(N, axis1=1, axis2=2) + 1e-30)[:, None]
+    # (The diagonal as a strided view: trace and update without fancy indexing.)
+    diag = N.reshape(len(N), 16)[:, ::5]
+    diag += (1e-14 * diag.sum(axis=1) + 1e-30)[:, None]
     # Inverse iteration (|N⁻¹| <= 1e30, so three unnormalised steps cannot overflow)
     # from near e4, the cameras' centroid, which is not far from any point they all
     # see; tilted off e4 so no direction has a zero start component (parallel rays
