@@ -23,6 +23,7 @@ the two to 1e-9 px).
 from __future__ import annotations
 
 from collections.abc import Iterable
+from types import ModuleType
 
 import cv2
 import numpy as np
@@ -33,6 +34,15 @@ from openmocap_studio.model.camera_model import UNDISTORT_CRITERIA, CameraModel
 # where the cameras are ~1 unit apart) means rays (nearly) parallel: a point at
 # infinity, not a 3D position.
 _MIN_W = 1e-12
+
+
+def _kernels() -> ModuleType:
+    """The compiled reprojection kernel (numba imported on first use, not at import)."""
+    from openmocap_studio.pipeline.reconstruction import _kernels as kernels
+
+    return kernels
+
+
 # Inverse iteration for the smallest eigenvector (see _solve): a fixed number of
 # steps; a (unit) iterate that still moved more than _EIGEN_TOL in the last one is
 # recomputed by SVD. Each step multiplies the error by r = λ4/λ3, and the last move
@@ -275,16 +285,13 @@ class CameraArrays:
         self.pairs = camera_pairs(C)
         self._has_distortion = bool(np.any(self.dist != 0.0))
         self._distorted = [bool(np.any(c.dist != 0.0)) for c in self.cameras]
-        # Per-frame constants of project(), as (C, 1) columns (the same numbers the
-        # expressions would slice out each call; 2 p1 and 2 p2 are the products the
-        # lens model forms first).
+        # Per-frame constants of project(): the rotation as matmul takes it, the
+        # translation, [fx, skew, cx, fy, cy] per camera (C, 5).
         self._R_T = self.poses[:, :, :3].transpose(0, 2, 1)
         self._t = self.poses[:, None, :, 3]
-        k1, k2, p1, p2, k3 = (self.dist[:, i : i + 1] for i in range(5))
-        self._lens = (k1, k2, p1, p2, k3, 2.0 * p1, 2.0 * p2)
-        self._intrinsics = tuple(
-            self.K[:, i, j, None] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2))
-        )
+        self._intrinsics = np.ascontiguousarray(
+            np.stack([self.K[:, i, j] for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2))], 1)
+        ).reshape(C, 5)
         if C:
             self._norm_poses, self._center, self._scale = _world_normalisation(self.poses)
 
@@ -356,51 +363,8 @@ class CameraArrays:
         xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
         pc = np.matmul(xyz, self._R_T)
         pc += self._t  # (C, M, 3)
-        z = pc[:, :, 2]
-        # NaN depth for points behind: they come out NaN without a warning.
-        z = np.where(z > 1e-9, z, np.nan)
-        x = pc[:, :, 0] / z
-        y = pc[:, :, 1] / z
-        if self._has_distortion:
-            # The lens model of CameraModel.distort_normalized, operation by operation
-            # (in place where a temporary is not needed again).
-            k1, k2, p1, p2, k3, p1x2, p2x2 = self._lens
-            xx, yy, xy = x * x, y * y, p1x2 * x
-            xy *= y  # 2 p1 x y
-            r2 = xx + yy
-            radial = r2 * k3
-            radial += k2
-            radial *= r2
-            radial += k1
-            radial *= r2
-            radial += 1.0
-            xx = 2.0 * x
-            xx *= x  # (2 x) x, as the model's 2.0 * x * x
-            xx += r2
-            xx *= p2
-            yy = 2.0 * y
-            yy *= y
-            yy += r2
-            yy *= p1
-            x_d = x * radial
-            x_d += xy
-            x_d += xx
-            y_d = y * radial
-            y_d += yy
-            x *= p2x2
-            x *= y  # 2 p2 x y
-            y_d += x
-            x, y = x_d, y_d
-        fx, s, cx, fy, cy = self._intrinsics
-        out = np.empty((*pc.shape[:2], 2))
-        u = fx * x
-        u += s * y
-        u += cx
-        out[:, :, 0] = u
-        v = fy * y
-        v += cy
-        out[:, :, 1] = v
-        return out
+        # The lens model and K: one compiled pass (same operations, same order).
+        return _kernels().camera_to_px(pc, self.dist, self._intrinsics, self._has_distortion)
 
 
 def reprojection_px(cameras: Iterable[CameraModel] | CameraArrays, xyz: np.ndarray) -> np.ndarray:

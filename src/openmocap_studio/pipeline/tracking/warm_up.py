@@ -45,11 +45,14 @@ def _drive(tracker: AlphaBetaTracker | KalmanTracker) -> None:
 def warm_up_kernels() -> None:
     """Run every compiled tracking kernel once (compiled, or loaded from numba's
     cache) with the argument types the trackers give them: call before a capture.
-    The capture stage's kernels (pipeline/capture/_kernels.py) too."""
+    The capture stage's and the reprojection's kernels (pipeline/capture/_kernels.py,
+    pipeline/reconstruction/_kernels.py) too."""
     from openmocap_studio.pipeline.capture import _kernels as capture_kernels
+    from openmocap_studio.pipeline.reconstruction import _kernels as reconstruction_kernels
     from openmocap_studio.pipeline.tracking import _kernels
 
     capture_kernels.warm_up()
+    reconstruction_kernels.warm_up()
 
     # A tie: the competing-group search cannot call it, the solver's matrix is built.
     associate(np.zeros((2, 2)), np.full(2, 5.0), np.array([[1.0, 0.0], [-1.0, 0.0]]))
