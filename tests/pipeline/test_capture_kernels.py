@@ -143,3 +143,34 @@ def test_split_of_a_crowded_blob_sums_as_numpy(members: int) -> None:
     want = _split_numpy(poi_xy, poi_area, predicted, area_ref, wanted)
     assert np.isfinite(want).all()
     assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_gather_labels_is_the_numpy_gather(seed: int) -> None:
+    from openmocap_studio.pipeline.capture import _kernels
+
+    rng = np.random.default_rng(seed)
+    n_markers, n_labels, n_pois = 12, int(rng.integers(0, 10)), int(rng.integers(0, 15))
+    slots = rng.permutation(np.arange(-3, n_markers))[:n_labels].astype(np.int64)
+    poi_index = np.full(n_labels, -1, np.int64)
+    on = rng.random(n_labels) < 0.7
+    poi_index[on] = rng.permutation(max(n_pois, n_labels))[:n_labels][on]
+    poi_index[poi_index >= n_pois] = -1
+    xy, poi_area = rng.uniform(0, 640, (n_labels, 2)), rng.uniform(1, 50, n_pois)
+    points, area, held = (
+        np.full((n_markers, 2), np.nan),
+        np.full(n_markers, np.nan),
+        np.zeros(n_markers, bool),
+    )
+    free = _kernels.gather_labels(slots, poi_index, xy, poi_area, points, area, held)
+    mine = slots >= 0
+    on_poi = mine & (poi_index >= 0)
+    want_points, want_area = np.full((n_markers, 2), np.nan), np.full(n_markers, np.nan)
+    want_points[slots[on_poi]] = xy[on_poi]
+    want_area[slots[on_poi]] = poi_area[poi_index[on_poi]]
+    used = np.zeros(n_pois, bool)
+    used[poi_index[poi_index >= 0]] = True
+    assert np.array_equal(points, want_points, equal_nan=True)
+    assert np.array_equal(area, want_area, equal_nan=True)
+    np.testing.assert_array_equal(held, np.isin(np.arange(n_markers), slots[mine]))
+    np.testing.assert_array_equal(free, np.flatnonzero(~used))

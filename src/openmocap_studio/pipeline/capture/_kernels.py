@@ -210,6 +210,38 @@ def split_merged_blobs(
     return out
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def gather_labels(
+    slots: np.ndarray,
+    poi_index: np.ndarray,
+    xy: np.ndarray,
+    poi_area: np.ndarray,
+    points: np.ndarray,
+    area: np.ndarray,
+    held: np.ndarray,
+) -> np.ndarray:
+    """One camera's labels into the frame set's arrays: for each label ``i`` with a
+    marker slot ``slots[i] >= 0`` (``(L,)`` int64), ``held[slot] = True`` and, when it
+    is on a POI (``poi_index[i] >= 0``), ``points[slot] = xy[i]`` (``(M, 2)`` px)
+    and ``area[slot] = poi_area[poi_index[i]]`` (``(M,)`` px), in place. Returns
+    the ``(K,)`` int64 indices of the POIs no label uses (any label, in the
+    session or not), ascending."""
+    used = np.zeros(len(poi_area), np.bool_)
+    for i in range(len(slots)):
+        k = poi_index[i]
+        if k >= 0:
+            used[k] = True
+        s = slots[i]
+        if s < 0:
+            continue
+        held[s] = True
+        if k >= 0:
+            points[s, 0] = xy[i, 0]
+            points[s, 1] = xy[i, 1]
+            area[s] = poi_area[k]
+    return np.flatnonzero(~used)
+
+
 def warm_up() -> None:
     """Run every kernel once with the argument types of the capture stage."""
     pts = np.array([[[10.0, 10.0], [11.0, 10.0], [np.nan, np.nan]]])
@@ -228,3 +260,13 @@ def warm_up() -> None:
         1.5,
     )
     _numpy_sum(np.ones(200))
+    points, area, held = np.full((3, 2), np.nan), np.full(3, np.nan), np.zeros(3, np.bool_)
+    gather_labels(
+        np.array([0, -1, 2], np.int64),
+        np.array([1, 0, -1], np.int64),
+        blobs[[0, 1, 1]],
+        np.array([40.0, 9.0]),
+        points,
+        area,
+        held,
+    )

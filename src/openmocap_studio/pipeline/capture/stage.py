@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -42,6 +43,13 @@ Repairs = dict[str, "tuple[float, float] | None"]
 DEFAULT_TOLERANCE_PX = 2.0
 
 CAPTURE_STAGES: Registry[CaptureStage] = Registry("capture stage")
+
+
+def _kernels() -> ModuleType:
+    """The compiled capture kernels (numba imported on first use, not at import)."""
+    from openmocap_studio.pipeline.capture import _kernels as kernels
+
+    return kernels
 
 
 @CAPTURE_STAGES.register("3d-feedback")
@@ -183,16 +191,19 @@ class CaptureStage(Stage):
                 continue
             tracked = result.tracked
             pois = tracked.pois
-            slots = self._slots_of(tracked.names)  # (L,) marker of each label, -1 none
-            mine = slots >= 0
-            held[c, slots[mine]] = True
-            on_poi = mine & (tracked.poi_index >= 0)
-            at = slots[on_poi]
-            points[c, at] = tracked.xy[on_poi]
-            area[c, at] = pois.area[tracked.poi_index[on_poi]]
+            # Each label into its marker's slot, and the POIs no label holds
+            # (tracked.unlabelled), in one compiled pass.
+            unlabelled = _kernels().gather_labels(
+                self._slots_of(tracked.names),  # (L,) marker of each label, -1 none
+                np.ascontiguousarray(tracked.poi_index),
+                np.ascontiguousarray(tracked.xy),
+                np.ascontiguousarray(pois.area),
+                points[c],
+                area[c],
+                held[c],
+            )
             poi_xy.append(pois.xy)
             poi_area.append(pois.area)
-            unlabelled = tracked.unlabelled
             free.append(pois.xy[unlabelled])
             free_area.append(pois.area[unlabelled])
         measured = rules.finite_px(points)
