@@ -435,9 +435,14 @@ def run_ours(data: Loaded) -> StageRow:
     """One run of MocapPipeline over the frames. detect/track/reconstruct from
     ``MocapPipeline.timings()``; the capture stage (hints + reconstruct, which the
     timings' "reconstruct" covers only part of) timed around its two calls."""
+    from openmocap_studio.pipeline.detection.take_settings import tune_for_take
     from openmocap_studio.pipeline.runner import MocapPipeline
 
     pipeline = MocapPipeline(data.calibration, data.labels.names)
+    # As `process` (pipeline.runner.run_take): automatic detector settings chosen
+    # from frames spread over the take before the loop (untimed here), not sampled
+    # from the frames as they come, which a live camera does.
+    tune_for_take(data.take, {cid: stage.detector for cid, stage in pipeline.cameras.items()})
     pipeline.schedule_labels(data.labels)
     capture = pipeline.capture
     spent = [0.0]
