@@ -38,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import queue
 import sys
 import threading
 import traceback
@@ -150,12 +151,64 @@ class RemoteError:
         return RuntimeError(f"capture engine: {self.type_name}: {self.message}")
 
 
+class Outbox:
+    """Every message to the window goes through one queue and one sender thread, in
+    order: a thread of the engine that sends (a camera's or the capture thread's
+    signal, the publisher, a reply) only enqueues, and never waits for a window
+    that reads slowly (a socket write of a 1.2 MB bundle blocks until the window's
+    receiver has read it; the capture thread emitting ``playbackChanged`` used to
+    wait behind it). :attr:`bundles_pending` lets the publisher skip a cycle
+    while the window is behind instead of queueing bundles without bound."""
+
+    def __init__(self, connection: Any) -> None:
+        self.connection = connection
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self.bundles_pending = 0
+        self.broken = False
+        self._thread = threading.Thread(target=self._run, name="EngineOutbox", daemon=True)
+        self._thread.start()
+
+    def send(self, message: Any) -> None:
+        if message[0] == "bundle":
+            with self._lock:
+                self.bundles_pending += 1
+        self._queue.put(message)
+
+    def _run(self) -> None:
+        while True:
+            message = self._queue.get()
+            if message is None:
+                return
+            try:
+                if not self.broken:
+                    self.connection.send(message)
+            except (BrokenPipeError, EOFError, OSError):
+                self.broken = True  # the window is gone: serve() sees it too
+            except Exception as exc:  # a value that cannot be pickled
+                if message[0] == "reply":
+                    self._queue.put(("reply", message[1], False, RemoteError.of(exc)))
+                else:
+                    print(f"openmocap-studio engine: message lost: {exc}", file=sys.stderr)
+            if message[0] == "bundle":
+                with self._lock:
+                    self.bundles_pending -= 1
+
+    def close(self) -> None:
+        """Send what is queued, then stop the sender thread."""
+        self._queue.put(None)
+        self._thread.join(10.0)
+
+
 class Publisher:
     """Builds and sends bundles (its thread at :data:`PUBLISH_HZ`, and on demand)."""
 
-    def __init__(self, core: Any, send: Any, hz: float = PUBLISH_HZ) -> None:
+    def __init__(
+        self, core: Any, send: Any, hz: float = PUBLISH_HZ, outbox: Outbox | None = None
+    ) -> None:
         self.core = core
         self.send = send
+        self.outbox = outbox
         self.period_s = 1.0 / hz
         self._lock = threading.Lock()
         self._sent_cameras: dict[str, Any] = {}
@@ -176,6 +229,8 @@ class Publisher:
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
+            if self.outbox is not None and self.outbox.bundles_pending:
+                continue  # the window is behind: the next bundle carries it all
             try:
                 self.publish()
             except (BrokenPipeError, EOFError, OSError):
@@ -286,20 +341,16 @@ def serve(requests: Any, messages: Any, publish_hz: float = PUBLISH_HZ) -> None:
     from openmocap_studio.runtime.core import MocapCore
 
     core = MocapCore.instance()
-    lock = threading.Lock()
-
-    def send(message: Any) -> None:
-        with lock:
-            messages.send(message)
+    outbox = Outbox(messages)
+    send = outbox.send
 
     def forward(name: str, *args: Any) -> None:
-        with contextlib.suppress(BrokenPipeError, EOFError, OSError):  # the window is gone
-            send(("event", name, args))
+        send(("event", name, args))  # enqueued: the emitting thread never waits
 
     for name in signal_names(MocapCore):
         signal: BoundSignal = getattr(core, name)
         signal.connect(functools.partial(forward, name))
-    publisher = Publisher(core, send, publish_hz)
+    publisher = Publisher(core, send, publish_hz, outbox)
     host = HostOps(core)
     publisher.start()
     try:
@@ -307,9 +358,9 @@ def serve(requests: Any, messages: Any, publish_hz: float = PUBLISH_HZ) -> None:
     finally:
         publisher.stop()
         MocapCore.reset_instance()  # stops the threads, finishes every recording
-        with lock:
-            with contextlib.suppress(BrokenPipeError, EOFError, OSError):
-                messages.send(("closed", None))
+        send(("closed", None))
+        outbox.close()
+        with contextlib.suppress(OSError):
             messages.close()
 
 
@@ -337,10 +388,5 @@ def _serve_requests(core: Any, host: HostOps, requests: Any, send: Any, publishe
             if not isinstance(exc, InputError):
                 traceback.print_exc(file=sys.stderr)
             ok, value = False, RemoteError.of(exc)
-        try:
-            publisher.publish()
-            send(("reply", call_id, ok, value))
-        except (BrokenPipeError, EOFError, OSError):
-            return
-        except Exception as exc:  # a value that cannot be pickled
-            send(("reply", call_id, False, RemoteError.of(exc)))
+        publisher.publish()  # before the reply: the window has the state it changed
+        send(("reply", call_id, ok, value))
