@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from openmocap_studio.cameras.replay import ReplayCamera
@@ -85,11 +86,12 @@ def test_an_overloaded_engine_costs_camera_frames_not_labels(monkeypatch, wait_u
     overloaded = core.overloaded
     queued = core._capture.inbox.qsize() if core._capture is not None else 0
     dropped = core.dropped_frames
-    snap = core.latest_frame_set()
+    # Over the last frame sets, not one: a single set can land in a gap's wake.
+    recent = core.stage_history(10.0)[-30:]
     core.stop()
     assert overloaded and dropped > 0
     # Paced cameras never wait: the queue holds what came in while the engine was
     # busy with its last (at most MAX_BACKLOG) frame sets, not a growing backlog.
     assert queued <= 4 * 12
-    placed = snap.reconstruction.valid.mean()
+    placed = float(np.mean([s.reconstruction.valid.mean() for s in recent]))
     assert placed > 0.8, f"only {placed:.0%} of the markers placed after the gaps"

@@ -54,13 +54,16 @@ class PacingClock:
         self._lock = threading.Lock()
         self._anchor: tuple[float, int] | None = None
 
-    def due(self, index: int, fps: float, now: float) -> float:
-        """When frame ``index`` is due (monotonic s) for a camera starting at ``now``."""
+    def due(self, index: int, fps: float, now: float, *, rejoin: bool = False) -> float:
+        """When frame ``index`` is due (monotonic s) for a camera starting at ``now``.
+        ``rejoin``: the camera skipped ahead to catch up with the rig (it fell
+        behind): it takes the rig's time base however late it is, never a new one
+        (a new anchor would put the rig's cameras on different clocks)."""
         with self._lock:
             anchor = self._anchor
             if anchor is not None:
                 due = anchor[0] + (index - anchor[1]) / fps
-                if due >= now - 1.0 / fps:
+                if rejoin or due >= now - 1.0 / fps:
                     return due
             self._anchor = (now, index)
             return now
@@ -498,6 +501,7 @@ class SyntheticCamera(AbstractCamera):
         #: The time base this camera shares with the rest of its rig (synced cameras
         #: expose together), or its own.
         self.pacing_clock = clock if clock is not None else PacingClock()
+        self._rejoin = False
 
     # ----------------------------------------------------------- properties
     @property
@@ -531,6 +535,7 @@ class SyntheticCamera(AbstractCamera):
     def open(self) -> None:
         self._open = True
         self._clock = None
+        self._rejoin = False
 
     def close(self) -> None:
         self._open = False
@@ -545,6 +550,7 @@ class SyntheticCamera(AbstractCamera):
             )
         self._index = index
         self._clock = None
+        self._rejoin = self._open  # a running camera catching up keeps the rig's clock
 
     # ------------------------------------------------------------ rendering
     def positions(self, index: int) -> np.ndarray:
@@ -613,7 +619,8 @@ class SyntheticCamera(AbstractCamera):
         if self.realtime:
             now = time.monotonic()
             if self._clock is None:
-                self._clock = (self.pacing_clock.due(index, self._fps, now), index)
+                due0 = self.pacing_clock.due(index, self._fps, now, rejoin=self._rejoin)
+                self._clock, self._rejoin = (due0, index), False
             due = self._clock[0] + (index - self._clock[1]) / self._fps
             # Rendered shortly before its time, then handed over at its time, as a
             # camera's sensor has the frame at its exposure: the render (~0.5 ms,
