@@ -229,7 +229,12 @@ def test_a_replayed_camera_sends_every_frame_on_the_hubs_schedule_then_end(take,
     hub = hubs(clock_shift=1000.0)
     runner = nodes(ReplayCamera(take, "cam1"), hub)
     assert runner.join(TIMEOUT_S)  # it ends by itself after the take
+    # The node has sent its "end"; the hub's receiving thread may not have it yet.
+    deadline = time.monotonic() + TIMEOUT_S
     got = hub.messages(camera_id="cam1")
+    while (not got or got[-1][1].kind != "end") and time.monotonic() < deadline:
+        time.sleep(0.01)
+        got = hub.messages(camera_id="cam1")
     kinds = [m.kind for _, m, _ in got]
     assert kinds[0] == "hello" and kinds[-1] == "end"
     assert got[-1][1].header == {"last_index": FRAMES - 1}
