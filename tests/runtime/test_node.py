@@ -40,6 +40,8 @@ from openmocap_studio.runtime.node import (
 
 FRAMES = 20
 TIMEOUT_S = 30.0
+#: A fake hub's messages are read once none came for this long, s.
+SETTLE_S = 0.2
 
 
 def wait_for(predicate: Callable[[], object], what: str, timeout: float = TIMEOUT_S) -> None:
@@ -156,7 +158,17 @@ class FakeHub:
 
     def messages(self, kind: str | None = None, camera_id: str | None = None) -> list:
         """``(identity, Message, hub time)`` received, of one kind and/or one node
-        (its identity is the one its hellos came with)."""
+        (its identity is the one its hellos came with). Waits until nothing new has
+        come for a moment: a node that has returned has sent everything, but this
+        hub's receiving thread may still be reading it."""
+        settled_at, count = time.monotonic(), -1
+        give_up = settled_at + 5 * SETTLE_S  # a node still running never settles
+        while time.monotonic() - settled_at < SETTLE_S and time.monotonic() < give_up:
+            with self._lock:
+                now_count = len(self.received)
+            if now_count != count:
+                settled_at, count = time.monotonic(), now_count
+            time.sleep(0.01)
         with self._lock:
             got = list(self.received)
         if camera_id is not None:
@@ -229,12 +241,7 @@ def test_a_replayed_camera_sends_every_frame_on_the_hubs_schedule_then_end(take,
     hub = hubs(clock_shift=1000.0)
     runner = nodes(ReplayCamera(take, "cam1"), hub)
     assert runner.join(TIMEOUT_S)  # it ends by itself after the take
-    # The node has sent its "end"; the hub's receiving thread may not have it yet.
-    deadline = time.monotonic() + TIMEOUT_S
     got = hub.messages(camera_id="cam1")
-    while (not got or got[-1][1].kind != "end") and time.monotonic() < deadline:
-        time.sleep(0.01)
-        got = hub.messages(camera_id="cam1")
     kinds = [m.kind for _, m, _ in got]
     assert kinds[0] == "hello" and kinds[-1] == "end"
     assert got[-1][1].header == {"last_index": FRAMES - 1}
