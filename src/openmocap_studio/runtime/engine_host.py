@@ -203,11 +203,8 @@ class Outbox:
 class Publisher:
     """Builds and sends bundles (its thread at :data:`PUBLISH_HZ`, and on demand)."""
 
-    def __init__(
-        self, core: Any, send: Any, hz: float = PUBLISH_HZ, outbox: Outbox | None = None
-    ) -> None:
+    def __init__(self, core: Any, outbox: Outbox, hz: float = PUBLISH_HZ) -> None:
         self.core = core
-        self.send = send
         self.outbox = outbox
         self.period_s = 1.0 / hz
         self._lock = threading.Lock()
@@ -229,7 +226,7 @@ class Publisher:
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
-            if self.outbox is not None and self.outbox.bundles_pending:
+            if self.outbox.bundles_pending:
                 continue  # the window is behind: the next bundle carries it all
             try:
                 self.publish()
@@ -252,7 +249,7 @@ class Publisher:
                 return
             self._sent_status, self._sent_resolutions = bundle.status, bundle.resolutions
             self._sent_any = True
-            self.send(("bundle", bundle))
+            self.outbox.send(("bundle", bundle))
 
     def _bundle(self) -> Bundle:
         core = self.core
@@ -350,7 +347,7 @@ def serve(requests: Any, messages: Any, publish_hz: float = PUBLISH_HZ) -> None:
     for name in signal_names(MocapCore):
         signal: BoundSignal = getattr(core, name)
         signal.connect(functools.partial(forward, name))
-    publisher = Publisher(core, send, publish_hz, outbox)
+    publisher = Publisher(core, outbox, publish_hz)
     host = HostOps(core)
     publisher.start()
     try:
