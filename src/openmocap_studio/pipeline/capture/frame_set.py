@@ -12,12 +12,15 @@ from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, nullcontext
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from openmocap_studio.model.pois import POIs
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.pipeline.capture.stage import CaptureStage, Repairs
 from openmocap_studio.pipeline.tracking import AbstractTracker
 
 if TYPE_CHECKING:
+    from openmocap_studio.pipeline.labelling.labeller import AbstractLabeller, LabellingResult
     from openmocap_studio.pipeline.runner import CameraResult, CameraStage
 
 
@@ -45,10 +48,32 @@ class FrameSetEngine:
     the GUI meanwhile; nothing offline).
     """
 
-    def __init__(self, capture: CaptureStage) -> None:
+    def __init__(self, capture: CaptureStage, labeller: AbstractLabeller | None = None) -> None:
         self.capture = capture
         self._clicks: dict[str, tuple[int, list[tuple[str, float, float]]]] = {}
         self.unmatched_clicks: dict[str, list[str]] = {}
+        self.labeller: AbstractLabeller | None = None
+        #: What the labeller did to the last frame set (None without a labeller).
+        self.last_labelling: LabellingResult | None = None
+        self.set_labeller(labeller)
+
+    def set_labeller(self, labeller: AbstractLabeller | None) -> None:
+        """Name markers with no clicks with ``labeller`` (None: clicks only). Its
+        names (a marker set's) join the session's."""
+        self.labeller = labeller
+        self.last_labelling = None
+        if labeller is not None:
+            names = list(dict.fromkeys([*self.capture.names, *labeller.names]))
+            self.capture.set_names(names)
+            labeller.set_names(self.capture.names)
+
+    def set_names(self, names: Sequence[str]) -> None:
+        """The session's names (the labeller's stay among them)."""
+        if self.labeller is not None:
+            names = list(dict.fromkeys([*names, *self.labeller.names]))
+        self.capture.set_names(names)
+        if self.labeller is not None:
+            self.labeller.set_names(self.capture.names)
 
     def schedule_clicks(self, frame: int, clicks: Mapping[str, Clicks]) -> None:
         """Apply ``{camera_id: [(name, x, y)]}`` to each camera at its first frame
@@ -92,12 +117,48 @@ class FrameSetEngine:
                     result = stage.current(index)
             results[cam_id] = result
         rec, repairs = self.capture.reconstruct(results, index, time_s)
+        if self.labeller is not None:
+            rec = self._label(rec, results, repairs)
         for cam_id, fixes in repairs.items():
             stage = stages.get(cam_id)
             if stage is not None and fixes:
                 with guard(cam_id):
                     apply_repairs(stage.tracker, fixes)
         return results, rec, repairs
+
+
+    def _label(
+        self,
+        rec: Reconstruction,
+        results: Mapping[str, CameraResult],
+        repairs: dict[str, Repairs],
+    ) -> Reconstruction:
+        """The labeller's pass: every camera's POIs and which of them a named marker
+        used → names for the others; its repairs win over the capture stage's."""
+        assert self.labeller is not None
+        slot = {n: m for m, n in enumerate(rec.names)}
+        valid = rec.valid
+        pois_px: list[np.ndarray] = []
+        held: list[np.ndarray] = []
+        for c, cam_id in enumerate(rec.camera_ids):
+            result = results.get(cam_id)
+            if result is None:
+                pois_px.append(np.zeros((0, 2)))
+                held.append(np.zeros(0, bool))
+                continue
+            tracked = result.tracked
+            mask = np.zeros(len(tracked.pois), bool)
+            for name, k in zip(tracked.names, tracked.poi_index.tolist(), strict=True):
+                m = slot.get(name, -1)
+                if k >= 0 and m >= 0 and valid[m] and rec.used[m, c]:
+                    mask[k] = True
+            pois_px.append(tracked.pois.xy)
+            held.append(mask)
+        result = self.labeller.label(rec, pois_px, held)
+        self.last_labelling = result
+        for cam_id, fixes in result.repairs.items():
+            repairs.setdefault(cam_id, {}).update(fixes)
+        return result.reconstruction
 
 
 def apply_repairs(tracker: AbstractTracker, fixes: Repairs) -> None:

@@ -1,0 +1,540 @@
+"""The labeller stage: names 3D markers with no clicks, from a marker set.
+
+Runs in the capture thread after the reconstruction of each frame set
+(:class:`~openmocap_studio.pipeline.capture.FrameSetEngine`). What it does, per
+frame set:
+
+1. checks the named markers against the marker set's distance ranges: a marker
+   that breaks its tight ranges (a swap, a label that slid onto another marker
+   after a stall) loses its name (and its 2D labels);
+2. reconstructs the POIs no named marker uses (pipeline/labelling/anonymous.py)
+   and tracks them (pipeline/labelling/tracks3d.py);
+3. names them: the rigid bodies by their pattern, the rest by growing from the
+   named markers — or, with none named yet, from the best-fitting segment
+   (pipeline/labelling/fit.py);
+4. hands every newly named marker to the 2D trackers as repairs (the same path
+   a click takes), so that the 2D tracking and the capture stage's rules carry
+   it from the next frame on.
+
+Without a marker set it learns one on the fly from the clicked markers (their
+distances while they are named), so that a stall is recovered from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, ClassVar
+
+import numpy as np
+
+from openmocap_studio.errors import InputError
+from openmocap_studio.model.calibration import Calibration
+from openmocap_studio.model.marker_set import MarkerSet
+from openmocap_studio.model.reconstruction import Reconstruction
+from openmocap_studio.pipeline.labelling.anonymous import AnonymousPoints, AnonymousReconstructor
+from openmocap_studio.pipeline.labelling.fit import (
+    Bounds,
+    candidate_scores,
+    consistency,
+    grow,
+    kabsch_rms,
+    match_group,
+)
+from openmocap_studio.pipeline.labelling.tracks3d import PointTracks, TrackParams
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+from openmocap_studio.pipeline.stage import Stage
+from openmocap_studio.pipeline.timings import StageTimings
+from openmocap_studio.registry import Registry
+
+#: Camera id → ``{name: (x, y) or None}`` (as the capture stage's repairs).
+Repairs = dict[str, "tuple[float, float] | None"]
+
+LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
+
+_SOURCE = "labeller"
+
+
+@dataclass(frozen=True)
+class LabellerParams:
+    """Attributes:
+    tolerance_px: a view agrees with an anonymous point within this error.
+    max_hard_width_mm: a pair whose distance range is at most this wide rejects a
+        point on its own (tight: the markers of a segment or a body).
+    min_anchors: fewer named markers than this: label from scratch.
+    confirm_frames: an anonymous point seen by two cameras only is named once its
+        track has been seen this many frame sets in a row.
+    learn_frames: frames two clicked markers must be seen together before their
+        distance is used (learning on the fly, with no marker set).
+    learn_max_std_mm: a learned pair spreading more than this is not tight.
+    learn_margin_mm: slack added round a learned range.
+    """
+
+    tolerance_px: float = 2.0
+    max_hard_width_mm: float = 60.0
+    min_anchors: int = 3
+    confirm_frames: int = 2
+    learn_frames: int = 20
+    learn_max_std_mm: float = 6.0
+    learn_margin_mm: float = 8.0
+
+    def __post_init__(self) -> None:
+        for name in ("tolerance_px", "max_hard_width_mm", "learn_max_std_mm", "learn_margin_mm"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be a positive number, got {value!r}", _SOURCE)
+        for name in ("min_anchors", "confirm_frames", "learn_frames"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise InputError(f"{name} must be a whole number ≥ 1, got {value!r}", _SOURCE)
+
+
+@dataclass(frozen=True)
+class LabellingResult:
+    """What the labeller did to one frame set.
+
+    Attributes:
+        reconstruction: the frame set's markers, with those named now placed and
+            those found mislabelled removed.
+        repairs: camera id → ``{name: (x, y) px or None}`` for the 2D trackers.
+        unlabelled: ``(U, 3)`` float64 mm, the points no name fits (shown grey).
+        confidence: ``(M,)`` float64 in [0, 1] per session name: the share of its
+            tight ranges to the other named markers it keeps (0 when not placed).
+        named: the names placed by the labeller this frame set.
+        dropped: the names it took away (mislabelled).
+    """
+
+    reconstruction: Reconstruction
+    repairs: dict[str, Repairs] = field(default_factory=dict)
+    unlabelled: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    confidence: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    named: tuple[str, ...] = ()
+    dropped: tuple[str, ...] = ()
+
+
+class AbstractLabeller(Stage):
+    """Names 3D markers (see the module docstring); chosen by name in
+    :data:`LABELLERS`."""
+
+    Params: ClassVar[type] = LabellerParams
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        names: Sequence[str],
+        marker_set: MarkerSet | None = None,
+        params: Any = None,
+        **overrides: Any,
+    ) -> None:
+        super().__init__(params, **overrides)
+        self.calibration = calibration
+        self.marker_set = marker_set
+        self.timings = StageTimings()
+        self.set_names(names)
+
+    def set_names(self, names: Sequence[str]) -> None:
+        self.names = tuple(names)
+
+    def set_marker_set(self, marker_set: MarkerSet | None) -> None:
+        self.marker_set = marker_set
+        self.set_names(self.names)
+
+    def label(
+        self,
+        rec: Reconstruction,
+        pois_px: Sequence[np.ndarray],
+        held: Sequence[np.ndarray],
+    ) -> LabellingResult:
+        """Name the markers of one frame set: ``rec`` the capture stage's result,
+        ``pois_px[c]`` ``(N_c, 2)`` px every POI of camera c (the calibration's
+        order), ``held[c]`` ``(N_c,)`` bool the POI went into a named marker."""
+        raise NotImplementedError
+
+
+@LABELLERS.register("none")
+class NoLabeller(AbstractLabeller):
+    """Names come from clicks (or a labels file) only: the paper's way."""
+
+    def label(
+        self,
+        rec: Reconstruction,
+        pois_px: Sequence[np.ndarray],
+        held: Sequence[np.ndarray],
+    ) -> LabellingResult:
+        return LabellingResult(rec, confidence=rec.valid.astype(np.float64))
+
+
+class _PairStats:
+    """Running statistics of every named pair's distance (learning on the fly)."""
+
+    def __init__(self, n: int) -> None:
+        self.count = np.zeros((n, n))
+        self.total = np.zeros((n, n))
+        self.total_sq = np.zeros((n, n))
+        self.min = np.full((n, n), np.inf)
+        self.max = np.full((n, n), -np.inf)
+        self.reference = np.full((n, 3), np.nan)
+        self._reference_count = 0
+
+    def add(self, xyz: np.ndarray, ok: np.ndarray) -> None:
+        idx = np.flatnonzero(ok)
+        if len(idx) < 2:
+            return
+        p = xyz[idx]
+        d = np.linalg.norm(p[:, None] - p[None], axis=2)
+        sel = np.ix_(idx, idx)
+        self.count[sel] += 1
+        self.total[sel] += d
+        self.total_sq[sel] += d * d
+        self.min[sel] = np.minimum(self.min[sel], d)
+        self.max[sel] = np.maximum(self.max[sel], d)
+        if len(idx) > self._reference_count:
+            self._reference_count = len(idx)
+            self.reference = np.where(ok[:, None], xyz, np.nan)
+
+    def ranges(
+        self, min_count: int, max_std: float, margin: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        n = np.maximum(self.count, 1)
+        mean = self.total / n
+        std = np.sqrt(np.maximum(self.total_sq / n - mean * mean, 0.0))
+        good = (self.count >= min_count) & (std <= max_std)
+        slack = margin + 3 * std
+        lo = np.where(good, np.maximum(self.min - slack, 0.0), np.nan)
+        hi = np.where(good, self.max + slack, np.nan)
+        return lo, hi
+
+
+@LABELLERS.register("marker-set")
+class MarkerSetLabeller(AbstractLabeller):
+    """Fits the marker set (or what the clicks taught it) to the 3D points; see the
+    module docstring."""
+
+    def set_names(self, names: Sequence[str]) -> None:
+        ms = self.marker_set
+        merged = list(dict.fromkeys([*names, *(ms.names if ms is not None else ())]))
+        old = getattr(self, "names", ())
+        self.names = tuple(merged)
+        self._slot = {n: i for i, n in enumerate(self.names)}
+        n = len(self.names)
+        arrays = CameraArrays(self.calibration.cameras)
+        self._arrays = arrays
+        self._anonymous = AnonymousReconstructor(arrays, tolerance_px=self.params.tolerance_px)
+        self._tracks = PointTracks(TrackParams())
+        stats = _PairStats(n)
+        if old and hasattr(self, "_stats"):
+            keep = [old.index(x) if x in old else -1 for x in self.names]
+            src = np.array(keep)
+            have = np.flatnonzero(src >= 0)
+            for name in ("count", "total", "total_sq", "min", "max"):
+                getattr(stats, name)[np.ix_(have, have)] = getattr(self._stats, name)[
+                    np.ix_(src[have], src[have])
+                ]
+        self._stats = stats
+        # The marker set's ranges and reference pose, in session slots.
+        self._set_lo = np.full((n, n), np.nan)
+        self._set_hi = np.full((n, n), np.nan)
+        self._reference = np.full((n, 3), np.nan)
+        self._bodies: list[tuple[str, np.ndarray, np.ndarray]] = []
+        self._groups: list[np.ndarray] = []
+        if ms is not None:
+            lo, hi = ms.distance_bounds()
+            idx = np.array([self._slot[x] for x in ms.names], np.int64)
+            self._set_lo[np.ix_(idx, idx)] = lo
+            self._set_hi[np.ix_(idx, idx)] = hi
+            self._reference[idx] = ms.positions
+            for seg in ms.segments:
+                slots = np.array([self._slot[x] for x in seg.markers], np.int64)
+                if seg.rigid:
+                    self._bodies.append((seg.name, slots, ms.body_positions(seg)))
+                elif len(slots) >= 3:
+                    self._groups.append(slots)
+        self._groups.sort(key=len, reverse=True)
+        self._bounds_cache: Bounds | None = None
+        self._bounds_age = 0
+
+    # ------------------------------------------------------------------ ranges
+    def bounds(self) -> Bounds:
+        """The distance ranges in use: the marker set's, and where it says nothing,
+        those learned from the named markers so far."""
+        if self._bounds_cache is None or self._bounds_age >= 25:
+            p = self.params
+            lo, hi = self._stats.ranges(p.learn_frames, p.learn_max_std_mm, p.learn_margin_mm)
+            known = np.isfinite(self._set_lo)
+            lo = np.where(known, self._set_lo, lo)
+            hi = np.where(known, self._set_hi, hi)
+            np.fill_diagonal(lo, np.nan)
+            np.fill_diagonal(hi, np.nan)
+            self._bounds_cache = Bounds.from_ranges(lo, hi, p.max_hard_width_mm)
+            self._bounds_age = 0
+        self._bounds_age += 1
+        return self._bounds_cache
+
+    def reference_pose(self) -> np.ndarray:
+        """``(M, 3)`` mm: the marker set's reference pose, else the learned one."""
+        if np.isfinite(self._reference).all(axis=1).sum() >= 3:
+            return self._reference
+        return self._stats.reference
+
+    # ------------------------------------------------------------------- label
+    def label(
+        self,
+        rec: Reconstruction,
+        pois_px: Sequence[np.ndarray],
+        held: Sequence[np.ndarray],
+    ) -> LabellingResult:
+        with self.timings.measure("label"):
+            return self._label(rec, pois_px, held)
+
+    def _label(
+        self,
+        rec: Reconstruction,
+        pois_px: Sequence[np.ndarray],
+        held: Sequence[np.ndarray],
+    ) -> LabellingResult:
+        p = self.params
+        slot_of_rec = np.array([self._slot.get(n, -1) for n in rec.names], np.int64)
+        n = len(self.names)
+        xyz = np.full((n, 3), np.nan)
+        have = slot_of_rec >= 0
+        xyz[slot_of_rec[have]] = rec.xyz[have]
+        valid = np.isfinite(xyz).all(axis=1)
+        bounds = self.bounds()
+        ids = self.calibration.ids
+        repairs: dict[str, Repairs] = {}
+
+        # 1. Named markers that break their tight ranges lose their names.
+        dropped: list[str] = []
+        slots = np.flatnonzero(valid)
+        if len(slots) >= 2:
+            broken, hard = consistency(bounds, slots, xyz[slots])
+            bad = slots[(broken >= 2) & (2 * broken > hard)]
+            if len(bad):
+                for s in bad:
+                    dropped.append(self.names[s])
+                valid[bad] = False
+                xyz[bad] = np.nan
+        self._stats.add(xyz, valid)
+
+        # 2. The POIs left over, in 3D.
+        free = [np.asarray(px)[~np.asarray(h, bool)] for px, h in zip(pois_px, held, strict=True)]
+        seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
+        points = self._anonymous.reconstruct(free, seeds)
+        track_ids = self._tracks.update(points.xyz, rec.index)
+        hits = self._tracks.hits_of(track_ids)
+        usable = (points.n_views >= 3) | (hits >= p.confirm_frames)
+
+        # 3. Names for them.
+        named: dict[int, int] = {}  # slot → point
+        wanted = np.flatnonzero(~valid)
+        if len(wanted) and np.any(usable):
+            named = self._name_points(bounds, xyz, valid, wanted, points, usable)
+
+        # 4. Into the reconstruction and the 2D trackers.
+        rec = self._apply(rec, dropped, named, points, free, repairs)
+        for name in dropped:
+            for cam_id in ids:  # a name found again this frame set keeps its place
+                repairs.setdefault(cam_id, {}).setdefault(name, None)
+        used_points = set(named.values())
+        unlabelled = np.array(
+            [points.xyz[i] for i in range(len(points)) if i not in used_points and usable[i]]
+        ).reshape(-1, 3)
+        return LabellingResult(
+            rec,
+            repairs,
+            unlabelled,
+            self._confidence(bounds, rec),
+            tuple(self.names[s] for s in named),
+            tuple(dropped),
+        )
+
+    def _name_points(
+        self,
+        bounds: Bounds,
+        xyz: np.ndarray,
+        valid: np.ndarray,
+        wanted: np.ndarray,
+        points: AnonymousPoints,
+        usable: np.ndarray,
+    ) -> dict[int, int]:
+        """``{slot: point index}`` for wanted names among the usable points."""
+        cand = np.flatnonzero(usable)
+        anchors = np.flatnonzero(valid)
+        # One array of every point: the named markers first, then the candidates.
+        all_xyz = np.concatenate([xyz[anchors], points.xyz[cand]])
+        start = {int(s): i for i, s in enumerate(anchors)}
+        offset = len(anchors)
+        assignment = dict(start)
+        # Rigid bodies by their own pattern (each on its own).
+        for _, slots, body in self._bodies:
+            if valid[slots].all():
+                continue
+            found = self._find_body(bounds, slots, body, all_xyz, set(assignment.values()))
+            if found is not None:
+                for s, q in zip(slots, found, strict=True):
+                    if int(s) not in assignment:
+                        assignment[int(s)] = int(q)
+        if len(assignment) < self.params.min_anchors:
+            assignment = self._from_scratch(bounds, all_xyz, assignment)
+        wanted_list = [int(w) for w in wanted]
+        assignment = grow(bounds, assignment, all_xyz, wanted_list)
+        # Groups nobody is named in yet (a foot that came into view): match each as
+        # a whole among the points that fit the named markers, then grow again.
+        for group in self._groups or self._learned_groups(bounds):
+            missing = np.array([s for s in group if s not in assignment], np.int64)
+            if len(missing) < 3 or len(missing) < len(group) - 1:
+                continue
+            found = self._match_segment(bounds, missing, all_xyz, assignment)
+            if found:
+                assignment.update(found)
+                assignment = grow(bounds, assignment, all_xyz, wanted_list)
+        out: dict[int, int] = {}
+        for s, q in assignment.items():
+            if s in start or q < offset:
+                continue
+            out[s] = int(cand[q - offset])
+        return out
+
+    def _match_segment(
+        self,
+        bounds: Bounds,
+        slots: np.ndarray,
+        points: np.ndarray,
+        assignment: dict[int, int],
+    ) -> dict[int, int]:
+        """The one placement of a group's names ``slots`` on free points that keeps
+        every range to the named markers and within the group; ``{}`` when there is
+        none, or two that fit the reference pose about as well."""
+        taken = set(assignment.values())
+        free = np.array([q for q in range(len(points)) if q not in taken], np.int64)
+        if len(free) < len(slots):
+            return {}
+        anchors = np.array(list(assignment), np.int64)
+        feasible, _, violations = candidate_scores(
+            bounds, anchors, points[[assignment[a] for a in anchors]], slots, points[free]
+        )
+        allowed = feasible & (violations == 0)
+        matches = match_group(bounds, slots, points[free], allowed, limit=64)
+        if not matches:
+            return {}
+        reference = self.reference_pose()[slots]
+        fits = np.array([kabsch_rms(reference, points[free[m]]) for m in matches])
+        if len(matches) > 1:
+            if not np.isfinite(fits).any():
+                return {}
+            order = np.argsort(np.where(np.isfinite(fits), fits, np.inf))
+            best, second = fits[order[0]], fits[order[1]]
+            if not (second > 2 * best + 2.0):
+                return {}  # two placements fit as well: wait for more evidence
+            match = matches[order[0]]
+        else:
+            match = matches[0]
+        return {int(s): int(free[q]) for s, q in zip(slots, match, strict=True)}
+
+    def _find_body(
+        self,
+        bounds: Bounds,
+        slots: np.ndarray,
+        body: np.ndarray,
+        points: np.ndarray,
+        taken: set[int],
+    ) -> np.ndarray | None:
+        """The points of one rigid body: its pattern's best proper fit."""
+        allowed = np.ones((len(slots), len(points)), bool)
+        allowed[:, list(taken)] = False
+        matches = match_group(bounds, slots, points, allowed, limit=64)
+        best, best_rms = None, np.inf
+        for match in matches:
+            rms = kabsch_rms(body, points[match])
+            if rms < best_rms:
+                best, best_rms = match, rms
+        return best
+
+    def _from_scratch(
+        self, bounds: Bounds, points: np.ndarray, assignment: dict[int, int]
+    ) -> dict[int, int]:
+        """No (or too few) named markers: match each segment in turn, grow from it,
+        keep the solution naming the most markers whose reference pose fits best."""
+        groups = self._groups or self._learned_groups(bounds)
+        wanted = list(range(len(self.names)))
+        reference = self.reference_pose()
+        best, best_key = assignment, (len(assignment), -np.inf)
+        taken = set(assignment.values())
+        for group in groups[:3]:
+            group = np.array([s for s in group if s not in assignment], np.int64)
+            if len(group) < 3:
+                continue
+            allowed = np.ones((len(group), len(points)), bool)
+            allowed[:, list(taken)] = False
+            for match in match_group(bounds, group, points, allowed, limit=48):
+                start = dict(assignment)
+                start.update({int(s): int(q) for s, q in zip(group, match, strict=True)})
+                grown = grow(bounds, start, points, wanted)
+                named = np.array(list(grown), np.int64)
+                fit = kabsch_rms(reference[named], points[[grown[s] for s in named]])
+                key = (len(grown), -fit if np.isfinite(fit) else -1e9)
+                if key > best_key:
+                    best, best_key = grown, key
+        return best
+
+    def _learned_groups(self, bounds: Bounds) -> list[np.ndarray]:
+        """Groups of markers tied by hard ranges (when the marker set has no
+        segments): each marker with the ones it has hard ranges to, largest first."""
+        hard = bounds.hard
+        groups = [np.flatnonzero(hard[m] | (np.arange(len(hard)) == m)) for m in range(len(hard))]
+        groups = [g for g in groups if len(g) >= 3]
+        groups.sort(key=len, reverse=True)
+        return groups
+
+    def _apply(
+        self,
+        rec: Reconstruction,
+        dropped: list[str],
+        named: dict[int, int],
+        points: AnonymousPoints,
+        free: list[np.ndarray],
+        repairs: dict[str, Repairs],
+    ) -> Reconstruction:
+        """``rec`` with the dropped names removed and the named points placed (the
+        names new to it appended); the named points' POIs into ``repairs``."""
+        names = list(rec.names)
+        new = [self.names[s] for s in named if self.names[s] not in names]
+        names.extend(new)
+        xyz = np.vstack([rec.xyz, np.full((len(new), 3), np.nan)])
+        residual = np.concatenate([rec.residual_px, np.full(len(new), np.nan)])
+        used = np.vstack([rec.used, np.zeros((len(new), len(rec.camera_ids)), bool)])
+        rejected = np.vstack([rec.rejected, np.zeros((len(new), len(rec.camera_ids)), bool)])
+        for name in dropped:
+            m = names.index(name)
+            xyz[m] = np.nan
+            residual[m] = np.nan
+            used[m] = False
+        ids = self.calibration.ids
+        for s, q in named.items():
+            name = self.names[s]
+            m = names.index(name)
+            xyz[m] = points.xyz[q]
+            residual[m] = points.residual_px[q]
+            used[m] = False
+            for c, k in enumerate(points.views[q]):
+                if k < 0:
+                    continue
+                used[m, c] = True
+                px = free[c][k]
+                repairs.setdefault(ids[c], {})[name] = (float(px[0]), float(px[1]))
+        return replace(
+            rec, names=tuple(names), xyz=xyz, residual_px=residual, used=used, rejected=rejected
+        )
+
+    def _confidence(self, bounds: Bounds, rec: Reconstruction) -> np.ndarray:
+        conf = np.zeros(len(self.names))
+        slot = np.array([self._slot.get(n, -1) for n in rec.names], np.int64)
+        ok = (slot >= 0) & rec.valid
+        if not np.any(ok):
+            return conf
+        s = slot[ok]
+        broken, hard = consistency(bounds, s, rec.xyz[ok])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            conf[s] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
+        return conf
