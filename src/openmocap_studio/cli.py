@@ -16,7 +16,7 @@ from openmocap_studio import __version__
 from openmocap_studio.errors import InputError
 
 # Subcommand modules under openmocap_studio.commands, in help order.
-COMMANDS = ("synth", "process", "calibrate", "clean", "export", "node", "keys")
+COMMANDS = ("synth", "process", "markerset", "calibrate", "clean", "export", "node", "keys")
 
 
 class _Parser(argparse.ArgumentParser):
