@@ -76,6 +76,14 @@ def test_moved_and_rotated_copy_is_refused() -> None:
         check_rigid_bodies(_set(("a", BODY), ("b", _moved(BODY, 7)[[4, 2, 0, 1, 3]])))
 
 
+def test_mirror_image_is_refused() -> None:
+    # Distances do not tell a body from its mirror image (a labeller sees only them).
+    mirrored = BODY * [-1.0, 1.0, 1.0]
+    assert distinguishability(BODY, mirrored) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(InputError, match="cannot be told apart"):
+        check_rigid_bodies(_set(("left", BODY), ("right", mirrored)))
+
+
 def test_subset_body_is_refused() -> None:
     with pytest.raises(InputError) as err:
         check_rigid_bodies(_set(("big", BODY), ("small", _moved(BODY, 3)[[0, 2, 3, 4]])))
