@@ -136,7 +136,8 @@ class FrameSetEngine:
         """The labeller's pass: every camera's POIs and which of them a named marker
         used → names for the others; its repairs win over the capture stage's."""
         assert self.labeller is not None
-        slot = {n: m for m, n in enumerate(rec.names)}
+        # rec.names are the capture stage's names: its slot of each label is the row.
+        assert rec.names == self.capture.names
         valid = rec.valid
         pois_px: list[np.ndarray] = []
         held: list[np.ndarray] = []
@@ -147,11 +148,12 @@ class FrameSetEngine:
                 held.append(np.zeros(0, bool))
                 continue
             tracked = result.tracked
+            m = self.capture.slots_of(tracked.names)  # (L,) marker of each label
+            k = tracked.poi_index
+            ok = (k >= 0) & (m >= 0)
+            ok[ok] = valid[m[ok]] & rec.used[m[ok], c]
             mask = np.zeros(len(tracked.pois), bool)
-            for name, k in zip(tracked.names, tracked.poi_index.tolist(), strict=True):
-                m = slot.get(name, -1)
-                if k >= 0 and m >= 0 and valid[m] and rec.used[m, c]:
-                    mask[k] = True
+            mask[k[ok]] = True
             pois_px.append(tracked.pois.xy)
             held.append(mask)
         result = self.labeller.label(rec, pois_px, held)

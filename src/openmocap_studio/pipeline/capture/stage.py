@@ -130,7 +130,7 @@ class CaptureStage(Stage):
         self._frame_index: int | None = None
         self._leaning = np.zeros(n_markers, np.int64)
 
-    def _slots_of(self, labels: tuple[str, ...]) -> np.ndarray:
+    def slots_of(self, labels: tuple[str, ...]) -> np.ndarray:
         """``(L,)`` int64: the marker slot of each label, -1 for a name not in the
         session (a tracker's label tuple is mostly the same frame after frame)."""
         cached = self._slot_cache.get(labels)
@@ -194,7 +194,7 @@ class CaptureStage(Stage):
             # Each label into its marker's slot, and the POIs no label holds
             # (tracked.unlabelled), in one compiled pass.
             unlabelled = _kernels().gather_labels(
-                self._slots_of(tracked.names),  # (L,) marker of each label, -1 none
+                self.slots_of(tracked.names),  # (L,) marker of each label, -1 none
                 np.ascontiguousarray(tracked.poi_index),
                 np.ascontiguousarray(tracked.xy),
                 np.ascontiguousarray(pois.area),

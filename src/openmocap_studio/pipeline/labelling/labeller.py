@@ -54,6 +54,8 @@ Repairs = dict[str, "tuple[float, float] | None"]
 LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
 
 _SOURCE = "labeller"
+#: Learning on the fly samples every this many frame sets (distances change slowly).
+_LEARN_EVERY = 5
 
 
 @dataclass(frozen=True)
@@ -253,6 +255,15 @@ class MarkerSetLabeller(AbstractLabeller):
         self._groups.sort(key=len, reverse=True)
         self._bounds_cache: Bounds | None = None
         self._bounds_age = 0
+        self._frames = 0
+
+    def _slots_of(self, names: tuple[str, ...]) -> np.ndarray:
+        """``(N,)`` int64: the slot of each name, -1 if not one of ours (cached: the
+        reconstruction's names are the same every frame set)."""
+        if getattr(self, "_slots_key", None) != names:
+            self._slots_key = names
+            self._slots_value = np.array([self._slot.get(n, -1) for n in names], np.int64)
+        return self._slots_value
 
     # ------------------------------------------------------------------ ranges
     def bounds(self) -> Bounds:
@@ -294,7 +305,7 @@ class MarkerSetLabeller(AbstractLabeller):
         held: Sequence[np.ndarray],
     ) -> LabellingResult:
         p = self.params
-        slot_of_rec = np.array([self._slot.get(n, -1) for n in rec.names], np.int64)
+        slot_of_rec = self._slots_of(rec.names)
         n = len(self.names)
         xyz = np.full((n, 3), np.nan)
         have = slot_of_rec >= 0
@@ -307,22 +318,35 @@ class MarkerSetLabeller(AbstractLabeller):
         # 1. Named markers that break their tight ranges lose their names.
         dropped: list[str] = []
         slots = np.flatnonzero(valid)
+        confidence = np.zeros(n)
         if len(slots) >= 2:
             broken, hard = consistency(bounds, slots, xyz[slots])
+            confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
             bad = slots[(broken >= 2) & (2 * broken > hard)]
             if len(bad):
-                for s in bad:
-                    dropped.append(self.names[s])
+                dropped = [self.names[s] for s in bad]
                 valid[bad] = False
                 xyz[bad] = np.nan
-        self._stats.add(xyz, valid)
+                confidence[bad] = 0.0
+        elif len(slots):
+            confidence[slots] = 0.5
+        self._frames += 1
+        if self._frames % _LEARN_EVERY == 0:
+            self._stats.add(xyz, valid)
 
-        # 2. The POIs left over, in 3D.
-        free = [np.asarray(px)[~np.asarray(h, bool)] for px, h in zip(pois_px, held, strict=True)]
+        # 2. The POIs left over: views of named markers that their 3D point did not
+        # use go back to them; the rest, in 3D.
+        free_mask = [~np.asarray(h, bool) for h in held]
+        if any(f.any() for f in free_mask):
+            self._attach_views(rec, slot_of_rec, valid, pois_px, free_mask, repairs)
+        free = [np.asarray(px)[f] for px, f in zip(pois_px, free_mask, strict=True)]
         seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
         points = self._anonymous.reconstruct(free, seeds)
-        track_ids = self._tracks.update(points.xyz, rec.index)
-        hits = self._tracks.hits_of(track_ids)
+        if len(points) or len(self._tracks):
+            track_ids = self._tracks.update(points.xyz, rec.index)
+            hits = self._tracks.hits_of(track_ids)
+        else:
+            hits = np.zeros(0, np.int64)
         usable = (points.n_views >= 3) | (hits >= p.confirm_frames)
 
         # 3. Names for them.
@@ -332,22 +356,61 @@ class MarkerSetLabeller(AbstractLabeller):
             named = self._name_points(bounds, xyz, valid, wanted, points, usable)
 
         # 4. Into the reconstruction and the 2D trackers.
-        rec = self._apply(rec, dropped, named, points, free, repairs)
-        for name in dropped:
-            for cam_id in ids:  # a name found again this frame set keeps its place
-                repairs.setdefault(cam_id, {}).setdefault(name, None)
-        used_points = set(named.values())
-        unlabelled = np.array(
-            [points.xyz[i] for i in range(len(points)) if i not in used_points and usable[i]]
-        ).reshape(-1, 3)
+        if named or dropped:
+            rec = self._apply(rec, dropped, named, points, free, repairs)
+            for name in dropped:
+                for cam_id in ids:  # a name found again this frame set keeps its place
+                    repairs.setdefault(cam_id, {}).setdefault(name, None)
+            confidence[list(named)] = 1.0
+        keep = np.ones(len(points), bool)
+        keep[list(named.values())] = False
+        unlabelled = points.xyz[keep & usable]
         return LabellingResult(
             rec,
             repairs,
             unlabelled,
-            self._confidence(bounds, rec),
+            confidence,
             tuple(self.names[s] for s in named),
             tuple(dropped),
         )
+
+    def _attach_views(
+        self,
+        rec: Reconstruction,
+        slot_of_rec: np.ndarray,
+        valid: np.ndarray,
+        pois_px: Sequence[np.ndarray],
+        free_mask: list[np.ndarray],
+        repairs: dict[str, Repairs],
+    ) -> int:
+        """Free POIs where a named marker projects, in a camera its 3D point did not
+        use, go to that marker (a repair: its 2D label there from the next frame);
+        they are taken out of ``free_mask``. Returns how many."""
+        rows = np.flatnonzero(rec.valid & (slot_of_rec >= 0))
+        rows = rows[valid[slot_of_rec[rows]]]
+        if not len(rows):
+            return 0
+        projected = self._arrays.project(rec.xyz[rows])  # (C, R, 2)
+        tol = self.params.tolerance_px
+        ids = self.calibration.ids
+        count = 0
+        for c, (px, f) in enumerate(zip(pois_px, free_mask, strict=True)):
+            k = np.flatnonzero(f)
+            if not len(k):
+                continue
+            d = np.linalg.norm(projected[c][:, None, :] - px[k][None, :, :], axis=2)  # (R, K)
+            d[rec.used[rows, c]] = np.inf
+            d[~np.isfinite(d)] = np.inf
+            near = d < tol
+            # One POI per marker and one marker per POI, both unambiguous.
+            ok = (near.sum(axis=1) == 1)[:, None] & (near.sum(axis=0) == 1)[None, :] & near
+            for r, j in zip(*np.nonzero(ok), strict=True):
+                name = rec.names[rows[r]]
+                xy = px[k[j]]
+                repairs.setdefault(ids[c], {})[name] = (float(xy[0]), float(xy[1]))
+                f[k[j]] = False
+                count += 1
+        return count
 
     def _name_points(
         self,
@@ -526,15 +589,3 @@ class MarkerSetLabeller(AbstractLabeller):
         return replace(
             rec, names=tuple(names), xyz=xyz, residual_px=residual, used=used, rejected=rejected
         )
-
-    def _confidence(self, bounds: Bounds, rec: Reconstruction) -> np.ndarray:
-        conf = np.zeros(len(self.names))
-        slot = np.array([self._slot.get(n, -1) for n in rec.names], np.int64)
-        ok = (slot >= 0) & rec.valid
-        if not np.any(ok):
-            return conf
-        s = slot[ok]
-        broken, hard = consistency(bounds, s, rec.xyz[ok])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            conf[s] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
-        return conf
