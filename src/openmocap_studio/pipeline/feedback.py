@@ -113,6 +113,21 @@ class MarkerPredictor:
         self._last_index[valid] = index
         self._current = max(self._current, index)
 
+    def amend(self, xyz: np.ndarray, index: int, changed: np.ndarray) -> None:
+        """Frame ``index``'s result was changed after :meth:`observe` for the markers
+        ``changed`` ``(M,)`` bool (a labeller named or unnamed them): those now NaN are
+        forgotten (no prediction), the others start again from ``xyz`` with their
+        velocity unknown."""
+        valid = np.isfinite(xyz).all(axis=1)
+        gone = changed & ~valid
+        self._last[gone] = np.nan
+        self._last_index[gone] = _NEVER
+        placed = changed & valid
+        self._last[placed] = xyz[placed]
+        self._last_index[placed] = int(index)
+        self._velocity[changed] = 0.0
+        self._moving[changed] = False
+
     def snapshot(self) -> Prediction:
         return Prediction(
             self._last.copy(),

@@ -158,6 +158,8 @@ class FrameSetEngine:
             held.append(mask)
         result = self.labeller.label(rec, pois_px, held)
         self.last_labelling = result
+        if result.named or result.dropped:
+            self.capture.amend(rec, result.reconstruction)
         for cam_id, fixes in result.repairs.items():
             repairs.setdefault(cam_id, {}).update(fixes)
         return result.reconstruction

@@ -243,6 +243,20 @@ class CaptureStage(Stage):
                     repairs.setdefault(cam_id, {}).setdefault(name, xy)
         return rec, repairs
 
+    def amend(self, before: Reconstruction, after: Reconstruction) -> None:
+        """A labeller changed this frame set's result (``before`` → ``after``, the same
+        names): the prediction, and so the next hints and gates, follow ``after``."""
+        a, b = before.xyz, after.xyz
+        same = (np.isnan(a) == np.isnan(b)).all(axis=1) & (
+            np.nan_to_num(a) == np.nan_to_num(b)
+        ).all(axis=1)
+        changed = ~same
+        if not np.any(changed):
+            return
+        self._predictor.amend(b, after.index, changed)
+        self._prediction = None
+        self._ever_valid |= after.valid
+
     # ---------------------------------------------------------------- the steps
     def _select_views(
         self,

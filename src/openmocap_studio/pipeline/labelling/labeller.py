@@ -55,7 +55,7 @@ LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
 
 _SOURCE = "labeller"
 #: Learning on the fly samples every this many frame sets (distances change slowly).
-_LEARN_EVERY = 5
+_LEARN_EVERY = 2
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,10 @@ class LabellerParams:
     min_anchors: fewer named markers than this: label from scratch.
     confirm_frames: an anonymous point seen by two cameras only is named once its
         track has been seen this many frame sets in a row.
-    learn_frames: frames two clicked markers must be seen together before their
-        distance is used (learning on the fly, with no marker set).
+    relabel_gap_frames: frame sets missed by every camera after which every name
+        is in doubt and the frame set is labelled afresh (a stall).
+    learn_frames: samples (every second frame set) of two clicked markers seen
+        together before their distance is used (learning on the fly).
     learn_max_std_mm: a learned pair spreading more than this is not tight.
     learn_margin_mm: slack added round a learned range.
     """
@@ -77,7 +79,8 @@ class LabellerParams:
     max_hard_width_mm: float = 60.0
     min_anchors: int = 3
     confirm_frames: int = 2
-    learn_frames: int = 20
+    relabel_gap_frames: int = 3
+    learn_frames: int = 10
     learn_max_std_mm: float = 6.0
     learn_margin_mm: float = 8.0
 
@@ -86,7 +89,7 @@ class LabellerParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a positive number, got {value!r}", _SOURCE)
-        for name in ("min_anchors", "confirm_frames", "learn_frames"):
+        for name in ("min_anchors", "confirm_frames", "learn_frames", "relabel_gap_frames"):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise InputError(f"{name} must be a whole number ≥ 1, got {value!r}", _SOURCE)
@@ -256,6 +259,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._bounds_cache: Bounds | None = None
         self._bounds_age = 0
         self._frames = 0
+        self._last_index: int | None = None
 
     def _slots_of(self, names: tuple[str, ...]) -> np.ndarray:
         """``(N,)`` int64: the slot of each name, -1 if not one of ours (cached: the
@@ -315,23 +319,35 @@ class MarkerSetLabeller(AbstractLabeller):
         ids = self.calibration.ids
         repairs: dict[str, Repairs] = {}
 
-        # 1. Named markers that break their tight ranges lose their names.
+        # 1. Named markers that break their tight ranges lose their names. After a
+        # stall (every camera lost frames) or when many break at once, every name
+        # is in doubt: the frame set is labelled afresh.
         dropped: list[str] = []
         slots = np.flatnonzero(valid)
         confidence = np.zeros(n)
+        gap = rec.index - self._last_index if self._last_index is not None else 1
+        self._last_index = rec.index
+        relabel = gap > p.relabel_gap_frames
         if len(slots) >= 2:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
             bad = slots[(broken >= 2) & (2 * broken > hard)]
-            if len(bad):
+            relabel |= len(bad) >= max(3, len(slots) // 10)
+            if len(bad) and not relabel:
                 dropped = [self.names[s] for s in bad]
                 valid[bad] = False
                 xyz[bad] = np.nan
                 confidence[bad] = 0.0
         elif len(slots):
             confidence[slots] = 0.5
+        doubted = np.zeros(n, bool)
+        if relabel and np.any(valid):
+            doubted = valid.copy()
+            valid[:] = False
+            held = [np.zeros(len(h), bool) for h in held]
+            self._tracks = PointTracks(self._tracks.params)
         self._frames += 1
-        if self._frames % _LEARN_EVERY == 0:
+        if self._frames % _LEARN_EVERY == 0 and not dropped and not relabel:
             self._stats.add(xyz, valid)
 
         # 2. The POIs left over: views of named markers that their 3D point did not
@@ -352,8 +368,16 @@ class MarkerSetLabeller(AbstractLabeller):
         # 3. Names for them.
         named: dict[int, int] = {}  # slot → point
         wanted = np.flatnonzero(~valid)
+        if relabel:
+            usable = points.n_views >= 2  # no track history to wait for
         if len(wanted) and np.any(usable):
             named = self._name_points(bounds, xyz, valid, wanted, points, usable)
+        if np.any(doubted):
+            dropped = self._settle_doubted(bounds, xyz, doubted, named, points)
+            confidence[doubted] = 0.0
+            named = {
+                s: q for s, q in named.items() if not (doubted[s] and _same(xyz[s], points.xyz[q]))
+            }
 
         # 4. Into the reconstruction and the 2D trackers.
         if named or dropped:
@@ -373,6 +397,35 @@ class MarkerSetLabeller(AbstractLabeller):
             tuple(self.names[s] for s in named),
             tuple(dropped),
         )
+
+    def _settle_doubted(
+        self,
+        bounds: Bounds,
+        xyz: np.ndarray,
+        doubted: np.ndarray,
+        named: dict[int, int],
+        points: AnonymousPoints,
+    ) -> list[str]:
+        """After a fresh labelling: the names it did not place keep their old point
+        when that fits every range to the freshly named markers and no fresh name
+        sits there; the others are dropped. Returns the dropped names."""
+        anchors = np.array(list(named), np.int64)
+        anchor_xyz = points.xyz[[named[a] for a in anchors]] if len(anchors) else np.zeros((0, 3))
+        dropped: list[str] = []
+        for s in np.flatnonzero(doubted):
+            if s in named:
+                continue
+            keep = len(anchors) >= self.params.min_anchors
+            if keep:
+                feasible, support, violations = candidate_scores(
+                    bounds, anchors, anchor_xyz, np.array([s]), xyz[s][None]
+                )
+                near = np.linalg.norm(anchor_xyz - xyz[s], axis=1) < 5.0
+                keep = bool(feasible[0, 0] and violations[0, 0] == 0 and support[0, 0] >= 2)
+                keep &= not near.any()
+            if not keep:
+                dropped.append(self.names[s])
+        return dropped
 
     def _attach_views(
         self,
@@ -589,3 +642,8 @@ class MarkerSetLabeller(AbstractLabeller):
         return replace(
             rec, names=tuple(names), xyz=xyz, residual_px=residual, used=used, rejected=rejected
         )
+
+
+def _same(a: np.ndarray, b: np.ndarray, tolerance_mm: float = 1e-6) -> bool:
+    """Two points are the same (a name placed where it already was)."""
+    return bool(np.all(np.abs(a - b) <= tolerance_mm))
