@@ -9,9 +9,10 @@ thread). :class:`MocapPipeline` wires them together sequentially.
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -367,14 +368,20 @@ def iter_frame_sets(
     lookahead: int = 8,
     strict: bool = False,
     on_damaged: OnDamaged | None = None,
+    order: Sequence[int] | None = None,
 ) -> Iterator[tuple[int, float, dict[str, np.ndarray | None]]]:
     """Decode a take's frames ahead in a thread pool (PNG decoding releases the GIL):
-    yields ``(index, time_s, {camera_id: image or None})`` for every index.
+    yields ``(index, time_s, {camera_id: image or None})`` for every index of
+    ``order`` (default: every frame of the take, ascending), in that order.
 
     A frame file that cannot be decoded is a dropped frame (None): ``on_damaged``
-    gets its DamagedFrameError on the calling thread, in frame order, before that
+    gets its DamagedFrameError on the calling thread, in ``order``, before that
     frame set is yielded (default: a warning on stderr). ``strict``: the
     DamagedFrameError is raised instead, when its frame set is reached."""
+    indices = range(take.frame_count) if order is None else [int(i) for i in order]
+    outside = [i for i in indices if not 0 <= i < take.frame_count]
+    if outside:
+        raise ValueError(f"frame {outside[0]} is not in the take (0..{take.frame_count - 1})")
     times = {cid: take.timestamps(cid) for cid in camera_ids}
     report = on_damaged or warn_damaged
 
@@ -388,18 +395,162 @@ def iter_frame_sets(
         return images, time.perf_counter() - start, damaged
 
     with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="decode") as pool:
-        pending = [pool.submit(load, i) for i in range(min(lookahead, take.frame_count))]
-        for index in range(take.frame_count):
-            images, seconds, damaged = pending[index].result()
-            pending[index] = None  # type: ignore[call-overload]  # free the images
-            nxt = index + lookahead
-            if nxt < take.frame_count:
-                pending.append(pool.submit(load, nxt))
+        # Only the next ``lookahead`` frame sets are held: the images are freed as
+        # each is yielded.
+        pending = deque(pool.submit(load, i) for i in indices[:lookahead])
+        for position, index in enumerate(indices):
+            images, seconds, damaged = pending.popleft().result()
+            if position + lookahead < len(indices):
+                pending.append(pool.submit(load, indices[position + lookahead]))
             timings.add("decode", seconds, len(camera_ids))
             for error in damaged:
                 report(error)
             t = next((times[c][index] for c in camera_ids if index in times[c]), index / take.fps)
             yield index, t, images
+
+
+FrameSets = Iterator[tuple[int, float, dict[str, np.ndarray | None]]]
+
+
+@dataclass
+class _TakeRun:
+    """The state one :func:`run_take` shares between its passes: the sinks, the
+    callbacks and the counts of the frames done (each frame of the take once)."""
+
+    take: TakeInfo
+    writers: Sequence[Any]
+    progress: Progress | None
+    on_frame: Callable[[FrameSetResult], None] | None
+    strict: bool
+    tell: OnDamaged
+    io_timings: StageTimings = field(default_factory=StageTimings)
+    dropped: dict[str, int] = field(default_factory=dict)
+    damaged: dict[str, int] = field(default_factory=dict)
+    #: ``(frame index, path)`` of every damaged frame file, as met (sorted at the end).
+    damaged_at: list[tuple[int, Path]] = field(default_factory=list)
+    marker_frames: int = 0
+    reconstructed: int = 0
+    done: int = 0
+
+    def __post_init__(self) -> None:
+        self.dropped = dict.fromkeys(self.take.ids, 0)
+        self.damaged = dict.fromkeys(self.take.ids, 0)
+
+    def frame_sets(self, order: Sequence[int], *, skip_damaged: int | None = None) -> FrameSets:
+        """The frame sets of ``order``, decoded ahead; a damaged file at frame
+        ``skip_damaged`` is neither reported nor counted (another pass does it)."""
+
+        def count_damaged(error: DamagedFrameError) -> None:
+            if error.index is not None and error.index == skip_damaged:
+                return
+            if error.camera_id in self.damaged:
+                self.damaged[error.camera_id] += 1
+            self.damaged_at.append((-1 if error.index is None else error.index, error.path))
+            self.tell(error)
+
+        return iter_frame_sets(
+            self.take,
+            self.take.ids,
+            self.io_timings,
+            strict=self.strict,
+            on_damaged=count_damaged,
+            order=order,
+        )
+
+    def count(self, images: Mapping[str, np.ndarray | None], result: FrameSetResult) -> None:
+        """One frame of the take done (its real index and time in ``result``)."""
+        for cid, image in images.items():
+            self.dropped[cid] += image is None
+        rec = result.reconstruction
+        self.marker_frames += len(rec.names)
+        self.reconstructed += int(rec.valid.sum())
+        if self.on_frame is not None:
+            self.on_frame(result)
+        self.done += 1
+        if self.progress is not None:
+            self.progress(self.done, self.take.frame_count)
+
+    def write(self, rec: Reconstruction) -> None:
+        with self.io_timings.measure("write"):
+            for writer in self.writers:
+                writer.write_frame(rec)
+
+    def summary(self, pipelines: Sequence[MocapPipeline], wall_s: float) -> RunSummary:
+        """The summary of the run; ``pipelines[0]`` is the forward pass's."""
+        timings = StageTimings()
+        for pipeline in pipelines:
+            timings.merge(pipeline.timings())
+        timings.merge(self.io_timings)
+        return RunSummary(
+            frames=self.take.frame_count,
+            names=pipelines[0].names,
+            marker_frames=self.marker_frames,
+            reconstructed=self.reconstructed,
+            dropped_frames=self.dropped,
+            timings=timings,
+            wall_s=wall_s,
+            unmatched_clicks=pipelines[0].unmatched_clicks,
+            damaged_frames=self.damaged,
+            damaged_paths=[path for _, path in sorted(self.damaged_at, key=lambda e: e[0])],
+        )
+
+
+def _forward_pass(pipeline: MocapPipeline, run: _TakeRun, first: int) -> None:
+    """Frames ``first`` … F-1 in take order (the clicks at ``first``), each written
+    as it is reconstructed."""
+    for index, time_s, images in run.frame_sets(range(first, run.take.frame_count)):
+        result = pipeline.process(images, index, time_s)
+        run.write(result.reconstruction)
+        run.count(images, result)
+
+
+def _backward_pass(pipeline: MocapPipeline, run: _TakeRun, first: int) -> list[Reconstruction]:
+    """Frames ``first`` … 0 in descending order (the clicks at ``first``); returns
+    the Reconstructions of frames 0 … ``first`` - 1, in take order, with their real
+    indices and times. Frame ``first`` itself is tracked (the clicks are there)
+    but neither counted nor kept: the forward pass has it.
+
+    The pipeline sees time running forwards (index' = 2·first - index,
+    t' = 2·t(first) - t): its trackers and 3D predictor predict over gaps from
+    increasing indices."""
+    earlier: list[Reconstruction] = []
+    t_first = 0.0
+    for index, time_s, images in run.frame_sets(range(first, -1, -1), skip_damaged=first):
+        if index == first:
+            t_first = time_s
+        mirrored = pipeline.process(images, 2 * first - index, 2.0 * t_first - time_s)
+        if index == first:
+            continue
+        result = _unmirrored(mirrored, index, time_s)
+        earlier.append(result.reconstruction)
+        run.count(images, result)
+    earlier.reverse()
+    return earlier
+
+
+def _unmirrored(result: FrameSetResult, index: int, time_s: float) -> FrameSetResult:
+    """A backward pass's result at its real frame ``index`` and ``time_s`` (s)."""
+    return FrameSetResult(
+        index,
+        time_s,
+        {cid: replace(cam, index=index) for cid, cam in result.cameras.items()},
+        replace(result.reconstruction, index=index, time_s=time_s),
+    )
+
+
+def _labelled_pipeline(
+    calibration: Calibration,
+    labels: InitialLabels,
+    settings: PipelineSettings | None,
+    detectors: Mapping[str, AbstractPOIDetector] | None = None,
+) -> MocapPipeline:
+    """A pipeline with the clicks of ``labels`` scheduled at ``labels.frame``;
+    ``detectors`` (camera id → detector already tuned for the take) replace its own."""
+    pipeline = MocapPipeline(calibration, labels.names, settings)
+    for cid, detector in (detectors or {}).items():
+        pipeline.cameras[cid].detector = detector
+    pipeline.schedule_labels(labels)
+    return pipeline
 
 
 def run_take(
@@ -416,65 +567,40 @@ def run_take(
     on_damaged: OnDamaged | None = None,
 ) -> RunSummary:
     """Process every frame of ``take``; each writer gets every frame's Reconstruction
-    (writers must be opened by the caller with the pipeline's names: see
-    :func:`session_names`). Detectors with automatic settings choose them first from
-    frames spread over the take; ``report(line)`` gets what each camera chose.
+    in take order (writers must be opened by the caller with the pipeline's names:
+    see :func:`session_names`). Detectors with automatic settings choose them first
+    from frames spread over the take; ``report(line)`` gets what each camera chose.
+
+    Labels at a frame L > 0 (file-formats.md §3): the take is tracked backwards
+    from L to 0 first (its Reconstructions, small, are kept and written once it is
+    done), then forwards from L to the end, each frame written as it comes.
+    ``on_frame`` gets every frame once as it is processed (so frames L-1 … 0 in
+    descending order first), with the real index and time; ``progress(done, F)``
+    counts each frame of the take once.
 
     A frame file that cannot be decoded is a dropped frame: ``on_damaged`` gets
-    its DamagedFrameError once (default: a warning on stderr) and the summary
-    counts it. ``strict``: it raises the DamagedFrameError (bad input) instead;
-    the writers keep the frames written before it."""
+    its DamagedFrameError once, as it is met (default: a warning on stderr) and
+    the summary counts it. ``strict``: it raises the DamagedFrameError (bad input)
+    instead; the writers keep the frames written before it (none when it lies
+    before L: the backward pass writes nothing until it is done)."""
     from openmocap_studio.pipeline.detection.take_settings import tune_for_take
 
     validate_inputs(take, calibration, labels)
-    pipeline = MocapPipeline(calibration.subset(take.ids), labels.names, settings)
-    tune_for_take(take, {cid: stage.detector for cid, stage in pipeline.cameras.items()}, report)
-    pipeline.schedule_labels(labels)
-    io_timings = StageTimings()
-    dropped = dict.fromkeys(take.ids, 0)
-    damaged = dict.fromkeys(take.ids, 0)
-    damaged_paths: list[Path] = []
-    tell = on_damaged or warn_damaged
-
-    def count_damaged(error: DamagedFrameError) -> None:
-        if error.camera_id in damaged:
-            damaged[error.camera_id] += 1
-        damaged_paths.append(error.path)
-        tell(error)
-
-    marker_frames = reconstructed = 0
+    rig = calibration.subset(take.ids)
+    forward = _labelled_pipeline(rig, labels, settings)
+    detectors = {cid: stage.detector for cid, stage in forward.cameras.items()}
+    tune_for_take(take, detectors, report)
+    run = _TakeRun(take, writers, progress, on_frame, strict, on_damaged or warn_damaged)
+    pipelines = [forward]
     start = time.perf_counter()
-    frame_sets = iter_frame_sets(
-        take, take.ids, io_timings, strict=strict, on_damaged=count_damaged
-    )
-    for index, time_s, images in frame_sets:
-        for cid, image in images.items():
-            dropped[cid] += image is None
-        result = pipeline.process(images, index, time_s)
-        rec = result.reconstruction
-        marker_frames += len(rec.names)
-        reconstructed += int(rec.valid.sum())
-        with io_timings.measure("write"):
-            for writer in writers:
-                writer.write_frame(rec)
-        if on_frame is not None:
-            on_frame(result)
-        if progress is not None:
-            progress(index + 1, take.frame_count)
-    timings = pipeline.timings()
-    timings.merge(io_timings)
-    return RunSummary(
-        frames=take.frame_count,
-        names=pipeline.names,
-        marker_frames=marker_frames,
-        reconstructed=reconstructed,
-        dropped_frames=dropped,
-        timings=timings,
-        wall_s=time.perf_counter() - start,
-        unmatched_clicks=pipeline.unmatched_clicks,
-        damaged_frames=damaged,
-        damaged_paths=damaged_paths,
-    )
+    if labels.frame > 0:
+        # A fresh pipeline (its own trackers and 3D state) on the same tuned detectors.
+        backward = _labelled_pipeline(rig, labels, settings, detectors)
+        pipelines.append(backward)
+        for rec in _backward_pass(backward, run, labels.frame):
+            run.write(rec)
+    _forward_pass(forward, run, labels.frame)
+    return run.summary(pipelines, time.perf_counter() - start)
 
 
 def session_names(labels: InitialLabels) -> tuple[str, ...]:
