@@ -12,6 +12,7 @@ from pythonosc.osc_message import OscMessage
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.osc_stream import OscStreamWriter, osc_name, parse_address
 from openmocap_studio.model.reconstruction import Reconstruction
+from openmocap_studio.pipeline.labelling.rigid_body import BodyPose
 
 NAMES = ("LKNE", "r should", "Top.Head")
 
@@ -84,3 +85,51 @@ def test_no_receiver_does_not_fail() -> None:
     stream.close()
     with pytest.raises(ValueError, match="not open"):
         stream.write_frame(Reconstruction(0, 0.0, NAMES, np.zeros((3, 3)), np.zeros(3)))
+
+
+def _rigid(data: bytes) -> tuple[list[str], dict[str, tuple]]:
+    """The bundle's message addresses in order, and the /mocap/rigid/* ones' values."""
+    messages = [m for m in OscBundle(data) if isinstance(m, OscMessage)]
+    rigid = {m.address: tuple(m.params) for m in messages if m.address.startswith("/mocap/rigid/")}
+    return [m.address for m in messages], rigid
+
+
+def test_rigid_bodies_in_the_frames_bundle() -> None:
+    rx = _receiver()
+    port = rx.getsockname()[1]
+    xyz = np.array([[1.0, 2.0, 3.0], [np.nan] * 3, [4.0, 5.0, 6.0]])
+    drone = BodyPose(
+        "drone 1",
+        3,
+        0.03,
+        np.array([-412.31, 220.05, 1034.77]),
+        np.array([0.9239, 0.0, 0.0, 0.3827]),
+        4,
+        0.21,
+    )
+    wand = BodyPose("wand", 3, 0.03, np.array([1.0, 2.0, 3.0]), np.array([1.0, 0, 0, 0]), 3, 0.5)
+    with OscStreamWriter() as stream:
+        stream.open(f"127.0.0.1:{port}", NAMES, 100.0)
+        # One body found, one not (None): only the found one is sent.
+        stream.write_frame(Reconstruction(3, 0.03, NAMES, xyz, np.zeros(3)), [drone, None])
+        stream.write_frame(Reconstruction(4, 0.04, NAMES, xyz, np.zeros(3)), [drone, wand])
+        stream.write_frame(Reconstruction(5, 0.05, NAMES, xyz, np.zeros(3)))  # no poses
+        first, second, third = (rx.recv(65536) for _ in range(3))
+    rx.close()
+    addresses, rigid = _rigid(first)
+    # The frame, its markers, then the rigid bodies, all in one bundle.
+    assert addresses == [
+        "/mocap/frame",
+        "/mocap/marker/LKNE",
+        "/mocap/marker/Top.Head",
+        "/mocap/rigid/drone_1",
+    ]
+    values = rigid["/mocap/rigid/drone_1"]
+    assert len(values) == 9 and isinstance(values[7], int) and values[7] == 4
+    expected = [-412.31, 220.05, 1034.77, 0.9239, 0.0, 0.0, 0.3827]
+    np.testing.assert_allclose(values[:7], expected, rtol=2**-23)  # float32 on the wire
+    assert values[8] == pytest.approx(0.21, rel=2**-23)
+    assert _decode(first)[0] == (3, pytest.approx(0.03), 2)  # the count is still markers
+    assert set(_rigid(second)[1]) == {"/mocap/rigid/drone_1", "/mocap/rigid/wand"}
+    assert _rigid(second)[1]["/mocap/rigid/wand"][7:] == (3, 0.5)
+    assert _rigid(third)[1] == {}

@@ -4,10 +4,17 @@ Address scheme (docs/streaming.md)::
 
     /mocap/frame         int32 frame index, float32 time (s), int32 markers in this bundle
     /mocap/marker/<name> float32 x, y, z (mm, world: Z up)   one per reconstructed marker
+    /mocap/rigid/<body>  float32 x, y, z (mm), float32 qw, qx, qy, qz, int32 markers,
+                         float32 residual_mm                  one per rigid body found
 
 ``<name>`` is the marker label with the characters OSC forbids in an address
-(space ``# * , / ? [ ] { }``) replaced by ``_``. A marker not reconstructed in a
-frame is not sent in that bundle. The bundle's time tag is "immediately".
+(space ``# * , / ? [ ] { }``) replaced by ``_``, ``<body>`` the rigid body's
+name likewise. A marker not reconstructed in a frame, or a rigid body not found,
+is not sent in that bundle. The rigid bodies come after the markers, when poses
+are given to ``write_frame(rec, poses)`` (the solver's ``BodyPose``: position of
+the body frame's origin, quaternion ``(w, x, y, z)`` body → world, the markers
+fitted and their RMS residual; file-formats.md §8). The bundle's time tag is
+"immediately".
 
 :class:`OscStreamWriter` has the output-writer shape (``open`` / ``write_frame`` /
 ``close``), so the runtime and ``process --stream`` feed it like a file writer;
@@ -27,6 +34,7 @@ from pythonosc.osc_message_builder import OscMessageBuilder
 
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.output_writer import AbstractOutputWriter
+from openmocap_studio.io.poses_file import PoseLike
 from openmocap_studio.model.reconstruction import Reconstruction
 
 DEFAULT_HOST = "127.0.0.1"
@@ -72,6 +80,7 @@ class OscStreamWriter(AbstractOutputWriter):
         self._sock: socket.socket | None = None
         self._target: tuple[str, int] | None = None
         self._addresses: dict[str, str] = {}
+        self._rigid_addresses: dict[str, str] = {}
 
     def open(
         self,
@@ -94,8 +103,11 @@ class OscStreamWriter(AbstractOutputWriter):
         self._target = info[4][:2]
         self.names = tuple(names)
 
-    def bundle(self, reconstruction: Reconstruction) -> bytes:
-        """The OSC bundle (bytes) for one frame."""
+    def bundle(
+        self, reconstruction: Reconstruction, poses: Sequence[PoseLike | None] = ()
+    ) -> bytes:
+        """The OSC bundle (bytes) for one frame: its markers, then the rigid bodies
+        of ``poses`` that were found (None and poses with NaN are left out)."""
         builder = OscBundleBuilder(IMMEDIATELY)
         xyz = reconstruction.xyz
         ok = np.all(np.isfinite(xyz), axis=1)
@@ -114,13 +126,32 @@ class OscStreamWriter(AbstractOutputWriter):
             for value in point:
                 msg.add_arg(float(value), "f")
             builder.add_content(msg.build())
+        for pose in poses:
+            if pose is None:
+                continue
+            values = [*np.asarray(pose.position_mm).tolist(), *np.asarray(pose.quaternion).tolist()]
+            if len(values) != 7 or not all(np.isfinite(values)):
+                continue
+            address = self._rigid_addresses.get(pose.body)
+            if address is None:
+                address = self._rigid_addresses[pose.body] = f"{PREFIX}/rigid/{osc_name(pose.body)}"
+            msg = OscMessageBuilder(address=address)
+            for value in values:
+                msg.add_arg(float(value), "f")
+            msg.add_arg(int(pose.markers), "i")
+            msg.add_arg(float(pose.residual_mm), "f")
+            builder.add_content(msg.build())
         return builder.build().dgram
 
-    def write_frame(self, reconstruction: Reconstruction) -> None:
-        """Send the frame (dropped, not queued, when the OS buffer is full)."""
+    def write_frame(
+        self, reconstruction: Reconstruction, poses: Sequence[PoseLike | None] = ()
+    ) -> None:
+        """Send the frame, with the rigid bodies of ``poses`` (one per body or
+        None: what ``RigidBodySolver.solve`` returns for the frame; default none).
+        Dropped, not queued, when the OS buffer is full."""
         if self._sock is None:
             raise ValueError("OscStreamWriter is not open")
-        data = self.bundle(reconstruction)
+        data = self.bundle(reconstruction, poses)
         try:
             self._sock.sendto(data, self._target)  # type: ignore[arg-type]
         except (BlockingIOError, ConnectionRefusedError):
