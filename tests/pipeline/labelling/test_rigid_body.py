@@ -140,7 +140,7 @@ def test_a_displaced_marker_is_rejected_and_does_not_tilt_the_body() -> None:
         assert np.abs(pose.position_mm - t_good).max() < 1e-9
         assert np.abs(pose.rotation - r_good).max() < 1e-9
         assert pose.residual_mm == pytest.approx(rms_good, abs=1e-12)
-        # ...so within the noise of σ 0.3 mm on four markers 50-130 mm apart.
+        # ...so within the noise of σ 0.3 mm on four markers 60-155 mm apart.
         assert np.linalg.norm(pose.position_mm - t_true) < 1.0
         assert rotation_angle_deg(pose.rotation, r_true) < 1.0
         # Unrejected, the ghost would have tilted it by degrees.
@@ -275,6 +275,22 @@ def test_filter_follows_a_body_flying_and_turning_fast() -> None:
     assert _rms(pos) <= 1.0  # mm, every frame from the first
     assert float(np.sqrt(np.mean(rot_deg**2))) <= 0.5  # degrees
     assert _rms(rot) < _rms(raw_rot)  # the rotation is still smoothed at 720°/s
+
+
+def test_filter_is_exact_at_constant_acceleration_from_the_first_frame() -> None:
+    axis = np.array([0.6, 0.0, 0.8])
+
+    def motion(t: float) -> tuple[np.ndarray, np.ndarray]:
+        # 5 m/s² and 20 rad/s² from 0.5 m/s and 3 rad/s: quadratic in time.
+        position = np.array([500.0 * t + 2500.0 * t * t, -200.0 * t, 1000.0 - 1000.0 * t * t])
+        angle = 3.0 * t + 10.0 * t * t
+        return rotation_from_vector(axis * angle), position
+
+    pos, rot, _, _ = _run(motion, 200, sigma=0.0, seed=0)
+    # The track's start (least-squares gains) and its steady state are both exact
+    # on a quadratic: no transient, no lag.
+    assert np.abs(pos).max() < 1e-6
+    assert np.abs(rot).max() < 1e-9
 
 
 def test_filter_follows_a_sudden_stop() -> None:
