@@ -22,8 +22,18 @@ Conventions: ``x_world = R @ x_body + t``; quaternions are ``(w, x, y, z)``, uni
 the rotation from body frame to world. A new track starts with ``w ≥ 0``; after
 that each quaternion takes the sign nearest the previous one, so a body turning
 through 360° gives a continuous curve (ending at ``-q``), not a jump.
-Positions are in the units of the reconstruction, which must be those of the
-marker set (mm in both by default).
+Units: :class:`RigidBodySolver` takes the reconstruction's units (the
+calibration's) and the marker set's to mm, so its poses and every ``*_mm``
+parameter are mm; :func:`solve_pose` and :class:`RigidBodyTracker` work in the
+units they are given (the thresholds' mm then mean those units).
+
+Usage (what ``process --poses`` needs)::
+
+    solver = RigidBodySolver(marker_set, units=calibration.units)
+    with PosesWriter() as out:                      # io.poses_file
+        out.open("take_poses.csv", marker_set)
+        for rec in reconstructions:                 # labelled, in frame order
+            out.write_frame(rec, solver.solve(rec))
 """
 
 from __future__ import annotations
