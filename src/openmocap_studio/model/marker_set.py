@@ -107,10 +107,10 @@ class MarkerSet:
         """``(lo, hi)``, each ``(M, M)`` float64 mm: the range each marker pair's
         distance may take; NaN where nothing is known about the pair.
 
-        From, tightest first: rigid bodies' positions (± ``rigid_mm`` +
-        ``rigid_fraction``), learned statistics (their range widened by
-        ``learned_margin_mm`` and ``learned_sigmas`` std), non-rigid segments'
-        reference pose (± ``skin_fraction``)."""
+        From, first found wins: rigid bodies' positions (± ``rigid_mm`` +
+        ``rigid_fraction``), learned statistics (their measured range widened by
+        ``learned_margin_mm`` and ``learned_sigmas`` std: what the markers really
+        did), non-rigid segments' reference pose (± ``skin_fraction``)."""
         m = len(self.names)
         lo = np.full((m, m), np.nan)
         hi = np.full((m, m), np.nan)
@@ -122,20 +122,36 @@ class MarkerSet:
                 lo[i, j] = lo[j, i] = max(low, 0.0)
                 hi[i, j] = hi[j, i] = high
 
-        for seg in self.segments:
+        def pairs(seg: Segment) -> list[tuple[int, int, float]]:
             idx = [slot[n] for n in seg.markers]
+            out = []
             for u, i in enumerate(idx):
                 for j in idx[u + 1 :]:
                     d = float(np.linalg.norm(self.positions[i] - self.positions[j]))
-                    if not np.isfinite(d):
-                        continue
-                    slack = rigid_mm + rigid_fraction * d if seg.rigid else skin_fraction * d
-                    offer(i, j, d - slack, d + slack)
+                    if np.isfinite(d):
+                        out.append((i, j, d))
+            return out
+
+        for seg in self.rigid_bodies:
+            for i, j, d in pairs(seg):
+                slack = rigid_mm + rigid_fraction * d
+                offer(i, j, d - slack, d + slack)
         for s in self.distances:
             if s.a not in slot or s.b not in slot:
                 continue
+            i, j = slot[s.a], slot[s.b]
             slack = learned_margin_mm + learned_sigmas * s.std
-            offer(slot[s.a], slot[s.b], s.min - slack, s.max + slack)
+            if np.isnan(lo[i, j]):  # a rigid body's own positions stay the tightest
+                lo[i, j] = lo[j, i] = max(s.min - slack, 0.0)
+                hi[i, j] = hi[j, i] = s.max + slack
+        # A skin segment's reference pose only where nothing was measured.
+        for seg in self.segments:
+            if seg.rigid:
+                continue
+            for i, j, d in pairs(seg):
+                if np.isnan(lo[i, j]):
+                    slack = skin_fraction * d
+                    offer(i, j, d - slack, d + slack)
         np.fill_diagonal(lo, 0.0)
         np.fill_diagonal(hi, 0.0)
         return lo, hi

@@ -247,8 +247,8 @@ class AnonymousReconstructor:
         views[cam_a, rows] = np.where(own, poi_a, -1)
         views[cam_b, rows] = np.where(own, poi_b, -1)
         n_views = (views >= 0).sum(axis=0)
-        with np.errstate(invalid="ignore"):
-            res = np.sqrt(np.nanmean(np.where(views >= 0, dj, np.nan) ** 2, axis=0))
+        sq = np.where(views >= 0, dj, 0.0) ** 2
+        res = np.sqrt(sq.sum(axis=0) / np.maximum(n_views, 1))
         keep = own & (n_views >= 2)
         order = np.lexsort((res, -n_views))
         return [(views[:, i].copy(), bool(unique_all[i])) for i in order if keep[i]]

@@ -242,7 +242,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._set_hi = np.full((n, n), np.nan)
         self._reference = np.full((n, 3), np.nan)
         self._bodies: list[tuple[str, np.ndarray, np.ndarray]] = []
-        self._groups: list[np.ndarray] = []
+        self._segments: list[np.ndarray] = []
         if ms is not None:
             lo, hi = ms.distance_bounds()
             idx = np.array([self._slot[x] for x in ms.names], np.int64)
@@ -254,8 +254,8 @@ class MarkerSetLabeller(AbstractLabeller):
                 if seg.rigid:
                     self._bodies.append((seg.name, slots, ms.body_positions(seg)))
                 elif len(slots) >= 3:
-                    self._groups.append(slots)
-        self._groups.sort(key=len, reverse=True)
+                    self._segments.append(slots)
+        self._segments.sort(key=len, reverse=True)
         self._bounds_cache: Bounds | None = None
         self._bounds_age = 0
         self._frames = 0
@@ -497,7 +497,7 @@ class MarkerSetLabeller(AbstractLabeller):
         assignment = grow(bounds, assignment, all_xyz, wanted_list)
         # Groups nobody is named in yet (a foot that came into view): match each as
         # a whole among the points that fit the named markers, then grow again.
-        for group in self._groups or self._learned_groups(bounds):
+        for group in self._seed_groups(bounds):
             missing = np.array([s for s in group if s not in assignment], np.int64)
             if len(missing) < 3 or len(missing) < len(group) - 1:
                 continue
@@ -572,7 +572,7 @@ class MarkerSetLabeller(AbstractLabeller):
     ) -> dict[int, int]:
         """No (or too few) named markers: match each segment in turn, grow from it,
         keep the solution naming the most markers whose reference pose fits best."""
-        groups = self._groups or self._learned_groups(bounds)
+        groups = self._seed_groups(bounds)
         wanted = list(range(len(self.names)))
         reference = self.reference_pose()
         best, best_key = assignment, (len(assignment), -np.inf)
@@ -593,6 +593,14 @@ class MarkerSetLabeller(AbstractLabeller):
                 if key > best_key:
                     best, best_key = grown, key
         return best
+
+    def _seed_groups(self, bounds: Bounds) -> list[np.ndarray]:
+        """Groups of at least 3 markers to match as a whole: the marker set's
+        segments whose every pair has a hard range, then the groups the hard ranges
+        tie together (a segment of skin markers may spread too much to match alone)."""
+        hard = bounds.hard
+        tight = [g for g in self._segments if hard[np.ix_(g, g)].sum() == len(g) * (len(g) - 1)]
+        return tight + self._learned_groups(bounds)
 
     def _learned_groups(self, bounds: Bounds) -> list[np.ndarray]:
         """Groups of markers tied by hard ranges (when the marker set has no
