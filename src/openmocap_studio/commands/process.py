@@ -28,8 +28,19 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("take", metavar="TAKE", help="take folder (or its take.json)")
     p.add_argument("--calibration", required=True, metavar="CAL.json")
-    p.add_argument("--labels", required=True, metavar="LABELS.json")
+    p.add_argument("--labels", metavar="LABELS.json", help="named clicks at one frame (spec §3)")
+    p.add_argument(
+        "--markerset",
+        metavar="MARKERSET.json",
+        help="label with no clicks from this marker set (spec §7); with --labels, both",
+    )
     p.add_argument("-o", "--output", required=True, metavar="OUT", help=".trc or .csv")
+    p.add_argument(
+        "--poses",
+        metavar="POSES.csv",
+        help="write the marker set's rigid bodies' poses, one row per body per frame (spec §8)",
+    )
+    p.add_argument("--labeller", default="marker-set", metavar="NAME")
     add_detector_options(p.add_argument_group("detector options (spec §6)"))
     p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
     p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
@@ -77,6 +88,7 @@ def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSett
         camera_detector_params=per_camera,
         reconstructor_params=reconstructor,
         feedback=not args.no_feedback,
+        labeller=args.labeller,
     )
 
 
@@ -119,24 +131,50 @@ def run(args: argparse.Namespace) -> int:
     from openmocap_studio.io.writers import writer_for_path
     from openmocap_studio.pipeline.runner import run_take, session_names, validate_inputs
 
+    if args.labels is None and args.markerset is None:
+        raise InputError("give --labels LABELS.json, --markerset MARKERSET.json, or both")
     take = read_take(args.take)
     calibration = read_calibration(args.calibration)
-    labels = read_labels(args.labels)
+    labels = read_labels(args.labels) if args.labels is not None else None
+    marker_set = None
+    if args.markerset is not None:
+        from openmocap_studio.io.markerset_file import read_marker_set
+
+        marker_set = read_marker_set(args.markerset)
+    if args.poses is not None and (marker_set is None or not marker_set.rigid_bodies):
+        raise InputError("--poses needs a --markerset with a rigid body (rigid: true)", "--poses")
     settings = settings_from_args(args, take)
     # Build every stage before the output exists: a bad name or parameter leaves no file.
     settings.make_detector(), settings.make_tracker(), settings.make_reconstructor()
+    settings.make_labeller(calibration, [], None)
     writer: AbstractOutputWriter = writer_for_path(args.output)
     out = Path(args.output)
-    validate_inputs(take, calibration, labels, args.calibration, args.labels)
+    validate_inputs(take, calibration, labels, args.calibration, args.labels or "labels")
+    names = session_names(labels, marker_set)
     bar = ProgressBar("process", force=False) if not args.quiet else None
     sinks: list = [writer]
+    stream = None
     if args.stream:
         from openmocap_studio.io.osc_stream import OscStreamWriter
 
         stream = OscStreamWriter()
-        stream.open(args.stream, session_names(labels), take.fps, calibration.units)
+        stream.open(args.stream, names, take.fps, calibration.units)
+    writer.open(out, names, take.fps, calibration.units)
+    if marker_set is not None and marker_set.rigid_bodies and (args.poses or stream):
+        from openmocap_studio.io.poses_file import PosesWriter
+        from openmocap_studio.pipeline.labelling.pose_output import PoseOutput
+
+        pose_sinks: list = []
+        if args.poses:
+            poses = PosesWriter()
+            poses.open(args.poses, marker_set)
+            pose_sinks.append(poses)
+        if stream is not None:
+            pose_sinks.append(stream)  # markers and poses in one bundle per frame
+            stream = None
+        sinks.append(PoseOutput(marker_set, calibration.units, pose_sinks))
+    if stream is not None:
         sinks.append(stream)
-    writer.open(out, session_names(labels), take.fps, calibration.units)
     try:
         summary = run_take(
             take,
@@ -144,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
             labels,
             sinks,
             settings,
+            marker_set=marker_set,
             progress=bar,
             report=_say(args.quiet),
             strict=args.strict,

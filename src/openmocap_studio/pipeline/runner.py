@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from openmocap_studio.errors import DamagedFrameError, InputError
 from openmocap_studio.io.take import TakeInfo, read_frame, warn_damaged
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels
+from openmocap_studio.model.marker_set import MarkerSet
 from openmocap_studio.model.pois import POIs
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.tracked import TrackedPoints
@@ -37,6 +38,9 @@ from openmocap_studio.pipeline.feedback import (
 from openmocap_studio.pipeline.reconstruction import RECONSTRUCTORS, AbstractReconstructor
 from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.pipeline.tracking import TRACKERS, AbstractTracker
+
+if TYPE_CHECKING:
+    from openmocap_studio.pipeline.labelling.labeller import AbstractLabeller
 
 Progress = Callable[[int, int], None]
 #: Gets each frame file of a take that cannot be decoded (it is read as dropped).
@@ -67,6 +71,8 @@ class PipelineSettings:
     capture_params: Mapping[str, Any] = field(default_factory=dict)
     feedback: bool = True
     camera_detector_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    labeller: str = "marker-set"
+    labeller_params: Mapping[str, Any] = field(default_factory=dict)
 
     def make_detector(self, camera_id: str | None = None) -> AbstractPOIDetector:
         """The detector of one camera: ``detector_params``, then that camera's own
@@ -94,6 +100,20 @@ class PipelineSettings:
         return cls(
             calibration, names, self.make_reconstructor(), feedback=self.feedback, params=params
         )
+
+
+    def make_labeller(
+        self, calibration: Calibration, names: Sequence[str], marker_set: MarkerSet | None = None
+    ) -> AbstractLabeller:
+        """The labeller stage (names markers with no clicks; pipeline/labelling/)."""
+        from openmocap_studio.pipeline.labelling.labeller import LABELLERS
+
+        cls = LABELLERS.get(self.labeller)
+        try:
+            params = cls.Params(**dict(self.labeller_params))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"bad parameters for labeller {self.labeller!r}: {exc}") from None
+        return cls(calibration, names, marker_set, params)
 
 
 def _create(registry: Any, name: str, params: Mapping[str, Any]) -> Any:
@@ -183,6 +203,7 @@ class MocapPipeline:
         calibration: Calibration,
         names: Sequence[str],
         settings: PipelineSettings | None = None,
+        marker_set: MarkerSet | None = None,
     ) -> None:
         self.settings = settings or PipelineSettings()
         self.calibration = calibration
@@ -197,6 +218,7 @@ class MocapPipeline:
             for cam in calibration.cameras
         }
         self.engine = FrameSetEngine(self.settings.make_capture(calibration, names))
+        self.engine.set_labeller(self.settings.make_labeller(calibration, names, marker_set))
 
     @property
     def capture(self) -> CaptureStage:
@@ -540,26 +562,30 @@ def _unmirrored(result: FrameSetResult, index: int, time_s: float) -> FrameSetRe
 
 def _labelled_pipeline(
     calibration: Calibration,
-    labels: InitialLabels,
+    labels: InitialLabels | None,
     settings: PipelineSettings | None,
     detectors: Mapping[str, AbstractPOIDetector] | None = None,
+    marker_set: MarkerSet | None = None,
 ) -> MocapPipeline:
-    """A pipeline with the clicks of ``labels`` scheduled at ``labels.frame``;
-    ``detectors`` (camera id → detector already tuned for the take) replace its own."""
-    pipeline = MocapPipeline(calibration, labels.names, settings)
+    """A pipeline with the clicks of ``labels`` scheduled at ``labels.frame`` (none:
+    the marker set names every marker); ``detectors`` (camera id → detector
+    already tuned for the take) replace its own."""
+    pipeline = MocapPipeline(calibration, session_names(labels, marker_set), settings, marker_set)
     for cid, detector in (detectors or {}).items():
         pipeline.cameras[cid].detector = detector
-    pipeline.schedule_labels(labels)
+    if labels is not None:
+        pipeline.schedule_labels(labels)
     return pipeline
 
 
 def run_take(
     take: TakeInfo,
     calibration: Calibration,
-    labels: InitialLabels,
+    labels: InitialLabels | None,
     writers: Sequence[Any] = (),
     settings: PipelineSettings | None = None,
     *,
+    marker_set: MarkerSet | None = None,
     progress: Progress | None = None,
     on_frame: Callable[[FrameSetResult], None] | None = None,
     report: Callable[[str], None] | None = None,
@@ -570,6 +596,10 @@ def run_take(
     in take order (writers must be opened by the caller with the pipeline's names:
     see :func:`session_names`). Detectors with automatic settings choose them first
     from frames spread over the take; ``report(line)`` gets what each camera chose.
+
+    ``labels`` may be None when a ``marker_set`` is given: the labeller then names
+    every marker from the first frame on with no clicks (with both, the clicks name
+    what they name and the marker set the rest, and finds markers lost and back).
 
     Labels at a frame L > 0 (file-formats.md §3): the take is tracked backwards
     from L to 0 first (its Reconstructions, small, are kept and written once it is
@@ -585,24 +615,33 @@ def run_take(
     before L: the backward pass writes nothing until it is done)."""
     from openmocap_studio.pipeline.detection.take_settings import tune_for_take
 
+    if labels is None and marker_set is None:
+        raise InputError("give labels, a marker set, or both", "--labels")
     validate_inputs(take, calibration, labels)
     rig = calibration.subset(take.ids)
-    forward = _labelled_pipeline(rig, labels, settings)
+    forward = _labelled_pipeline(rig, labels, settings, marker_set=marker_set)
     detectors = {cid: stage.detector for cid, stage in forward.cameras.items()}
     tune_for_take(take, detectors, report)
     run = _TakeRun(take, writers, progress, on_frame, strict, on_damaged or warn_damaged)
     pipelines = [forward]
     start = time.perf_counter()
-    if labels.frame > 0:
+    first = labels.frame if labels is not None else 0
+    if first > 0:
         # A fresh pipeline (its own trackers and 3D state) on the same tuned detectors.
-        backward = _labelled_pipeline(rig, labels, settings, detectors)
+        backward = _labelled_pipeline(rig, labels, settings, detectors, marker_set)
         pipelines.append(backward)
-        for rec in _backward_pass(backward, run, labels.frame):
+        for rec in _backward_pass(backward, run, first):
             run.write(rec)
-    _forward_pass(forward, run, labels.frame)
+    _forward_pass(forward, run, first)
     return run.summary(pipelines, time.perf_counter() - start)
 
 
-def session_names(labels: InitialLabels) -> tuple[str, ...]:
-    """The marker names a take processed with these labels will have, in order."""
-    return tuple(labels.names)
+def session_names(
+    labels: InitialLabels | None, marker_set: MarkerSet | None = None
+) -> tuple[str, ...]:
+    """The marker names a take processed with these labels (and marker set) will
+    have, in order: the labels' names, then the marker set's others."""
+    names = list(labels.names) if labels is not None else []
+    if marker_set is not None:
+        names.extend(marker_set.names)
+    return tuple(dict.fromkeys(names))

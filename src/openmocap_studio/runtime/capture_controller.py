@@ -158,8 +158,11 @@ class CaptureController:
         on_take_done: Callable[[Any], None] | None = None,
         playing: bool = True,
         position: int = 0,
+        labeller: Callable[[], Any] | None = None,
     ) -> None:
-        self.engine = FrameSetEngine(stage)
+        # A fresh labeller with every fresh engine (a rewind starts over).
+        self._make_labeller = labeller
+        self.engine = FrameSetEngine(stage, labeller() if labeller is not None else None)
         if lockstep is not None and lockstep.initial_clicks is not None:
             self.engine.schedule_clicks(*lockstep.initial_clicks)
         self.cameras: dict[str, VideoController] = {}
@@ -529,7 +532,9 @@ class CaptureController:
                 and src.rewind is not None
                 and index <= src.initial_clicks[0]
             ):
-                self.engine = FrameSetEngine(src.rewind())
+                self.engine = FrameSetEngine(
+                    src.rewind(), self._make_labeller() if self._make_labeller else None
+                )
                 self.engine.schedule_clicks(*src.initial_clicks)
             return index
         if not (self.playing or self._steps > 0):

@@ -15,6 +15,7 @@ from pathlib import Path
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.labels_file import read_labels, write_labels
 from openmocap_studio.model.labels import InitialLabels, LabelClick
+from openmocap_studio.model.marker_set import MarkerSet
 from openmocap_studio.runtime.capture_controller import (
     CaptureController,
 )
@@ -30,11 +31,28 @@ class LabellingMixin:
 
     def _session_names(self) -> list[str]:
         names = list(self._initial_labels.names) if self._initial_labels else []
+        marker_set = getattr(self, "_marker_set", None)
+        if marker_set is not None:
+            names += [n for n in marker_set.names if n not in names]
         if self._name_order:
             # A synthetic rig's markers in the scene's order (not first-clicked order).
             rank = {n: i for i, n in enumerate(self._name_order)}
             names.sort(key=lambda n: rank.get(n, len(rank)))
         return names + [n for n in self._extra_names if n not in names]
+
+    @property
+    def marker_set(self) -> MarkerSet | None:
+        """The marker set the labeller fits (None: clicks, and what they teach)."""
+        return getattr(self, "_marker_set", None)
+
+    def load_marker_set(self, path: str | PathLike[str] | None) -> None:
+        """Label with no clicks from this marker set (spec §7; None: none). Takes
+        effect when the cameras next start (InputError for a bad file)."""
+        from openmocap_studio.io.markerset_file import read_marker_set
+
+        self._marker_set = read_marker_set(path) if path is not None else None
+        if self._marker_set is not None:
+            self._merge_names(self._marker_set.names)
 
     def _clicks(self) -> tuple[int, dict[str, list[tuple[str, float, float]]]] | None:
         labels = self._initial_labels

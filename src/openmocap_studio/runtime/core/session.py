@@ -130,6 +130,11 @@ class SessionMixin:
         if src.lockstep or not paced:
             # A source that delivers when asked is never late, only slow to read.
             budget = LOCKSTEP_BUDGET_S
+        def labeller() -> Any:
+            return ps.make_labeller(
+                src.calibration, self._session_names(), getattr(self, "_marker_set", None)
+            )
+
         capture = CaptureController(
             self._capture_stage(ps),
             [cam.camera_id for cam in src.cameras],
@@ -145,6 +150,7 @@ class SessionMixin:
             on_take_done=self._on_take_done,
             playing=play,
             position=self._start_position,
+            labeller=labeller,
         )
         capture.loop = self._loop
         capture.leave_out_when_behind = paced
