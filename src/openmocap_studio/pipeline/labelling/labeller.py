@@ -56,6 +56,8 @@ LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
 _SOURCE = "labeller"
 #: Learning on the fly samples every this many frame sets (distances change slowly).
 _LEARN_EVERY = 2
+#: Frame sets after a stall in which what the clicks taught still names markers.
+_RECOVERY_FRAMES = 10
 
 
 @dataclass(frozen=True)
@@ -260,6 +262,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._bounds_age = 0
         self._frames = 0
         self._last_index: int | None = None
+        self._recovering_until = -1
 
     def _slots_of(self, names: tuple[str, ...]) -> np.ndarray:
         """``(N,)`` int64: the slot of each name, -1 if not one of ours (cached: the
@@ -332,7 +335,9 @@ class MarkerSetLabeller(AbstractLabeller):
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
             bad = slots[(broken >= 2) & (2 * broken > hard)]
-            relabel |= len(bad) >= max(3, len(slots) // 10)
+            # Many at once: a marker set can say who is who again; what the clicks
+            # taught (bones of a symmetric body) may not tell left from right.
+            relabel |= self.marker_set is not None and len(bad) >= max(3, len(slots) // 10)
             if len(bad) and not relabel:
                 dropped = [self.names[s] for s in bad]
                 valid[bad] = False
@@ -353,7 +358,10 @@ class MarkerSetLabeller(AbstractLabeller):
         # 2. The POIs left over: views of named markers that their 3D point did not
         # use go back to them; the rest, in 3D.
         free_mask = [~np.asarray(h, bool) for h in held]
-        if any(f.any() for f in free_mask):
+        # What the clicks taught (no marker set) is trusted for a stall only: in
+        # between, the clicks' own path runs as it always did.
+        taught_only = self.marker_set is None
+        if any(f.any() for f in free_mask) and not taught_only:
             self._attach_views(rec, slot_of_rec, valid, pois_px, free_mask, repairs)
         free = [np.asarray(px)[f] for px, f in zip(pois_px, free_mask, strict=True)]
         seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
@@ -370,7 +378,10 @@ class MarkerSetLabeller(AbstractLabeller):
         wanted = np.flatnonzero(~valid)
         if relabel:
             usable = points.n_views >= 2  # no track history to wait for
-        if len(wanted) and np.any(usable):
+        if relabel:
+            self._recovering_until = rec.index + _RECOVERY_FRAMES
+        recovering = rec.index <= self._recovering_until
+        if len(wanted) and np.any(usable) and (recovering or not taught_only):
             named = self._name_points(bounds, xyz, valid, wanted, points, usable)
         if np.any(doubted):
             dropped = self._settle_doubted(bounds, xyz, doubted, named, points)
