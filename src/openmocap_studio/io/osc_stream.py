@@ -70,6 +70,8 @@ class OscStreamWriter(AbstractOutputWriter):
 
     name = "osc"
     extension = ""
+    #: ``write_frame(rec, poses)`` sends the rigid bodies too (the live capture asks).
+    takes_poses = True
 
     def __init__(self) -> None:
         self.host = DEFAULT_HOST

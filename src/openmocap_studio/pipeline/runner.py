@@ -101,7 +101,6 @@ class PipelineSettings:
             calibration, names, self.make_reconstructor(), feedback=self.feedback, params=params
         )
 
-
     def make_labeller(
         self, calibration: Calibration, names: Sequence[str], marker_set: MarkerSet | None = None
     ) -> AbstractLabeller:

@@ -38,6 +38,8 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from openmocap_studio.pipeline.capture import CaptureStage, FrameSetEngine
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
@@ -163,6 +165,7 @@ class CaptureController:
         # A fresh labeller with every fresh engine (a rewind starts over).
         self._make_labeller = labeller
         self.engine = FrameSetEngine(stage, labeller() if labeller is not None else None)
+        self._pose_solver = _pose_solver(self.engine, stage)
         if lockstep is not None and lockstep.initial_clicks is not None:
             self.engine.schedule_clicks(*lockstep.initial_clicks)
         self.cameras: dict[str, VideoController] = {}
@@ -535,6 +538,7 @@ class CaptureController:
                 self.engine = FrameSetEngine(
                     src.rewind(), self._make_labeller() if self._make_labeller else None
                 )
+                self._pose_solver = _pose_solver(self.engine, self.engine.capture)
                 self.engine.schedule_clicks(*src.initial_clicks)
             return index
         if not (self.playing or self._steps > 0):
@@ -677,8 +681,10 @@ class CaptureController:
                 vc.publish_tracked(result, reports[cam])
         t1 = time.perf_counter()
         recon_s = self.stage.timings.total_s.get("reconstruct", 0.0) - recon_before
-        self._write(rec)
+        poses = tuple(self._pose_solver.solve(rec)) if self._pose_solver is not None else ()
+        self._write(rec, poses)
         t2 = time.perf_counter()
+        labelling = self.engine.last_labelling
         if not lockstep:
             self.position = fs.index
         snap = FrameSetSnapshot(
@@ -695,6 +701,9 @@ class CaptureController:
             },
             cameras=tuple(c for c in self.cameras if c in results),
             skew_ms=_skew_ms([r.time_s for r in reports.values() if r.pois is not None]),
+            unlabelled=labelling.unlabelled if labelling is not None else np.zeros((0, 3)),
+            confidence=(labelling.confidence if labelling is not None else rec.valid.astype(float)),
+            poses=poses,
         )
         with self._lock:
             self._latest = snap
@@ -712,11 +721,14 @@ class CaptureController:
         previous, self._stream = self._stream, stream
         return previous
 
-    def _write(self, rec: Any) -> None:
+    def _write(self, rec: Any, poses: tuple[Any, ...] = ()) -> None:
         stream = self._stream
         if stream is not None:
             try:
-                stream.write_frame(rec)
+                if poses and getattr(stream, "takes_poses", False):
+                    stream.write_frame(rec, poses)  # /mocap/rigid/<name> in the bundle
+                else:
+                    stream.write_frame(rec)
             except OSError as exc:  # the stream never stops the capture
                 self._error(f"stream stopped: {exc}")
                 self._stream = None
@@ -754,3 +766,13 @@ def recording_paths(
     suffix = path.suffix.lower().lstrip(".")
     stem = path.with_suffix("") if suffix and (suffix in formats or suffix in known) else path
     return [stem.with_name(stem.name + "." + fmt.lower().lstrip(".")) for fmt in formats]
+
+
+def _pose_solver(engine: FrameSetEngine, stage: CaptureStage) -> Any:
+    """The rigid-body solver of the labeller's marker set (None without bodies)."""
+    marker_set = getattr(engine.labeller, "marker_set", None)
+    if marker_set is None or not marker_set.rigid_bodies:
+        return None
+    from openmocap_studio.pipeline.labelling.rigid_body import RigidBodySolver
+
+    return RigidBodySolver(marker_set, units=stage.calibration.units)

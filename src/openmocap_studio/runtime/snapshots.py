@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +54,11 @@ class FrameSetSnapshot:
         skew_ms: spread of the contributing frames' own timestamps (latest -
             earliest), ms: 0 for synced cameras, the measured sync error of
             free-running ones grouped by timestamp (below half a period).
+        unlabelled: ``(U, 3)`` float64 mm, the 3D markers no name fits (grey).
+        confidence: ``(M,)`` float64 in [0, 1] per reconstruction name: how well
+            its distances to the other named markers fit (0: not placed).
+        poses: the rigid bodies' poses (pipeline/labelling/rigid_body.BodyPose or
+            None when not found), in the marker set's body order.
     """
 
     index: int
@@ -62,3 +68,6 @@ class FrameSetSnapshot:
     stage_ms: dict[str, float]
     cameras: tuple[str, ...] = field(default=())
     skew_ms: float = 0.0
+    unlabelled: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    confidence: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    poses: tuple[Any, ...] = ()

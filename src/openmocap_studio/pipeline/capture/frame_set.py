@@ -126,7 +126,6 @@ class FrameSetEngine:
                     apply_repairs(stage.tracker, fixes)
         return results, rec, repairs
 
-
     def _label(
         self,
         rec: Reconstruction,

@@ -130,6 +130,7 @@ class SessionMixin:
         if src.lockstep or not paced:
             # A source that delivers when asked is never late, only slow to read.
             budget = LOCKSTEP_BUDGET_S
+
         def labeller() -> Any:
             return ps.make_labeller(
                 src.calibration, self._session_names(), getattr(self, "_marker_set", None)
