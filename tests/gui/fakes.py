@@ -357,6 +357,31 @@ class FakeCore(QObject):
             cams[cid] = tuple(LabelClick(n, x, y) for n, (x, y) in pts.items())
         write_labels(InitialLabels(self.position, cams), path)
 
+    # ------------------------------------------------------------ marker sets
+    @property
+    def marker_set(self):
+        return getattr(self, "_marker_set", None)
+
+    def load_marker_set(self, path) -> None:
+        from openmocap_studio.io.markerset_file import read_marker_set
+
+        self._marker_set = read_marker_set(path) if path is not None else None
+        if self._marker_set is not None:
+            self._set_names([*self._names, *self._marker_set.names])
+
+    def save_marker_set(self, path) -> None:
+        from openmocap_studio.io.markerset_file import write_marker_set
+
+        if self.marker_set is None:
+            raise InputError("the GUI tests' stand-in learns no marker sets", "marker set")
+        write_marker_set(self.marker_set, path)
+
+    def create_rigid_body(self, name: str, markers) -> None:
+        raise InputError("the GUI tests' stand-in makes no rigid bodies", "rigid body")
+
+    def set_label_3d(self, name: str, xyz) -> bool:
+        return False
+
     # ------------------------------------------------------------- algorithms
     def available(self, stage: str) -> list[str]:
         return list(_REGISTRIES[stage].names)

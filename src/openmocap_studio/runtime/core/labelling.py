@@ -12,6 +12,8 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from os import PathLike
 from pathlib import Path
 
+import numpy as np
+
 from openmocap_studio.errors import InputError
 from openmocap_studio.io.labels_file import read_labels, write_labels
 from openmocap_studio.model.labels import InitialLabels, LabelClick
@@ -69,6 +71,106 @@ class LabellingMixin:
     @property
     def bones(self) -> list[tuple[str, str]]:
         return list(self._bones)
+
+    def save_marker_set(self, path: str | PathLike[str]) -> None:
+        """Write the marker set in use (with the rigid bodies made in the studio), or,
+        with none loaded, one learned from the frame sets of the last seconds
+        (pipeline/labelling/learn.py). InputError when there is nothing to learn."""
+        from openmocap_studio.io.markerset_file import write_marker_set
+
+        marker_set = self.marker_set
+        if marker_set is None:
+            marker_set = self._learned_marker_set()
+        write_marker_set(marker_set, path)
+
+    def _learned_marker_set(self) -> MarkerSet:
+        from openmocap_studio.model.trajectory import MarkerTrajectories
+        from openmocap_studio.pipeline.labelling.learn import learn_marker_set
+
+        history = self.stage_history(30.0)
+        names = self._session_names()
+        if len(history) < 10 or not names:
+            raise InputError(
+                "no labelled frame sets to learn a marker set from: name the markers "
+                "and let the capture run a few seconds first",
+                "marker set",
+            )
+        xyz = np.full((len(history), len(names), 3), np.nan)
+        for f, snap in enumerate(history):
+            rec = snap.reconstruction
+            where = {n: m for m, n in enumerate(rec.names)}
+            for k, n in enumerate(names):
+                if n in where:
+                    xyz[f, k] = rec.xyz[where[n]]
+        rate = max(len(history) / max(history[-1].time_s - history[0].time_s, 1e-3), 1.0)
+        return learn_marker_set(MarkerTrajectories(names, xyz, rate))
+
+    def create_rigid_body(self, name: str, markers: Sequence[str]) -> None:
+        """Make a rigid body of these named markers, at their positions in the latest
+        frame set (its body frame: their centroid, the world's axes), into the
+        marker set in use (a new one if none). InputError: fewer than three markers
+        placed, a name taken, or a body too like another (pipeline/labelling/
+        body_checks.py). Labelling and poses use it from the next start."""
+        from openmocap_studio.model.marker_set import MarkerSet, Segment
+        from openmocap_studio.pipeline.labelling.body_checks import check_rigid_bodies
+
+        name = str(name).strip()
+        snap = self.latest_frame_set()
+        if not name:
+            raise InputError("a rigid body needs a name", "rigid body")
+        if snap is None:
+            raise InputError("no frame set yet: start the cameras first", "rigid body")
+        rec = snap.reconstruction
+        where = {n: m for m, n in enumerate(rec.names)}
+        markers = list(dict.fromkeys(markers))
+        placed = [m for m in markers if m in where and rec.valid[where[m]]]
+        if len(placed) < 3:
+            raise InputError(
+                f"rigid body {name!r} needs 3 or more placed markers, got {len(placed)} "
+                f"({', '.join(placed) or 'none'})",
+                "rigid body",
+            )
+        xyz = rec.xyz[[where[m] for m in placed]]
+        body = xyz - xyz.mean(axis=0)
+        old = self.marker_set
+        names = list(old.names) if old is not None else []
+        positions = old.positions.copy() if old is not None else np.zeros((0, 3))
+        segments = list(old.segments) if old is not None else []
+        if any(seg.name == name for seg in segments):
+            raise InputError(f"a segment named {name!r} exists already", "rigid body")
+        for m, p in zip(placed, body, strict=True):
+            if m in names:
+                positions[names.index(m)] = p
+            else:
+                names.append(m)
+                positions = np.vstack([positions, p])
+        segments.append(Segment(name, tuple(placed), rigid=True))
+        marker_set = MarkerSet(
+            tuple(names),
+            positions,
+            tuple(segments),
+            old.units if old is not None else "mm",
+            old.distances if old is not None else (),
+            dict(old.extra) if old is not None else {},
+        )
+        check_rigid_bodies(marker_set, source="rigid body")
+        self._marker_set = marker_set
+        self._merge_names(marker_set.names)
+
+    def set_label_3d(self, name: str, xyz: Sequence[float]) -> bool:
+        """Name the 3D marker at ``xyz`` (mm; a click in the 3D view): the POI it
+        projects onto in every camera that sees it takes the name. False when no
+        camera has a POI there."""
+        src = self._source
+        if src is None or src.calibration is None:
+            return False
+        point = np.asarray(xyz, np.float64).reshape(1, 3)
+        named = False
+        for cam in src.calibration.cameras:
+            px = cam.project(point)[0]
+            if np.isfinite(px).all() and cam.in_image(px[None])[0]:
+                named |= self.set_label(cam.id, name, float(px[0]), float(px[1]))
+        return named
 
     def _merge_names(self, names: Sequence[str]) -> None:
         new = [n for n in dict.fromkeys(names) if n not in self._names]
