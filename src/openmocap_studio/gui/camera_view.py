@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -79,6 +80,74 @@ def _ring_sprite(colour: QColor, width: float, radius: int, *, cross: float = 0.
     return pixmap
 
 
+class NameChooser(QMenu):
+    """The menu of marker names offered for one clicked marker (a camera pane's POI,
+    a 3D marker): a disabled title, the names (checkable, ``data()`` the name,
+    ``notes[name]`` appended to its text), then *Other name…* to type one.
+
+    ``chosen(name)`` is called when a name is picked; ``closed()`` once the menu has
+    hidden (after ``chosen`` when a name was picked, so it is a cancel when none
+    was). The menu hides before it emits the picked action's signal, hence the
+    deferred call; while *Other name…*'s dialog is open, ``closed`` waits for it.
+    """
+
+    def __init__(
+        self,
+        parent: QWidget,
+        title: str,
+        names: Sequence[str],
+        *,
+        chosen: Callable[[str], None],
+        closed: Callable[[], None],
+        notes: Mapping[str, str] | None = None,
+        checked: Collection[str] = (),
+    ) -> None:
+        super().__init__(parent)
+        self.setObjectName("nameChooser")
+        self._chosen, self._closed = chosen, closed
+        self._asking = False
+        self._hidden_while_asking = False
+        heading = self.addAction(title)
+        heading.setEnabled(False)
+        self.addSeparator()
+        notes = notes or {}
+        for name in names:
+            note = notes.get(name)
+            action = self.addAction(f"{name}  ({note})" if note else name)
+            action.setCheckable(True)
+            action.setChecked(name in checked)
+            action.setData(name)
+            action.triggered.connect(lambda _=False, n=name: self._chosen(n))
+        if names:
+            self.addSeparator()
+        other = self.addAction("Other name…")
+        other.setObjectName("otherName")
+        other.triggered.connect(self._ask_name)
+        self.aboutToHide.connect(lambda: QTimer.singleShot(0, self._after_hide))
+
+    def action_for(self, name: str) -> QAction | None:
+        """The action naming ``name`` (tests and scripts drive the menu with it)."""
+        return next((a for a in self.actions() if a.data() == name), None)
+
+    def _after_hide(self) -> None:
+        if self._asking:
+            self._hidden_while_asking = True  # closed() once the dialog has answered
+        else:
+            self._closed()
+
+    def _ask_name(self) -> None:
+        self._asking = True
+        try:
+            name, ok = QInputDialog.getText(self.parentWidget(), "Name the marker", "Marker name:")
+        finally:
+            self._asking = False
+        if ok and name.strip():
+            self._chosen(name.strip())
+        if self._hidden_while_asking:
+            self._hidden_while_asking = False
+            self._closed()
+
+
 class CameraView(QWidget):
     """The live view of camera ``camera_id`` of ``core`` (polled with :meth:`refresh`).
 
@@ -112,7 +181,7 @@ class CameraView(QWidget):
         self.paints = 0
         self.redraws = 0
         self._pending_new_frame = False
-        self.chooser: QMenu | None = None
+        self.chooser: NameChooser | None = None
         self.context_menu: QMenu | None = None
         self._choice: tuple[str, float, float] | None = None
         self._choosing_at: tuple[float, float] | None = None
@@ -481,29 +550,19 @@ class CameraView(QWidget):
             for name, k in zip(snap.tracked.names, snap.tracked.poi_index, strict=True):
                 if k >= 0:
                     on_poi[name] = int(k)
-        menu = QMenu(self)
-        menu.setObjectName("nameChooser")
-        title = menu.addAction(f"Name the marker at ({x:.1f}, {y:.1f})")
-        title.setEnabled(False)
-        menu.addSeparator()
-        names = list(self._core.names)
-        for name in names:
-            text = name
-            if on_poi.get(name) == poi:
-                text = f"{name}  (this marker)"
-            elif name in on_poi:
-                text = f"{name}  (on another marker: moves here)"
-            action = menu.addAction(text)
-            action.setCheckable(True)
-            action.setChecked(name in on_poi)
-            action.setData(name)
-            action.triggered.connect(lambda _=False, n=name: self._chosen(n))
-        if names:
-            menu.addSeparator()
-        other = menu.addAction("Other name…")
-        other.setObjectName("otherName")
-        other.triggered.connect(self._ask_name)
-        menu.aboutToHide.connect(self._chooser_hidden)
+        notes = {
+            name: "this marker" if k == poi else "on another marker: moves here"
+            for name, k in on_poi.items()
+        }
+        menu = NameChooser(
+            self,
+            f"Name the marker at ({x:.1f}, {y:.1f})",
+            list(self._core.names),
+            chosen=self._chosen,
+            closed=self._chooser_closed,
+            notes=notes,
+            checked=on_poi,
+        )
         self.chooser = menu
         self._choice = None
         self._choosing_at = (x, y)
@@ -515,18 +574,11 @@ class CameraView(QWidget):
 
     def chooser_action(self, name: str) -> QAction | None:
         """The chooser's action for ``name`` (tests and scripts drive the menu with it)."""
-        if self.chooser is None:
-            return None
-        return next((a for a in self.chooser.actions() if a.data() == name), None)
+        return self.chooser.action_for(name) if self.chooser is not None else None
 
     def close_chooser(self) -> None:
         if self.chooser is not None:
             self.chooser.close()
-
-    def _ask_name(self) -> None:
-        name, ok = QInputDialog.getText(self, "Name the marker", "Marker name:")
-        if ok and name.strip():
-            self._chosen(name.strip())
 
     def _chosen(self, name: str) -> None:
         if self._choosing_at is None:
@@ -540,10 +592,6 @@ class CameraView(QWidget):
             self.labelChosen.emit(name, x, y)
             self.message.emit(f"{self.camera_id}: {name} at ({x:.1f}, {y:.1f})")
         self._finish_choice()
-
-    def _chooser_hidden(self) -> None:
-        # The menu hides before it emits the chosen action's signal: decide later.
-        QTimer.singleShot(0, self._chooser_closed)
 
     def _chooser_closed(self) -> None:
         if self._choosing_at is not None:  # hidden without a choice: cancelled
