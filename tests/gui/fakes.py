@@ -27,6 +27,7 @@ from openmocap_studio.io.take import read_take
 from openmocap_studio.io.writers import writer_for_path
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.labels import InitialLabels, LabelClick
+from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.model.tracked import TrackedPoints
 from openmocap_studio.pipeline.capture import CAPTURE_STAGES
 from openmocap_studio.pipeline.detection import DETECTORS
@@ -463,6 +464,29 @@ class FakeCore(QObject):
 
     def latest_frame_set(self) -> FrameSetSnapshot | None:
         return self._latest_set
+
+    def publish_labelling(
+        self,
+        *,
+        reconstruction: Reconstruction | None = None,
+        unlabelled: np.ndarray | None = None,
+        confidence: np.ndarray | None = None,
+        poses: tuple = (),
+    ) -> FrameSetSnapshot:
+        """Publish a new latest frame set (a new snapshot, as the engine does) with
+        these labelling results on the last one's (or this) reconstruction."""
+        last = self._latest_set
+        rec = reconstruction if reconstruction is not None else last.reconstruction
+        snap = dataclasses.replace(
+            last,
+            reconstruction=rec,
+            unlabelled=np.zeros((0, 3)) if unlabelled is None else np.asarray(unlabelled, float),
+            confidence=np.zeros(len(rec.names)) if confidence is None else np.asarray(confidence),
+            poses=tuple(poses),
+        )
+        self._latest_set = snap
+        self._history.append(snap)
+        return snap
 
     def stage_history(self, seconds: float = 5.0) -> list[FrameSetSnapshot]:
         if not self._history:

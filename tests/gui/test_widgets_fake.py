@@ -29,7 +29,8 @@ def window(qtbot, fake_core, settings):
 def test_window_has_a_pane_per_camera_and_menus(qtbot, window, fake_core):
     assert list(window.camera_views) == fake_core.camera_ids
     titles = [a.text() for a in window.menuBar().actions()]
-    assert titles == ["&File", "&Edit", "&Capture", "&Algorithms", "&Windows", "&Help"]
+    menus = ["&File", "&Edit", "&Labelling", "&Capture", "&Algorithms", "&Windows", "&Help"]
+    assert titles == menus
     assert window.record_action.shortcut().toString() == "Ctrl+R"
     assert window.stop_record_action.shortcut().toString() == "Ctrl+Shift+R"
     for stage in ("detector", "tracker", "reconstructor"):

@@ -1,6 +1,8 @@
 """Diagnostics window: per-stage processing time of the last seconds as a stacked
 area plot (the OpenMoCap paper's Figure 13: detect, track, reconstruct, write),
-the frame-to-3D latency, and each camera's measured fps, latency and drops.
+the frame-to-3D latency, each camera's measured fps, latency and drops, and each
+marker's label confidence in the latest frame set (lowest first: the names to
+check).
 
 The plot is the most expensive thing the GUI thread draws (pyqtgraph paths and
 axes in Python), so it is redrawn only when a new frame set came, from at most
@@ -15,11 +17,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QModelIndex, QRect, Qt
+from PySide6.QtGui import QColor, QPainter
 from PySide6.QtWidgets import (
     QHeaderView,
     QLabel,
     QSplitter,
+    QStyledItemDelegate,
+    QStyleOptionViewItem,
     QTableWidget,
     QTableWidgetItem,
     QVBoxLayout,
@@ -71,6 +76,49 @@ def binned_max(t: np.ndarray, cum: np.ndarray, points: int) -> tuple[np.ndarray,
 
 
 CAMERA_COLUMNS = ("Camera", "Resolution", "fps", "Latency ms", "Dropped", "POIs", "Status")
+CONFIDENCE_COLUMNS = ("Marker", "Label confidence")
+#: Item data role holding a confidence cell's value (float 0–1, or None: not placed).
+CONFIDENCE_ROLE = int(Qt.ItemDataRole.UserRole) + 1
+
+
+def confidence_rows(snapshot: Any) -> list[tuple[str, float | None]]:
+    """``(name, confidence 0–1)`` of a FrameSetSnapshot's placed markers, lowest
+    first (ties by name), then its names not placed this frame set as ``(name,
+    None)`` (their confidence is 0 by definition: nothing to judge)."""
+    if snapshot is None:
+        return []
+    rec = snapshot.reconstruction
+    conf = np.asarray(snapshot.confidence, np.float64).reshape(-1)
+    if len(conf) != len(rec.names):  # a snapshot without confidences: nothing to show
+        return []
+    valid = rec.valid
+    placed = sorted(
+        (
+            (float(np.clip(c, 0.0, 1.0)), n)
+            for n, c, ok in zip(rec.names, conf, valid, strict=True)
+            if ok
+        )
+    )
+    missing = [(n, None) for n, ok in zip(rec.names, valid, strict=True) if not ok]
+    return [(n, c) for c, n in placed] + missing
+
+
+def confidence_colour(value: float) -> QColor:
+    """Red (0) through yellow (0.5) to green (1)."""
+    return QColor.fromHsvF(max(0.0, min(1.0, value)) / 3.0, 0.75, 0.85)
+
+
+class ConfidenceBar(QStyledItemDelegate):
+    """Draws a confidence cell as a bar as long as its value, in its colour, under the
+    number (the text of the cell)."""
+
+    def paint(self, painter: QPainter, option: QStyleOptionViewItem, index: QModelIndex) -> None:
+        value = index.data(CONFIDENCE_ROLE)
+        if isinstance(value, float):
+            r = option.rect.adjusted(2, 3, -2, -3)
+            bar = QRect(r.x(), r.y(), round(r.width() * value), r.height())
+            painter.fillRect(bar, confidence_colour(value))
+        super().paint(painter, option, index)
 
 
 def stacked_series(history: list[Any]) -> tuple[np.ndarray, list[str], np.ndarray]:
@@ -122,6 +170,22 @@ class DiagnosticsView(QWidget):
         self.table.verticalHeader().setVisible(False)
         self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
+        self.confidence_table = QTableWidget(0, len(CONFIDENCE_COLUMNS))
+        self.confidence_table.setObjectName("labelConfidence")
+        self.confidence_table.setHorizontalHeaderLabels(list(CONFIDENCE_COLUMNS))
+        self.confidence_table.verticalHeader().setVisible(False)
+        self.confidence_table.horizontalHeader().setSectionResizeMode(
+            QHeaderView.ResizeMode.Stretch
+        )
+        self.confidence_table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
+        # No selection: its highlight would hide the bars.
+        self.confidence_table.setSelectionMode(QTableWidget.SelectionMode.NoSelection)
+        self.confidence_table.setItemDelegateForColumn(1, ConfidenceBar(self.confidence_table))
+        self.confidence_table.setToolTip(
+            "How well each named marker's distances to the others fit (1: as expected), "
+            "lowest first; names not placed in the latest frame set at the end"
+        )
+        self._confidence_shown: Any = None  # the frame set listed (identity)
         top = QWidget()
         lay = QVBoxLayout(top)
         lay.setContentsMargins(0, 0, 0, 0)
@@ -129,7 +193,12 @@ class DiagnosticsView(QWidget):
         lay.addWidget(self.summary)
         split = QSplitter(Qt.Orientation.Vertical)
         split.addWidget(top)
-        split.addWidget(self.table)
+        bottom = QSplitter(Qt.Orientation.Horizontal)
+        bottom.addWidget(self.table)
+        bottom.addWidget(self.confidence_table)
+        bottom.setStretchFactor(0, 3)
+        bottom.setStretchFactor(1, 1)
+        split.addWidget(bottom)
         split.setStretchFactor(0, 3)
         split.setStretchFactor(1, 1)
         layout = QVBoxLayout(self)
@@ -167,6 +236,7 @@ class DiagnosticsView(QWidget):
             self.redraws += 1
             self._plot(history)
         self._refresh_table()
+        self._refresh_confidence()
         return new
 
     def _plot(self, history: list[Any]) -> None:
@@ -225,3 +295,33 @@ class DiagnosticsView(QWidget):
                     self.table.setItem(row, col, QTableWidgetItem(text))
                 elif item.text() != text:
                     item.setText(text)
+
+    def _refresh_confidence(self) -> None:
+        """List the latest frame set's names by confidence, for a new frame set only,
+        setting only the cells whose text changed."""
+        snap = self._core.latest_frame_set()
+        if snap is self._confidence_shown:
+            return
+        self._confidence_shown = snap
+        rows = confidence_rows(snap)
+        table = self.confidence_table
+        if table.rowCount() != len(rows):
+            table.setRowCount(len(rows))
+        for row, (name, value) in enumerate(rows):
+            text = "not placed" if value is None else f"{value:.2f}"
+            for col, cell in enumerate((name, text)):
+                item = table.item(row, col)
+                if item is None:
+                    item = QTableWidgetItem(cell)
+                    table.setItem(row, col, item)
+                elif item.text() != cell:
+                    item.setText(cell)
+            item = table.item(row, 1)
+            if item.data(CONFIDENCE_ROLE) != value:
+                item.setData(CONFIDENCE_ROLE, value)
+                item.setForeground(QColor(120, 120, 120) if value is None else QColor(20, 20, 20))
+
+    def confidence_listed(self) -> list[tuple[str, str]]:
+        """The confidence table's rows as shown: ``(name, text)``."""
+        table = self.confidence_table
+        return [(table.item(r, 0).text(), table.item(r, 1).text()) for r in range(table.rowCount())]

@@ -1,4 +1,5 @@
-"""The 3D visualization window: floor grid (mm, Z up), markers, bones, camera frustums.
+"""The 3D visualization window: floor grid (mm, Z up), markers, bones, camera
+frustums, the unlabelled 3D markers (grey) and the rigid bodies' poses (RGB axes).
 
 pyqtgraph's GL items, drawn off screen (gui/offscreen_gl.py: a QOpenGLWidget
 would make Qt compose the whole window through OpenGL on every camera pane's
@@ -6,7 +7,9 @@ repaint); items are updated with ``setData`` from the main window's poll timer
 (:meth:`VisualizationView.refresh`), never per camera frame, and only when the
 core has a new frame set: under Xvfb the GL is software (llvmpipe), so a frame
 drawn for nothing costs two cores' worth of threads.
-Drag orbits, wheel zooms, right-click → "Reset view".
+Drag orbits, wheel zooms, right-click → "Reset view"; a click on a marker (named
+or grey) opens the camera panes' name chooser and names it through
+``core.set_label_3d``.
 """
 
 from __future__ import annotations
@@ -15,10 +18,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyqtgraph.opengl as gl
-from PySide6.QtCore import QPointF, Qt
-from PySide6.QtGui import QAction, QColor, QImage, QPainter, QVector3D
+from PySide6.QtCore import QPoint, QPointF, Qt, Signal
+from PySide6.QtGui import QAction, QColor, QImage, QMouseEvent, QPainter, QVector3D
 from PySide6.QtWidgets import QWidget
 
+from openmocap_studio.gui.camera_view import DRAG_THRESHOLD_PX, NameChooser
 from openmocap_studio.gui.common import default_core, safe_disconnect
 from openmocap_studio.gui.offscreen_gl import OffscreenGLView
 
@@ -31,6 +35,16 @@ MARKER_RGB8 = (255, 140, 0)
 BONE_RGBA = (0.85, 0.9, 0.95, 0.9)
 FRUSTUM_RGBA = (0.3, 0.75, 1.0, 0.9)
 MARKER_SIZE_PX = 9.0
+#: Unlabelled 3D markers: grey and smaller than the named ones (no name fits them).
+UNLABELLED_RGBA = (0.65, 0.65, 0.65, 1.0)
+UNLABELLED_RGB8 = (166, 166, 166)
+UNLABELLED_SIZE_PX = 6.0
+#: A rigid body's axes: x red, y green, z blue, this long (mm), with its name.
+BODY_AXIS_MM = 100.0
+BODY_AXIS_RGBA = ((1.0, 0.0, 0.0, 1.0), (0.0, 1.0, 0.0, 1.0), (0.0, 0.0, 1.0, 1.0))
+BODY_LABEL_RGB = (235, 235, 235)
+#: A click picks the nearest drawn marker within this many widget px.
+PICK_RADIUS_PX = 10.0
 GRID_SPACING_MM = 500.0
 BACKGROUND = (24, 26, 30)
 CAMERA_LABEL_RGB = (120, 200, 255)
@@ -57,6 +71,24 @@ def frustum_segments(calibration: Any, depth_mm: float) -> np.ndarray:
     return np.asarray(segments, np.float64).reshape(-1, 3)
 
 
+def body_axes_segments(poses: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(6 P, 3)`` mm segment end points and ``(6 P, 4)`` RGBA of the P found poses'
+    axes: from each body's origin along its rotation's columns (the body's x, y, z in
+    the world), :data:`BODY_AXIS_MM` long, coloured x red, y green, z blue."""
+    found = [p for p in poses if p is not None]
+    pos = np.zeros((6 * len(found), 3))
+    colour = np.zeros((6 * len(found), 4))
+    for k, pose in enumerate(found):
+        origin = np.asarray(pose.position_mm, np.float64)
+        rotation = np.asarray(pose.rotation, np.float64)
+        for a in range(3):
+            row = 6 * k + 2 * a
+            pos[row] = origin
+            pos[row + 1] = origin + BODY_AXIS_MM * rotation[:, a]
+            colour[row : row + 2] = BODY_AXIS_RGBA[a]
+    return pos, colour
+
+
 def count_colour_blobs(image: QImage, rgb: tuple[int, int, int], tolerance: int = 40) -> int:
     """Connected blobs of pixels within ``tolerance`` (per channel) of ``rgb`` in ``image``."""
     import cv2
@@ -71,7 +103,13 @@ def count_colour_blobs(image: QImage, rgb: tuple[int, int, int], tolerance: int 
 
 
 class VisualizationView(OffscreenGLView):
-    """The core's latest reconstruction in 3D, with the rig that sees it."""
+    """The core's latest reconstruction in 3D, with the rig that sees it.
+
+    Signals:
+        message(str): a one-line note for the status bar (e.g. a name not taken).
+    """
+
+    message = Signal(str)
 
     def __init__(self, parent: QWidget | None = None, core: StudioCore | None = None) -> None:
         super().__init__(parent)
@@ -95,6 +133,26 @@ class VisualizationView(OffscreenGLView):
         self._markers.setGLOptions("opaque")
         self._markers.setVisible(False)
         self.addItem(self._markers)
+        self.unlabelled_item = gl.GLScatterPlotItem(
+            size=UNLABELLED_SIZE_PX, color=UNLABELLED_RGBA, pxMode=True
+        )
+        self.unlabelled_item.setGLOptions("opaque")
+        self.unlabelled_item.setVisible(False)
+        self.addItem(self.unlabelled_item)
+        self.body_axes_item = gl.GLLinePlotItem(mode="lines", width=3.0, glOptions="opaque")
+        self.body_axes_item.setVisible(False)
+        self.addItem(self.body_axes_item)
+        #: (body name, (3,) mm) of each found rigid body, its name drawn over the scene
+        self._body_labels: list[tuple[str, np.ndarray]] = []
+        #: what a click can pick: (N, 3) mm of the drawn markers and their names
+        #: (None for an unlabelled one), from the last refresh
+        self._pick_xyz = np.zeros((0, 3))
+        self._pick_names: list[str | None] = []
+        self._press: QPointF | None = None
+        self._dragged = False
+        self.chooser: NameChooser | None = None
+        self._choosing_xyz: np.ndarray | None = None
+        self._resume_after_choice = False
         #: (camera id, (3,) mm) of each camera's label, drawn over the scene
         self._labels: list[tuple[str, np.ndarray]] = []
         self._shown: Any = None
@@ -165,13 +223,14 @@ class VisualizationView(OffscreenGLView):
         super().paintGL(*args, **kwargs)
 
     def paint_overlay(self, painter: QPainter) -> None:
-        if not self._labels:
-            return
-        painter.setPen(QColor(*CAMERA_LABEL_RGB))
-        where = self.project(np.array([p for _, p in self._labels]))
-        for (name, _), (x, y) in zip(self._labels, where, strict=True):
-            if np.isfinite(x):
-                painter.drawText(QPointF(x, y), name)
+        for labels, rgb in ((self._labels, CAMERA_LABEL_RGB), (self._body_labels, BODY_LABEL_RGB)):
+            if not labels:
+                continue
+            painter.setPen(QColor(*rgb))
+            where = self.project(np.array([p for _, p in labels]))
+            for (name, _), (x, y) in zip(labels, where, strict=True):
+                if np.isfinite(x):
+                    painter.drawText(QPointF(x, y), name)
 
     def refresh(self) -> bool:
         """Show the latest frame set and schedule one repaint, when it is a new one
@@ -195,8 +254,33 @@ class VisualizationView(OffscreenGLView):
             self._bones.setData(pos=segments)
         if self._bones.visible() != bool(self._bone_count):
             self._bones.setVisible(bool(self._bone_count))
+        unlabelled = np.asarray(snap.unlabelled, np.float64).reshape(-1, 3)
+        unlabelled = unlabelled[np.all(np.isfinite(unlabelled), axis=1)]
+        if len(unlabelled):
+            self.unlabelled_item.setData(
+                pos=unlabelled, color=UNLABELLED_RGBA, size=UNLABELLED_SIZE_PX
+            )
+        if self.unlabelled_item.visible() != bool(len(unlabelled)):
+            self.unlabelled_item.setVisible(bool(len(unlabelled)))
+        self._draw_poses(snap.poses)
+        self._pick_xyz = np.vstack([pos, unlabelled])
+        self._pick_names = [n for n, ok in zip(rec.names, valid, strict=True) if ok]
+        self._pick_names += [None] * len(unlabelled)
         self.update()  # setData asks too; Qt merges them into one frame
         return True
+
+    def _draw_poses(self, poses: Any) -> None:
+        segments, colours = body_axes_segments(poses)
+        if len(segments):
+            self.body_axes_item.setData(pos=segments, color=colours)
+        if self.body_axes_item.visible() != bool(len(segments)):
+            self.body_axes_item.setVisible(bool(len(segments)))
+        # The name just off the tip of the body's z axis.
+        self._body_labels = [
+            (p.body, np.asarray(p.position_mm) + 1.1 * BODY_AXIS_MM * np.asarray(p.rotation)[:, 2])
+            for p in poses
+            if p is not None
+        ]
 
     def _bone_segments(self, rec: Any) -> np.ndarray:
         bones = self._core.bones
@@ -214,6 +298,103 @@ class VisualizationView(OffscreenGLView):
         idx = np.array(ends).reshape(-1)
         return rec.xyz[idx]
 
+    # ---------------------------------------------------------- click-to-name
+    def mousePressEvent(self, ev: QMouseEvent) -> None:
+        if ev.button() == Qt.MouseButton.LeftButton:
+            self._press, self._dragged = ev.position(), False
+        super().mousePressEvent(ev)
+
+    def mouseMoveEvent(self, ev: QMouseEvent) -> None:
+        if self._press is not None and not self._dragged:
+            moved = ev.position() - self._press
+            self._dragged = abs(moved.x()) + abs(moved.y()) >= DRAG_THRESHOLD_PX
+        super().mouseMoveEvent(ev)  # orbits
+
+    def mouseReleaseEvent(self, ev: QMouseEvent) -> None:
+        click = ev.button() == Qt.MouseButton.LeftButton and self._press is not None
+        if click and not self._dragged:
+            self.click_at(ev.position())
+        self._press = None
+        super().mouseReleaseEvent(ev)
+
+    def marker_at(self, pos: QPointF | QPoint) -> tuple[str | None, np.ndarray] | None:
+        """The drawn marker nearest a widget position within :data:`PICK_RADIUS_PX`:
+        ``(name or None when unlabelled, (3,) mm)``, or None."""
+        if not len(self._pick_xyz):
+            return None
+        d = np.linalg.norm(self.project(self._pick_xyz) - [pos.x(), pos.y()], axis=1)
+        d = np.where(np.isfinite(d), d, np.inf)
+        k = int(np.argmin(d))
+        if d[k] > PICK_RADIUS_PX:
+            return None
+        return self._pick_names[k], self._pick_xyz[k].copy()
+
+    def click_at(self, pos: QPointF | QPoint) -> NameChooser | None:
+        """A left click: on a marker open the chooser of names, elsewhere nothing
+        (a click in empty space is how an orbit starts)."""
+        hit = self.marker_at(pos)
+        if hit is None:
+            return None
+        return self.open_chooser(hit[0], hit[1], self.mapToGlobal(QPointF(pos).toPoint()))
+
+    def open_chooser(self, current: str | None, xyz: np.ndarray, global_pos: QPoint) -> NameChooser:
+        """Offer the core's names for the 3D marker at ``xyz`` (mm) named ``current``
+        (None: unlabelled). Names placed in the latest frame set are checked. Playback
+        pauses while the menu is open, so the marker stays where it was clicked."""
+        self.close_chooser()
+        placed = {n for n in self._pick_names if n is not None}
+        notes = {
+            n: "this marker" if n == current else "on another marker: moves here" for n in placed
+        }
+        x, y, z = (float(v) for v in xyz)
+        menu = NameChooser(
+            self,
+            f"Name the 3D marker at ({x:.0f}, {y:.0f}, {z:.0f}) mm",
+            list(self._core.names),
+            chosen=self._chosen,
+            closed=self._chooser_closed,
+            notes=notes,
+            checked=placed,
+        )
+        self.chooser = menu
+        self._choosing_xyz = np.asarray(xyz, np.float64)
+        if self._core.is_playing:
+            self._core.pause()
+            self._resume_after_choice = True
+        menu.popup(global_pos)
+        return menu
+
+    def close_chooser(self) -> None:
+        if self.chooser is not None:
+            self.chooser.close()
+
+    def _chosen(self, name: str) -> None:
+        xyz, self._choosing_xyz = self._choosing_xyz, None
+        if xyz is None:
+            return
+        x, y, z = (float(v) for v in xyz)
+        if self._core.set_label_3d(name, (x, y, z)):
+            self.message.emit(f"3D: {name} at ({x:.0f}, {y:.0f}, {z:.0f}) mm")
+        else:
+            self.message.emit(
+                f"3D: no camera has a marker at ({x:.0f}, {y:.0f}, {z:.0f}) mm to name {name}"
+            )
+        self._finish_choice()
+
+    def _chooser_closed(self) -> None:
+        if self._choosing_xyz is not None:  # hidden without a choice: cancelled
+            self._choosing_xyz = None
+            self._finish_choice()
+        if self.chooser is not None and not self.chooser.isVisible():
+            self.chooser.deleteLater()
+            self.chooser = None
+
+    def _finish_choice(self) -> None:
+        if self._resume_after_choice:
+            self._resume_after_choice = False
+            self._core.play()
+
+    # ----------------------------------------------------------------- tests
     def drawn_point_count(self) -> int:
         """Markers given to the scatter item by the last refresh."""
         return self._count
@@ -225,3 +406,7 @@ class VisualizationView(OffscreenGLView):
     def marker_blobs_on_screen(self) -> int:
         """Render now and count the marker-coloured blobs in the framebuffer."""
         return count_colour_blobs(self.readQImage(), MARKER_RGB8)
+
+    def unlabelled_blobs_on_screen(self) -> int:
+        """Render now and count the grey (unlabelled marker) blobs in the framebuffer."""
+        return count_colour_blobs(self.readQImage(), UNLABELLED_RGB8, tolerance=25)

@@ -230,6 +230,11 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(f"3D view unavailable: {exc}")
             return
         self.gl_view = VisualizationView(core=self._core)
+        self.gl_view.message.connect(self._status_message)
+        # Its context menu (the view's actions): Reset view, then the labelling.
+        separator = QAction(self.gl_view)
+        separator.setSeparator(True)
+        self.gl_view.addActions([separator, self.create_rigid_body_action])
         self.gl_window = self._add_window(self.gl_view, "3D visualization", "view3d")
         self._rebuild_windows_menu()
 
@@ -357,6 +362,21 @@ class MainWindow(QMainWindow):
         )
         self.load_labels_action = a("&Load labels…", self._load_labels_dialog)
         self.save_labels_action = a("Sa&ve labels…", self._save_labels_dialog)
+        self.load_marker_set_action = a(
+            "Load &marker set…",
+            self._load_marker_set_dialog,
+            tip="Label with no clicks from a marker set (markers, segments, rigid bodies)",
+        )
+        self.save_marker_set_action = a(
+            "Save marker se&t…",
+            self._save_marker_set_dialog,
+            tip="The marker set in use, or one learned from the last seconds' frame sets",
+        )
+        self.create_rigid_body_action = a(
+            "Create &rigid body…",
+            self.open_rigid_body_dialog,
+            tip="Make a rigid body of named markers at their latest positions",
+        )
         self.quit_action = a("&Quit", self.close, QKeySequence.StandardKey.Quit)
         self.stream_action = a(
             "Stream &OSC…",
@@ -407,6 +427,7 @@ class MainWindow(QMainWindow):
         file.addActions([self.load_skeleton_action, self.load_names_action])
         file.addSeparator()
         file.addActions([self.load_labels_action, self.save_labels_action])
+        file.addActions([self.load_marker_set_action, self.save_marker_set_action])
         file.addSeparator()
         from openmocap_studio.gui.edit_menu import EditMenu
         from openmocap_studio.gui.export_dialog import open_export_dialog
@@ -418,6 +439,10 @@ class MainWindow(QMainWindow):
         file.addAction(self.quit_action)
         self.edit_menu = EditMenu(self)
         bar.addMenu(self.edit_menu)
+        self.labelling_menu = bar.addMenu("&Labelling")
+        self.labelling_menu.addAction(self.create_rigid_body_action)
+        self.labelling_menu.addSeparator()
+        self.labelling_menu.addActions([self.load_marker_set_action, self.save_marker_set_action])
         capture = bar.addMenu("&Capture")
         capture.addActions([self.record_action, self.stop_record_action])
         capture.addSeparator()
@@ -848,6 +873,26 @@ class MainWindow(QMainWindow):
     def save_labels(self, path: str | Path) -> bool:
         return self._guard(lambda: self._core.save_labels(path))
 
+    def load_marker_set(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._core.load_marker_set(path))
+
+    def save_marker_set(self, path: str | Path) -> bool:
+        return self._guard(lambda: self._core.save_marker_set(path))
+
+    def open_rigid_body_dialog(self) -> QDialog:
+        """Labelling → Create rigid body… (one, non-modal; lists the names placed in
+        the latest frame set each time it is opened)."""
+        from openmocap_studio.gui.rigid_body_dialog import RigidBodyDialog
+
+        dialog = getattr(self, "_rigid_body_dialog", None)
+        if dialog is None:
+            dialog = self._rigid_body_dialog = RigidBodyDialog(self, core=self._core)
+        else:
+            dialog.reload()
+        dialog.show()
+        dialog.raise_()
+        return dialog
+
     def _open_take_dialog(self) -> None:
         path = QFileDialog.getExistingDirectory(self, "Open take folder")
         if path:
@@ -877,6 +922,16 @@ class MainWindow(QMainWindow):
 
     def _save_labels_dialog(self) -> None:
         self._file_dialog("Save labels", "Labels (*.json)", self.save_labels, save=True)
+
+    def _load_marker_set_dialog(self) -> None:
+        self._file_dialog(
+            "Load marker set", "Marker sets (*.json);;All files (*)", self.load_marker_set
+        )
+
+    def _save_marker_set_dialog(self) -> None:
+        self._file_dialog(
+            "Save marker set", "Marker sets (*.json)", self.save_marker_set, save=True
+        )
 
     def open_calibration(self) -> QDialog:
         """The calibration dialog (one, non-modal: the panes keep running behind it)."""
@@ -982,6 +1037,8 @@ class MainWindow(QMainWindow):
         self._timer.stop()
         for view in self.camera_views.values():
             view.close_chooser()
+        if self.gl_view is not None:
+            self.gl_view.close_chooser()
         self._disconnect_core()
         self._core.stop()
 
