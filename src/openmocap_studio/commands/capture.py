@@ -53,6 +53,11 @@ def add_top_level_options(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--calibration", metavar="CAL.json", help="the rig's calibration (--hub)")
     g.add_argument("--labels", metavar="LABELS.json", help="initial labels (--hub)")
+    g.add_argument(
+        "--markerset",
+        metavar="MARKERSET.json",
+        help="label with no clicks from this marker set (spec §7; --hub, --take)",
+    )
     g.add_argument("--keys", metavar="DIR", help="CURVE keys of `openmocap-studio keys` (--hub)")
     g.add_argument("--duration", type=float, metavar="S", help="seconds to capture (synthetic)")
     g.add_argument("-o", "--output", metavar="OUT", help="recording: .trc or .csv")
@@ -103,6 +108,7 @@ def configure_studio_core(core: Any, args: argparse.Namespace) -> Path:
         use_hub_from_args(core, args)
     elif take:
         core.open_take(take)
+        load_marker_set_from_args(core, args)
     else:
         rig = core.settings().synthetic
         core.use_synthetic_rig(
@@ -131,6 +137,14 @@ def use_hub_from_args(core: Any, args: argparse.Namespace) -> None:
     fps = getattr(args, "fps", None) or 100.0
     core.use_hub(args.hub, calibration, labels=labels, keys_dir=getattr(args, "keys", None),
                  fps=fps)  # fmt: skip
+    load_marker_set_from_args(core, args)
+
+
+def load_marker_set_from_args(core: Any, args: argparse.Namespace) -> None:
+    """``--markerset M.json``: the labeller fits it (after the source is chosen: a new
+    source forgets the marker set of the last one)."""
+    if getattr(args, "markerset", None):
+        core.load_marker_set(args.markerset)
 
 
 def apply_detector_options(core: Any, args: argparse.Namespace) -> None:
@@ -171,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
             core.open_take(args.take, realtime=False)
             if core.calibration is None:
                 raise InputError("has no calibration.json (calibrate the take first)", args.take)
+            load_marker_set_from_args(core, args)
         capture = ScriptedCapture.from_args(core, args)
         capture.start()  # before the core: recorded from the first frame
         core.start()

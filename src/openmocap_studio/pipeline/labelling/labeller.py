@@ -185,20 +185,22 @@ class _PairStats:
         self._reference_count = 0
 
     def add(self, xyz: np.ndarray, ok: np.ndarray) -> None:
-        idx = np.flatnonzero(ok)
-        if len(idx) < 2:
+        """One frame set's named markers ``xyz`` ``(M, 3)`` mm, ``ok`` ``(M,)`` placed."""
+        if ok.sum() < 2:
             return
-        p = xyz[idx]
-        d = np.linalg.norm(p[:, None] - p[None], axis=2)
-        sel = np.ix_(idx, idx)
-        self.count[sel] += 1
-        self.total[sel] += d
-        self.total_sq[sel] += d * d
-        self.min[sel] = np.minimum(self.min[sel], d)
-        self.max[sel] = np.maximum(self.max[sel], d)
-        if len(idx) > self._reference_count:
-            self._reference_count = len(idx)
-            self.reference = np.where(ok[:, None], xyz, np.nan)
+        p = np.where(ok[:, None], xyz, np.nan)
+        d = np.linalg.norm(p[:, None] - p[None], axis=2)  # (M, M), NaN for the unplaced
+        seen = np.isfinite(d)
+        d0 = np.where(seen, d, 0.0)
+        self.count += seen
+        self.total += d0
+        self.total_sq += d0 * d0
+        np.fmin(self.min, d, out=self.min)  # fmin/fmax skip the NaNs
+        np.fmax(self.max, d, out=self.max)
+        n_ok = int(ok.sum())
+        if n_ok > self._reference_count:
+            self._reference_count = n_ok
+            self.reference = p
 
     def ranges(
         self, min_count: int, max_std: float, margin: float
@@ -263,6 +265,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._frames = 0
         self._last_index: int | None = None
         self._recovering_until = -1
+        self._confidence: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0))
 
     def _slots_of(self, names: tuple[str, ...]) -> np.ndarray:
         """``(N,)`` int64: the slot of each name, -1 if not one of ours (cached: the
@@ -331,18 +334,31 @@ class MarkerSetLabeller(AbstractLabeller):
         gap = rec.index - self._last_index if self._last_index is not None else 1
         self._last_index = rec.index
         relabel = gap > p.relabel_gap_frames
-        if len(slots) >= 2:
+        # What the clicks taught (no marker set) is trusted around a stall only: in
+        # between, the clicks' own path runs as it always did (its ranges come from
+        # a few seconds of motion; the next motion may stretch them).
+        taught_only = self.marker_set is None
+        recovering = relabel or rec.index <= self._recovering_until
+        check = not taught_only or recovering or self._frames % _LEARN_EVERY == 0
+        if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
+            self._confidence = (slots, confidence[slots].copy())
             bad = slots[(broken >= 2) & (2 * broken > hard)]
+            if taught_only and not recovering:
+                bad = bad[:0]
             # Many at once: a marker set can say who is who again; what the clicks
             # taught (bones of a symmetric body) may not tell left from right.
-            relabel |= self.marker_set is not None and len(bad) >= max(3, len(slots) // 10)
+            relabel |= not taught_only and len(bad) >= max(3, len(slots) // 10)
             if len(bad) and not relabel:
                 dropped = [self.names[s] for s in bad]
                 valid[bad] = False
                 xyz[bad] = np.nan
                 confidence[bad] = 0.0
+        elif len(slots) >= 2:  # between checks: the last one's, for the markers still placed
+            last_slots, last_conf = self._confidence
+            keep = valid[last_slots]
+            confidence[last_slots[keep]] = last_conf[keep]
         elif len(slots):
             confidence[slots] = 0.5
         doubted = np.zeros(n, bool)
@@ -358,13 +374,12 @@ class MarkerSetLabeller(AbstractLabeller):
         # 2. The POIs left over: views of named markers that their 3D point did not
         # use go back to them; the rest, in 3D.
         free_mask = [~np.asarray(h, bool) for h in held]
-        # What the clicks taught (no marker set) is trusted for a stall only: in
-        # between, the clicks' own path runs as it always did.
-        taught_only = self.marker_set is None
         if any(f.any() for f in free_mask) and not taught_only:
             self._attach_views(rec, slot_of_rec, valid, pois_px, free_mask, repairs)
         free = [np.asarray(px)[f] for px, f in zip(pois_px, free_mask, strict=True)]
         seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
+        if taught_only and not recovering and self._frames % _LEARN_EVERY:
+            free = [f[:0] for f in free]  # nothing to name: the grey points every 2nd set
         points = self._anonymous.reconstruct(free, seeds)
         if len(points) or len(self._tracks):
             track_ids = self._tracks.update(points.xyz, rec.index)
@@ -380,7 +395,7 @@ class MarkerSetLabeller(AbstractLabeller):
             usable = points.n_views >= 2  # no track history to wait for
         if relabel:
             self._recovering_until = rec.index + _RECOVERY_FRAMES
-        recovering = rec.index <= self._recovering_until
+            recovering = True
         if len(wanted) and np.any(usable) and (recovering or not taught_only):
             named = self._name_points(bounds, xyz, valid, wanted, points, usable)
         if np.any(doubted):
@@ -426,13 +441,16 @@ class MarkerSetLabeller(AbstractLabeller):
         for s in np.flatnonzero(doubted):
             if s in named:
                 continue
-            keep = len(anchors) >= self.params.min_anchors
-            if keep:
+            # What the clicks taught knows few pairs: a name it cannot judge stays.
+            taught_only = self.marker_set is None
+            keep = len(anchors) >= self.params.min_anchors or taught_only
+            if len(anchors):
                 feasible, support, violations = candidate_scores(
                     bounds, anchors, anchor_xyz, np.array([s]), xyz[s][None]
                 )
                 near = np.linalg.norm(anchor_xyz - xyz[s], axis=1) < 5.0
-                keep = bool(feasible[0, 0] and violations[0, 0] == 0 and support[0, 0] >= 2)
+                enough = support[0, 0] >= 2 or taught_only
+                keep &= bool(feasible[0, 0] and violations[0, 0] == 0 and enough)
                 keep &= not near.any()
             if not keep:
                 dropped.append(self.names[s])

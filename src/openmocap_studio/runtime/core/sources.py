@@ -68,12 +68,15 @@ class SourcesMixin:
         labelled: bool = True,
         width: int = 640,
         height: int = 480,
+        clicks: bool = False,
     ) -> None:
         """The demo hardware: ``n_cameras`` synthetic cameras round ``scene`` (a
         built-in name or a TRC file) at ``fps``. ``realtime`` cameras run free at
         their rate; otherwise the rig runs in lockstep as fast as it goes
-        (deterministic). ``labelled``: start with every marker named (the true
-        clicks at frame 0, applied on the first frame)."""
+        (deterministic). ``labelled``: the rig names its markers itself from the
+        start, with no clicks: the labeller fits the subject's marker set, learned
+        from the scene's first seconds (as a subject calibration would); with
+        ``clicks``, the true clicks at frame 0 instead (applied on the first frame)."""
         from openmocap_studio.cameras.rig import SyntheticRig
         from openmocap_studio.cameras.scenes import scene_from_name_or_file
         from openmocap_studio.cameras.synth_take import initial_labels
@@ -87,7 +90,8 @@ class SourcesMixin:
         cameras = rig.cameras(
             noise_sigma=noise_sigma, seed=seed, realtime=realtime, fps=fps, loop=True
         )
-        labels = initial_labels(cameras, 0) if labelled else None
+        labels = initial_labels(cameras, 0) if labelled and clicks else None
+        marker_set = _subject_marker_set(the_scene) if labelled and not clicks else None
         rate = float(fps)
         self._set_source(
             Source(
@@ -105,6 +109,7 @@ class SourcesMixin:
             extra_names=the_scene.names,
         )
         self._name_order = list(the_scene.names)
+        self._marker_set = marker_set
         self._settings = dataclasses.replace(
             self._settings, synthetic=SyntheticSettings(int(n_cameras), str(scene), rate)
         )
@@ -329,6 +334,7 @@ class SourcesMixin:
         self._vcs = {}
         self._capture = None
         self._initial_labels = labels
+        self._marker_set = None  # a marker set belongs to its subject: load it again
         self._extra_names = []
         self._name_order: list[str] = []
         self._start_position = 0
@@ -370,3 +376,13 @@ class SourcesMixin:
 
         warn_damaged(error)
         self.error.emit(error.warning)
+
+
+def _subject_marker_set(scene: Any) -> Any:
+    """The scene subject's marker set, learned from its first seconds (at most 3 s)."""
+    from openmocap_studio.pipeline.labelling.learn import learn_marker_set
+
+    frames = int(3 * scene.rate_hz)
+    if scene.n_frames is not None:
+        frames = min(frames, scene.n_frames)
+    return learn_marker_set(scene.trajectories(frames))
