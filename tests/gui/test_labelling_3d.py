@@ -182,3 +182,56 @@ def test_choosing_pauses_playback_and_resumes_it(qtbot, gl_view, fake_core, monk
     assert fake_core.is_playing
     fake_core.pause()
     gl_view.close_chooser()
+
+
+def test_on_the_real_core_a_grey_marker_clicked_and_named_is_placed(qtbot, gl_available, settings):
+    """The engine (threads, lockstep synthetic walker): at frame 3 one 3D marker
+    has no name (RightCollar is not placed); naming the grey point in the 3D view
+    places it from the next frame set on."""
+    from openmocap_studio.gui.main_window import MainWindow
+    from openmocap_studio.runtime.core import MocapCore
+
+    MocapCore.reset_instance()
+    core = MocapCore.instance()
+    core.use_synthetic_rig(4, "walking", 100.0, realtime=False, labelled=True)
+    core.start(playing=False)
+    win = MainWindow(core=core, settings=settings)
+    win.error_dialogs = False
+    qtbot.addWidget(win)
+    win.show()
+    qtbot.waitExposed(win)
+    view = win.gl_view
+    try:
+
+        def step_to(index: int) -> None:
+            while core.position < index:
+                target = core.position + 1  # a step is asked for, not done, on return
+                core.step(1)
+                qtbot.waitUntil(
+                    lambda t=target: core.position == t and core.latest_frame_set().index == t,
+                    timeout=20000,
+                )
+
+        step_to(3)
+        view.refresh()
+        snap = core.latest_frame_set()
+        rec = snap.reconstruction
+        missing = [n for n, ok in zip(rec.names, rec.valid, strict=True) if not ok]
+        assert len(snap.unlabelled) == 1 and len(missing) == 1
+        np.testing.assert_allclose(view.unlabelled_item.pos, snap.unlabelled, atol=1e-3)  # float32
+        qtbot.mouseClick(
+            view, Qt.MouseButton.LeftButton, pos=_widget_point(view, snap.unlabelled[0])
+        )
+        assert view.chooser is not None
+        view.chooser.action_for(missing[0]).trigger()
+        assert f"3D: {missing[0]} at" in win.statusBar().currentMessage()
+        step_to(4)
+        snap = core.latest_frame_set()
+        rec = snap.reconstruction
+        assert rec.valid[rec.names.index(missing[0])] and len(snap.unlabelled) == 0
+        view.refresh()
+        assert not view.unlabelled_item.visible()
+    finally:
+        view.close_chooser()
+        win.close()  # stops the core
+        MocapCore.reset_instance()
