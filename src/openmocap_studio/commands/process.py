@@ -88,7 +88,7 @@ def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSett
         camera_detector_params=per_camera,
         reconstructor_params=reconstructor,
         feedback=not args.no_feedback,
-        labeller=args.labeller,
+        labeller=getattr(args, "labeller", "marker-set"),
     )
 
 

@@ -103,10 +103,13 @@ def match_group(
     allowed: np.ndarray | None = None,
     *,
     limit: int = 500,
+    max_steps: int = 20000,
 ) -> list[np.ndarray]:
     """Every injective placement of the group's names ``slots`` on ``points`` ``(P, 3)``
     whose every known pair distance is in range: ``(G,)`` int point index per name.
-    ``allowed`` ``(G, P)`` bool restricts each name's points. At most ``limit``."""
+    ``allowed`` ``(G, P)`` bool restricts each name's points. At most ``limit``, and
+    at most ``max_steps`` placements tried (a bounded cost per frame set: a crowd
+    of points with loose ranges could otherwise take seconds)."""
     slots = np.asarray(slots, np.int64)
     n_g, n_p = len(slots), len(points)
     if n_g == 0 or n_p < n_g:
@@ -128,13 +131,18 @@ def match_group(
                 return False
         return True
 
+    steps = [0]
+
     def search(g: int) -> None:
-        if len(out) >= limit:
+        if len(out) >= limit or steps[0] >= max_steps:
             return
         if g == n_g:
             out.append(chosen.copy())
             return
         for p in np.flatnonzero(allow[g]):
+            steps[0] += 1
+            if steps[0] >= max_steps:
+                return
             if fits(g, int(p)):
                 chosen[g] = p
                 search(g + 1)

@@ -58,6 +58,12 @@ _SOURCE = "labeller"
 _LEARN_EVERY = 2
 #: Frame sets after a stall in which what the clicks taught still names markers.
 _RECOVERY_FRAMES = 10
+#: Frame sets between two searches for names among the same unnamed points.
+_RETRY_FRAMES = 10
+#: Frame sets between two searches for unnamed markers (outside a stall's recovery).
+_SEARCH_EVERY = 4
+#: Frame sets after a relabel before a gap may cause another.
+_COOLDOWN = 100
 
 
 @dataclass(frozen=True)
@@ -265,6 +271,10 @@ class MarkerSetLabeller(AbstractLabeller):
         self._frames = 0
         self._last_index: int | None = None
         self._recovering_until = -1
+        self._tried: set[int] = set()
+        self._pending = False
+        self._relabelled_at = -(10**9)
+        self._tried_at = -_RETRY_FRAMES
         self._confidence: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0))
 
     def _slots_of(self, names: tuple[str, ...]) -> np.ndarray:
@@ -333,13 +343,21 @@ class MarkerSetLabeller(AbstractLabeller):
         confidence = np.zeros(n)
         gap = rec.index - self._last_index if self._last_index is not None else 1
         self._last_index = rec.index
-        relabel = gap > p.relabel_gap_frames
+        # Not again within a second of the last (a machine that cannot keep up
+        # leaves gaps too: relabelling each would only deepen them).
+        relabel = gap > p.relabel_gap_frames and rec.index - self._relabelled_at >= _COOLDOWN
+        if relabel:
+            self._relabelled_at = rec.index
         # What the clicks taught (no marker set) is trusted around a stall only: in
         # between, the clicks' own path runs as it always did (its ranges come from
         # a few seconds of motion; the next motion may stretch them).
         taught_only = self.marker_set is None
         recovering = relabel or rec.index <= self._recovering_until
-        check = not taught_only or recovering or self._frames % _LEARN_EVERY == 0
+        # The per-frame cost stays small: the checks every 2nd frame set, the search
+        # for unnamed markers every 4th, every frame set only around a stall.
+        check = recovering or self._frames % _LEARN_EVERY == 0
+        # ... and every frame set while unnamed points wait for names that are missing.
+        search = recovering or self._pending or self._frames % _SEARCH_EVERY == 0
         if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
@@ -374,29 +392,41 @@ class MarkerSetLabeller(AbstractLabeller):
         # 2. The POIs left over: views of named markers that their 3D point did not
         # use go back to them; the rest, in 3D.
         free_mask = [~np.asarray(h, bool) for h in held]
-        if any(f.any() for f in free_mask) and not taught_only:
+        if search and any(f.any() for f in free_mask) and not taught_only:
             self._attach_views(rec, slot_of_rec, valid, pois_px, free_mask, repairs)
         free = [np.asarray(px)[f] for px, f in zip(pois_px, free_mask, strict=True)]
         seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
-        if taught_only and not recovering and self._frames % _LEARN_EVERY:
-            free = [f[:0] for f in free]  # nothing to name: the grey points every 2nd set
+        if not search:
+            free = [f[:0] for f in free]
         points = self._anonymous.reconstruct(free, seeds)
-        if len(points) or len(self._tracks):
+        if search and (len(points) or len(self._tracks)):
             track_ids = self._tracks.update(points.xyz, rec.index)
             hits = self._tracks.hits_of(track_ids)
         else:
-            hits = np.zeros(0, np.int64)
+            track_ids = hits = np.zeros(0, np.int64)
         usable = (points.n_views >= 3) | (hits >= p.confirm_frames)
 
         # 3. Names for them.
         named: dict[int, int] = {}  # slot → point
         wanted = np.flatnonzero(~valid)
+        if search:
+            self._pending = bool(len(points)) and bool(len(wanted)) and not taught_only
         if relabel:
             usable = points.n_views >= 2  # no track history to wait for
         if relabel:
             self._recovering_until = rec.index + _RECOVERY_FRAMES
             recovering = True
-        if len(wanted) and np.any(usable) and (recovering or not taught_only):
+        # Try again only with points not tried yet, or now and then (a marker hidden
+        # for a while would make every frame set search for it).
+        usable_ids = set(track_ids[usable].tolist()) if len(points) else set()
+        fresh = bool(usable_ids - self._tried) or self._frames - self._tried_at >= _RETRY_FRAMES
+        if (
+            len(wanted)
+            and np.any(usable)
+            and (recovering or not taught_only)
+            and (fresh or relabel)
+        ):
+            self._tried, self._tried_at = usable_ids, self._frames
             named = self._name_points(bounds, xyz, valid, wanted, points, usable)
         if np.any(doubted):
             dropped = self._settle_doubted(bounds, xyz, doubted, named, points)

@@ -11,6 +11,7 @@ import threading
 from collections.abc import Sequence
 from concurrent.futures import TimeoutError as FutureTimeout
 from os import PathLike
+from pathlib import Path
 from typing import Any
 
 from openmocap_studio.errors import InputError
@@ -49,6 +50,13 @@ class OutputsMixin:
         if not mine:
             return recorder.close()  # idempotent: waits for the other closer
         self._write_detector_settings(recorder)
+        if labels is None and recorder.labels is None and self._capture is not None:
+            # Named by the labeller, not clicks: the labels the trackers hold now (a
+            # labels file may name any frame of the take: spec §3).
+            current = self.current_labels()
+            if any(current.cameras.values()):
+                labels = current
+        self._write_marker_set(recorder)
         stats = recorder.close(labels, self._session_names())
         if stats.error:
             self.error.emit(stats.error)
@@ -193,6 +201,19 @@ class OutputsMixin:
             write_detector_settings(recorder.path, self.recorded_detector())
         except OSError as exc:
             self.error.emit(f"{recorder.path}: could not write the detector settings: {exc}")
+
+    def _write_marker_set(self, recorder: Any) -> None:
+        """The marker set in use travels with the take (``markerset.json``), for
+        ``process --markerset``."""
+        marker_set = getattr(self, "_marker_set", None)
+        if marker_set is None:
+            return
+        from openmocap_studio.io.markerset_file import write_marker_set
+
+        try:
+            write_marker_set(marker_set, Path(recorder.path) / "markerset.json")
+        except (InputError, OSError) as exc:
+            self.error.emit(f"{recorder.path}: could not write the marker set: {exc}")
 
     def stop_take_recording(self) -> Any:
         """Finish the raw recording (waits for the writer pool); its
