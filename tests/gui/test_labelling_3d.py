@@ -185,15 +185,15 @@ def test_choosing_pauses_playback_and_resumes_it(qtbot, gl_view, fake_core, monk
 
 
 def test_on_the_real_core_a_grey_marker_clicked_and_named_is_placed(qtbot, gl_available, settings):
-    """The engine (threads, lockstep synthetic walker): at frame 3 one 3D marker
-    has no name (RightCollar is not placed); naming the grey point in the 3D view
-    places it from the next frame set on."""
+    """The engine (threads, lockstep synthetic walker with no names on its markers):
+    the 3D points no name fits are drawn grey; naming one in the 3D view places it
+    under that name from the next frame set on."""
     from openmocap_studio.gui.main_window import MainWindow
     from openmocap_studio.runtime.core import MocapCore
 
     MocapCore.reset_instance()
     core = MocapCore.instance()
-    core.use_synthetic_rig(4, "walking", 100.0, realtime=False, labelled=True)
+    core.use_synthetic_rig(4, "walking", 100.0, realtime=False, labelled=False)
     core.start(playing=False)
     win = MainWindow(core=core, settings=settings)
     win.error_dialogs = False
@@ -203,35 +203,39 @@ def test_on_the_real_core_a_grey_marker_clicked_and_named_is_placed(qtbot, gl_av
     view = win.gl_view
     try:
 
-        def step_to(index: int) -> None:
-            while core.position < index:
-                target = core.position + 1  # a step is asked for, not done, on return
-                core.step(1)
-                qtbot.waitUntil(
-                    lambda t=target: core.position == t and core.latest_frame_set().index == t,
-                    timeout=20000,
-                )
+        def step() -> None:
+            target = core.position + 1  # a step is asked for, not done, on return
+            core.step(1)
+            qtbot.waitUntil(
+                lambda: core.position == target and core.latest_frame_set().index == target,
+                timeout=20000,
+            )
 
-        step_to(3)
+        step()
+        while not len(core.latest_frame_set().unlabelled) and core.position < 6:
+            step()  # with no names the labeller finds the grey points every 2nd frame set
         view.refresh()
         snap = core.latest_frame_set()
-        rec = snap.reconstruction
-        missing = [n for n, ok in zip(rec.names, rec.valid, strict=True) if not ok]
-        assert len(snap.unlabelled) == 1 and len(missing) == 1
+        assert not snap.reconstruction.valid.any() and len(snap.unlabelled) >= 10
         np.testing.assert_allclose(view.unlabelled_item.pos, snap.unlabelled, atol=1e-3)  # float32
-        qtbot.mouseClick(
-            view, Qt.MouseButton.LeftButton, pos=_widget_point(view, snap.unlabelled[0])
-        )
+        point = snap.unlabelled[0]
+        qtbot.mouseClick(view, Qt.MouseButton.LeftButton, pos=_widget_point(view, point))
         assert view.chooser is not None
-        view.chooser.action_for(missing[0]).trigger()
-        assert f"3D: {missing[0]} at" in win.statusBar().currentMessage()
-        step_to(4)
-        snap = core.latest_frame_set()
-        rec = snap.reconstruction
-        assert rec.valid[rec.names.index(missing[0])] and len(snap.unlabelled) == 0
+        view.chooser.action_for("Head").trigger()
+        assert "3D: Head at" in win.statusBar().currentMessage()
+        step()
+        rec = core.latest_frame_set().reconstruction
+        head = rec.names.index("Head")
+        assert [n for n, ok in zip(rec.names, rec.valid, strict=True) if ok] == ["Head"]
+        assert np.linalg.norm(rec.xyz[head] - point) < 30.0  # the walker moved 10 ms
         view.refresh()
-        assert not view.unlabelled_item.visible()
+        assert gl_view_named(view) == ["Head"]
     finally:
         view.close_chooser()
         win.close()  # stops the core
         MocapCore.reset_instance()
+
+
+def gl_view_named(view: VisualizationView) -> list[str]:
+    """The names a click can pick in the view (its named markers drawn)."""
+    return [n for n in view._pick_names if n is not None]

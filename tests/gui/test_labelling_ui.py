@@ -272,3 +272,58 @@ def test_other_name_survives_its_dialogs_event_loop(qtbot, fake_core, monkeypatc
     tracked = fake_core.latest_camera("cam0").tracked
     assert tracked.poi_index[tracked.names.index("Sternum")] == i
     qtbot.waitUntil(lambda: view.chooser is None)
+
+
+# ------------------------------------------------------------ the real core
+def test_on_the_real_core_save_learned_then_a_rigid_body_made_in_the_dialog(
+    qtbot, settings, tmp_path, monkeypatch
+):
+    """The engine (threads, lockstep synthetic walker named by its true clicks, no
+    marker set): Save marker set… writes one learned from the frame sets; a body
+    made in the dialog goes into the set in use, and saving again writes it."""
+    from openmocap_studio.runtime.core import MocapCore
+
+    MocapCore.reset_instance()
+    core = MocapCore.instance()
+    core.use_synthetic_rig(4, "walking", 100.0, realtime=False, labelled=True, clicks=True)
+    assert core.marker_set is None
+    core.start(playing=False)
+    win = MainWindow(core=core, settings=settings, gl_view=False)
+    win.error_dialogs = False
+    qtbot.addWidget(win)
+    try:
+        _choose_file(monkeypatch, tmp_path / "early.json", [])
+        win.save_marker_set_action.trigger()  # one frame set: nothing to learn yet
+        assert "no labelled frame sets" in win.last_error
+        assert not (tmp_path / "early.json").exists()
+        for _ in range(12):
+            target = core.position + 1
+            core.step(1)
+            qtbot.waitUntil(
+                lambda t=target: core.position == t and core.latest_frame_set().index == t,
+                timeout=20000,
+            )
+        _choose_file(monkeypatch, tmp_path / "learned.json", [])
+        win.save_marker_set_action.trigger()
+        learned = read_marker_set(tmp_path / "learned.json")
+        assert set(learned.names) >= {"Head", "LeftHand", "RightFoot"}
+        assert core.marker_set is None  # saved, not loaded
+        dialog = win.open_rigid_body_dialog()
+        assert {"Head", "LeftHand", "RightFoot"} <= set(dialog.names())
+        dialog.name_edit.setText("triangle")
+        dialog.set_checked(["Head", "LeftHand"])
+        assert not dialog.create()  # the engine's own refusal
+        assert "needs 3 or more placed markers" in dialog.error_box.text()
+        dialog.error_box.close()
+        dialog.set_checked(["Head", "LeftHand", "RightFoot"])
+        assert dialog.create(), dialog.last_error
+        assert [b.name for b in core.marker_set.rigid_bodies] == ["triangle"]
+        _choose_file(monkeypatch, tmp_path / "with_body.json", [])
+        win.save_marker_set_action.trigger()
+        body = read_marker_set(tmp_path / "with_body.json").rigid_bodies
+        assert [(b.name, b.markers) for b in body] == [
+            ("triangle", ("Head", "LeftHand", "RightFoot"))
+        ]
+    finally:
+        win.close()  # stops the core
+        MocapCore.reset_instance()
