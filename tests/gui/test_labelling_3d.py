@@ -212,8 +212,8 @@ def test_on_the_real_core_a_grey_marker_clicked_and_named_is_placed(qtbot, gl_av
             )
 
         step()
-        while not len(core.latest_frame_set().unlabelled) and core.position < 6:
-            step()  # with no names the labeller finds the grey points every 2nd frame set
+        while not len(core.latest_frame_set().unlabelled) and core.position < 12:
+            step()  # the labeller searches for unnamed points only every few frame sets
         view.refresh()
         snap = core.latest_frame_set()
         assert not snap.reconstruction.valid.any() and len(snap.unlabelled) >= 10
