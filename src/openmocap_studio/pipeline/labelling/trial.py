@@ -161,3 +161,54 @@ def run_trial(
             order = [rec.names.index(n) for n in names]
         errors[row] = np.linalg.norm(rec.xyz[order] - truth.xyz[f], axis=1)
     return TrialResult(frames, errors, seen2, stalled, labeller_us)
+
+
+@dataclass(frozen=True)
+class RigidBodyTrial:
+    """``found`` ``(F, B)`` bool; the errors of every found pose: position mm and
+    rotation degrees (the angle of R_est^T R_true)."""
+
+    found: np.ndarray
+    position_mm: np.ndarray
+    rotation_deg: np.ndarray
+
+    def summary(self) -> str:
+        return (
+            f"found {100 * self.found.mean():.2f} %, position RMS "
+            f"{np.sqrt(np.mean(self.position_mm**2)):.3f} mm, rotation RMS "
+            f"{np.sqrt(np.mean(self.rotation_deg**2)):.3f} deg"
+        )
+
+
+def run_rigid_body_trial(
+    n_bodies: int, frames: int = 200, *, n_cameras: int = 4, seed: int = 0
+) -> RigidBodyTrial:
+    """:func:`~openmocap_studio.cameras.rigid_bodies.flying_bodies` seen by a rig,
+    labelled with no clicks and their poses solved every frame set."""
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.rigid_bodies import flying_bodies
+    from openmocap_studio.pipeline.labelling.rigid_body import RigidBodySolver
+
+    flight = flying_bodies(n_bodies, frames, seed=seed)
+    truth = flight.trajectories.xyz
+    flat = truth.reshape(-1, 3)
+    rig = SyntheticRig.around(np.stack([flat.min(0), flat.max(0)]), n_cameras, seed=3)
+    cal = rig.calibration
+    arrays = CameraArrays(cal.cameras)
+    pipeline = MocapPipeline(cal, [], marker_set=flight.marker_set)
+    solver = RigidBodySolver(flight.marker_set)
+    found = np.zeros((frames, n_bodies), bool)
+    pos_err: list[float] = []
+    rot_err: list[float] = []
+    rng = np.random.default_rng(0)
+    for f in range(frames):
+        detected, _ = pois_from_truth(cal, truth[f], rng, noise_px=0.1, arrays=arrays)
+        _, rec, _ = pipeline.engine.process(detected, f, f / 100.0, pipeline.cameras)
+        for b, pose in enumerate(solver.solve(rec)):
+            if pose is None:
+                continue
+            found[f, b] = True
+            pos_err.append(float(np.linalg.norm(pose.position_mm - flight.positions[b, f])))
+            cos = (np.trace(pose.rotation.T @ flight.rotations[b, f]) - 1) / 2
+            rot_err.append(float(np.degrees(np.arccos(np.clip(cos, -1, 1)))))
+    return RigidBodyTrial(found, np.array(pos_err), np.array(rot_err))
