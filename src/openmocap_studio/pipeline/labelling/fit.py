@@ -214,3 +214,76 @@ def consistency(
     np.fill_diagonal(hard, False)
     hard &= known
     return (hard & ~ok).sum(axis=1), hard.sum(axis=1)
+
+
+def refine_by_swaps(
+    mean: np.ndarray,
+    sd: np.ndarray,
+    assignment: dict[int, int],
+    points: np.ndarray,
+    *,
+    min_gain: float = 4.0,
+    max_misfit: float = 16.0,
+    max_rounds: int = 50,
+) -> dict[int, int]:
+    """Improve a labelling with every pair statistic known: swap the points of two
+    names while that lowers the total misfit by ``min_gain`` (squared spreads), then
+    drop a name whose mean misfit to the others is over ``max_misfit`` (it sits on a
+    point no name fits). ``mean``/``sd``: ``(M, M)`` mm, each pair's usual distance
+    and spread, NaN unknown. Markers close together (a foot's) keep distances to
+    each other alike; their distances to the rest tell them apart.
+
+    Returns a new assignment ``{slot: point}``."""
+    placed = dict(assignment)
+    for _ in range(max_rounds):
+        slots = np.array(list(placed), np.int64)
+        if len(slots) < 3:
+            return placed
+        where = np.array([placed[s] for s in slots], np.int64)
+        xyz = points[where]
+        d = np.linalg.norm(xyz[:, None] - xyz[None], axis=2)  # (N, N) point-point
+        mu = mean[np.ix_(slots, slots)]  # (N name, N other name)
+        sg = sd[np.ix_(slots, slots)]
+        known = np.isfinite(mu) & np.isfinite(sg)
+        np.fill_diagonal(known, False)
+        # cost[a, q]: name a put on name q's point, against every other name k.
+        with np.errstate(invalid="ignore"):
+            z = (d[None, :, :] - mu[:, None, :]) / sg[:, None, :]  # (a, q, k)
+        z2 = np.where(known[:, None, :], np.minimum(z * z, 100.0), 0.0)
+        n = len(slots)
+        own = np.arange(n)
+        # Leave out k = a and k = q (the pair itself moves together in a swap).
+        z2[own, :, own] = 0.0
+        z2[:, own, own] = 0.0
+        cost = z2.sum(axis=2)  # (a, q)
+        here = cost[own, own]
+        gain = here[:, None] + here[None, :] - cost - cost.T  # swap a <-> b
+        np.fill_diagonal(gain, 0.0)
+        a, b = np.unravel_index(int(np.argmax(gain)), gain.shape)
+        if gain[a, b] < min_gain:
+            break
+        sa, sb = int(slots[a]), int(slots[b])
+        placed[sa], placed[sb] = placed[sb], placed[sa]
+    costs = name_costs(mean, sd, placed, points)
+    return {s: q for s, q in placed.items() if costs.get(s, 0.0) <= max_misfit}
+
+
+def name_costs(
+    mean: np.ndarray, sd: np.ndarray, assignment: dict[int, int], points: np.ndarray
+) -> dict[int, float]:
+    """``{slot: misfit}``: each placed name's mean squared number of spreads its
+    distances to the other placed names are off (0 when none is known)."""
+    slots = np.array(list(assignment), np.int64)
+    if len(slots) < 2:
+        return dict.fromkeys(assignment, 0.0)
+    xyz = points[[assignment[s] for s in slots]]
+    d = np.linalg.norm(xyz[:, None] - xyz[None], axis=2)
+    mu, sg = mean[np.ix_(slots, slots)], sd[np.ix_(slots, slots)]
+    known = np.isfinite(mu) & np.isfinite(sg)
+    np.fill_diagonal(known, False)
+    with np.errstate(invalid="ignore"):
+        z = (d - mu) / sg
+    z2 = np.where(known, np.minimum(z * z, 100.0), 0.0)
+    count = known.sum(axis=1)
+    cost = np.where(count > 0, z2.sum(axis=1) / np.maximum(count, 1), 0.0)
+    return {int(s): float(c) for s, c in zip(slots, cost, strict=True)}

@@ -41,6 +41,7 @@ from openmocap_studio.pipeline.labelling.fit import (
     grow,
     kabsch_rms,
     match_group,
+    refine_by_swaps,
 )
 from openmocap_studio.pipeline.labelling.tracks3d import PointTracks, TrackParams
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
@@ -56,6 +57,8 @@ LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
 _SOURCE = "labeller"
 #: Learning on the fly samples every this many frame sets (distances change slowly).
 _LEARN_EVERY = 2
+#: Added to a learned distance's spread: the reconstruction's own noise, mm.
+_NOISE_MM = 1.0
 #: Frame sets after a stall in which what the clicks taught still names markers.
 _RECOVERY_FRAMES = 10
 #: Frame sets between two searches for names among the same unnamed points.
@@ -64,6 +67,8 @@ _RETRY_FRAMES = 10
 _SEARCH_EVERY = 4
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
+#: Frame sets between two looks for swaps the ranges cannot see.
+_SWAP_CHECK_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -251,6 +256,8 @@ class MarkerSetLabeller(AbstractLabeller):
         self._set_lo = np.full((n, n), np.nan)
         self._set_hi = np.full((n, n), np.nan)
         self._reference = np.full((n, 3), np.nan)
+        self._mean = np.full((n, n), np.nan)
+        self._sd = np.full((n, n), np.nan)
         self._bodies: list[tuple[str, np.ndarray, np.ndarray]] = []
         self._segments: list[np.ndarray] = []
         if ms is not None:
@@ -259,6 +266,11 @@ class MarkerSetLabeller(AbstractLabeller):
             self._set_lo[np.ix_(idx, idx)] = lo
             self._set_hi[np.ix_(idx, idx)] = hi
             self._reference[idx] = ms.positions
+            for st in ms.distances:  # the usual distance and its spread
+                if st.a in self._slot and st.b in self._slot:
+                    i, j = self._slot[st.a], self._slot[st.b]
+                    self._mean[i, j] = self._mean[j, i] = st.mean
+                    self._sd[i, j] = self._sd[j, i] = st.std + _NOISE_MM
             for seg in ms.segments:
                 slots = np.array([self._slot[x] for x in seg.markers], np.int64)
                 if seg.rigid:
@@ -273,6 +285,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._recovering_until = -1
         self._tried: set[int] = set()
         self._pending = False
+        self._unlabelled = np.zeros((0, 3))
         self._relabelled_at = -(10**9)
         self._tried_at = -_RETRY_FRAMES
         self._confidence: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0))
@@ -379,6 +392,20 @@ class MarkerSetLabeller(AbstractLabeller):
             confidence[last_slots[keep]] = last_conf[keep]
         elif len(slots):
             confidence[slots] = 0.5
+        # Swaps the ranges cannot see (markers close together keep alike distances
+        # to each other): every named marker's distances to all the others, now and
+        # then, and a swap undone where it fits clearly better.
+        swapped: dict[int, np.ndarray] = {}
+        if (
+            not taught_only
+            and not relabel
+            and (recovering or self._frames % _SWAP_CHECK_EVERY == 0)
+            and np.isfinite(self._mean).any()
+        ):
+            swapped = self._undo_swaps(xyz, valid)
+            for s_, new_xyz in swapped.items():
+                xyz[s_] = new_xyz
+                valid[s_] = bool(np.isfinite(new_xyz).all())
         doubted = np.zeros(n, bool)
         if relabel and np.any(valid):
             doubted = valid.copy()
@@ -436,6 +463,8 @@ class MarkerSetLabeller(AbstractLabeller):
             }
 
         # 4. Into the reconstruction and the 2D trackers.
+        if swapped:
+            rec = self._apply_swaps(rec, swapped, repairs)
         if named or dropped:
             rec = self._apply(rec, dropped, named, points, free, repairs)
             for name in dropped:
@@ -444,14 +473,62 @@ class MarkerSetLabeller(AbstractLabeller):
             confidence[list(named)] = 1.0
         keep = np.ones(len(points), bool)
         keep[list(named.values())] = False
-        unlabelled = points.xyz[keep & usable]
+        if search:
+            unlabelled = points.xyz[keep & usable]
+            self._unlabelled = unlabelled
+        else:  # between searches: the last search's points (the view would blink)
+            unlabelled = self._unlabelled
         return LabellingResult(
             rec,
             repairs,
             unlabelled,
             confidence,
-            tuple(self.names[s] for s in named),
+            tuple(self.names[s] for s in [*named, *swapped]),
             tuple(dropped),
+        )
+
+    def _undo_swaps(self, xyz: np.ndarray, valid: np.ndarray) -> dict[int, np.ndarray]:
+        """``{slot: its right point}`` for the named markers :func:`refine_by_swaps`
+        moves (the points of the named markers, exchanged among them)."""
+        slots = np.flatnonzero(valid)
+        if len(slots) < 3:
+            return {}
+        start = {int(s_): k for k, s_ in enumerate(slots)}
+        refined = refine_by_swaps(self._mean, self._sd, start, xyz[slots])
+        out = {s_: xyz[slots[k]] for s_, k in refined.items() if k != start[s_]}
+        # A name that fits none of the others (on a point no name of ours fits):
+        # NaN, it is dropped and searched for again.
+        out.update({s_: np.full(3, np.nan) for s_ in start if s_ not in refined})
+        return out
+
+    def _apply_swaps(
+        self, rec: Reconstruction, swapped: dict[int, np.ndarray], repairs: dict[str, Repairs]
+    ) -> Reconstruction:
+        """``rec`` with the swapped names at their right points; every camera's label
+        moved there (the tracker takes the POI nearest the point's projection)."""
+        xyz = rec.xyz.copy()
+        where = {n_: m for m, n_ in enumerate(rec.names)}
+        projected = self._arrays.project(np.array(list(swapped.values())))  # (C, S, 2)
+        ids = self.calibration.ids
+        used = rec.used.copy()
+        for k, (s_, point) in enumerate(swapped.items()):
+            name = self.names[s_]
+            xyz[where[name]] = point
+            if not np.isfinite(point).all():
+                used[where[name]] = False
+                for cam_id in ids:
+                    repairs.setdefault(cam_id, {})[name] = None
+                continue
+            for c, cam_id in enumerate(ids):
+                px = projected[c, k]
+                if np.isfinite(px).all() and self.calibration.cameras[c].in_image(px[None])[0]:
+                    repairs.setdefault(cam_id, {})[name] = (float(px[0]), float(px[1]))
+        valid = np.isfinite(xyz).all(axis=1)
+        return replace(
+            rec,
+            xyz=xyz,
+            used=used,
+            residual_px=np.where(valid, rec.residual_px, np.nan),
         )
 
     def _settle_doubted(
@@ -636,13 +713,23 @@ class MarkerSetLabeller(AbstractLabeller):
         reference = self.reference_pose()
         best, best_key = assignment, (len(assignment), -np.inf)
         taken = set(assignment.values())
-        for group in groups[:3]:
+        # The most telling groups first: those that fit the fewest places (a
+        # triangle of skin markers may fit a dozen triangles of other markers).
+        seeds = []
+        for group in groups[:12]:
             group = np.array([s for s in group if s not in assignment], np.int64)
             if len(group) < 3:
                 continue
             allowed = np.ones((len(group), len(points)), bool)
             allowed[:, list(taken)] = False
-            for match in match_group(bounds, group, points, allowed, limit=48):
+            matches = match_group(bounds, group, points, allowed, limit=64, max_steps=5000)
+            if matches:
+                seeds.append((len(matches), -len(group), group, matches))
+        seeds.sort(key=lambda seed: seed[:2])
+        for _, _, group, matches in seeds[:3]:
+            if len(best) >= 0.9 * len(points):
+                break  # (nearly) every point named: no better solution to look for
+            for match in matches:
                 start = dict(assignment)
                 start.update({int(s): int(q) for s, q in zip(group, match, strict=True)})
                 grown = grow(bounds, start, points, wanted)
@@ -651,7 +738,19 @@ class MarkerSetLabeller(AbstractLabeller):
                 key = (len(grown), -fit if np.isfinite(fit) else -1e9)
                 if key > best_key:
                     best, best_key = grown, key
-        return best
+        return self._refine(best, points)
+
+    def _refine(self, assignment: dict[int, int], points: np.ndarray) -> dict[int, int]:
+        """:func:`refine_by_swaps` with the marker set's learned statistics (or, with
+        none, what the clicks taught)."""
+        mean, sd = self._mean, self._sd
+        if not np.isfinite(mean).any():
+            n = np.maximum(self._stats.count, 1)
+            mu = self._stats.total / n
+            std = np.sqrt(np.maximum(self._stats.total_sq / n - mu * mu, 0.0))
+            ok = self._stats.count >= self.params.learn_frames
+            mean, sd = np.where(ok, mu, np.nan), np.where(ok, std + _NOISE_MM, np.nan)
+        return refine_by_swaps(mean, sd, assignment, points)
 
     def _seed_groups(self, bounds: Bounds) -> list[np.ndarray]:
         """Groups of at least 3 markers to match as a whole: the marker set's
