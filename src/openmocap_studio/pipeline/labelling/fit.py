@@ -159,11 +159,17 @@ def grow(
     wanted: Sequence[int],
     *,
     min_support: int = 2,
+    stats: tuple[np.ndarray, np.ndarray] | None = None,
+    max_misfit: float = 9.0,
 ) -> dict[int, int]:
     """Name more points from the names already placed (``{slot: point}``): repeatedly
     give each wanted name the one point that fits all its hard ranges to the placed
     names with the most support (and no rival within its support), until nothing
-    changes. Returns the grown assignment (a new dict)."""
+    changes. With learned ``stats`` (``(mean, sd)``, ``(M, M)`` mm), the point must
+    also fit them: its distances to the placed names off by at most
+    ``max_misfit`` squared spreads on average (the right point may not be among
+    the candidates yet: the best of the others is then no answer).
+    Returns the grown assignment (a new dict)."""
     placed = dict(assignment)
     remaining = [w for w in wanted if w not in placed]
     while remaining:
@@ -187,7 +193,10 @@ def grow(
             second = int(score[i, order[1]]) if len(order) > 1 else -1
             if second >= top:
                 continue  # two points fit as well: wait for more anchors
-            best[w] = (int(free[order[0]]), top)
+            q = int(free[order[0]])
+            if stats is not None and _misfit(stats, w, points[q], slots, anchor_xyz) > max_misfit:
+                continue
+            best[w] = (q, top)
         # A point wanted by two names goes to neither (unless one is clearly better).
         by_point: dict[int, list[tuple[int, int]]] = {}
         for w, (p, s) in best.items():
@@ -203,6 +212,25 @@ def grow(
             break
         remaining = [w for w in remaining if w not in placed]
     return placed
+
+
+def _misfit(
+    stats: tuple[np.ndarray, np.ndarray],
+    slot: int,
+    point: np.ndarray,
+    anchors: np.ndarray,
+    anchor_xyz: np.ndarray,
+) -> float:
+    """Mean squared spreads the distances of ``point`` (as name ``slot``) to the
+    anchors are off, over the pairs with statistics (0 with none)."""
+    mean, sd = stats
+    mu, sg = mean[slot, anchors], sd[slot, anchors]
+    known = np.isfinite(mu) & np.isfinite(sg)
+    if not known.any():
+        return 0.0
+    d = np.linalg.norm(anchor_xyz[known] - point, axis=1)
+    z = (d - mu[known]) / sg[known]
+    return float(np.mean(np.minimum(z * z, 100.0)))
 
 
 def consistency(

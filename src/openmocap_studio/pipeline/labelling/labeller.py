@@ -630,7 +630,7 @@ class MarkerSetLabeller(AbstractLabeller):
         if len(assignment) < self.params.min_anchors:
             assignment = self._from_scratch(bounds, all_xyz, assignment)
         wanted_list = [int(w) for w in wanted]
-        assignment = grow(bounds, assignment, all_xyz, wanted_list)
+        assignment = grow(bounds, assignment, all_xyz, wanted_list, stats=self._grow_stats())
         # Groups nobody is named in yet (a foot that came into view): match each as
         # a whole among the points that fit the named markers, then grow again.
         for group in self._seed_groups(bounds):
@@ -640,7 +640,9 @@ class MarkerSetLabeller(AbstractLabeller):
             found = self._match_segment(bounds, missing, all_xyz, assignment)
             if found:
                 assignment.update(found)
-                assignment = grow(bounds, assignment, all_xyz, wanted_list)
+                assignment = grow(
+                    bounds, assignment, all_xyz, wanted_list, stats=self._grow_stats()
+                )
         out: dict[int, int] = {}
         for s, q in assignment.items():
             if s in start or q < offset:
@@ -732,13 +734,17 @@ class MarkerSetLabeller(AbstractLabeller):
             for match in matches:
                 start = dict(assignment)
                 start.update({int(s): int(q) for s, q in zip(group, match, strict=True)})
-                grown = grow(bounds, start, points, wanted)
+                grown = grow(bounds, start, points, wanted, stats=self._grow_stats())
                 named = np.array(list(grown), np.int64)
                 fit = kabsch_rms(reference[named], points[[grown[s] for s in named]])
                 key = (len(grown), -fit if np.isfinite(fit) else -1e9)
                 if key > best_key:
                     best, best_key = grown, key
         return self._refine(best, points)
+
+    def _grow_stats(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The marker set's learned (mean, sd) for :func:`grow`; None without."""
+        return (self._mean, self._sd) if np.isfinite(self._mean).any() else None
 
     def _refine(self, assignment: dict[int, int], points: np.ndarray) -> dict[int, int]:
         """:func:`refine_by_swaps` with the marker set's learned statistics (or, with
