@@ -50,8 +50,10 @@ def core() -> MocapCore:
 
 @pytest.fixture
 def lockstep_rig(core: MocapCore) -> MocapCore:
-    """4 synthetic cameras round the walker, lockstep (deterministic), unstarted."""
-    core.use_synthetic_rig(4, "walking", 100.0, realtime=False)
+    """4 synthetic cameras round the walker, lockstep (deterministic), unstarted,
+    named by the true clicks at frame 0 (tests of the rest of the engine; the
+    rig's own labelling with no clicks has tests of its own)."""
+    core.use_synthetic_rig(4, "walking", 100.0, realtime=False, clicks=True)
     return core
 
 

@@ -55,15 +55,16 @@ def test_recorded_take_processes_to_the_live_trc(
             str(take_dir),
             "--calibration",
             str(take_dir / "calibration.json"),
-            "--labels",
-            str(take_dir / "labels.json"),
+            "--markerset",
+            str(take_dir / "markerset.json"),
             "-o",
             str(offline),
         ]
     )
     assert code == 0, capsys.readouterr().err
-    # The same markers, the same numbers (the order of the columns is the labels
-    # file's first-seen order offline, the scene's order live).
+    # The rig labels itself from the marker set it records with the take: the same
+    # labelling offline, the same markers and numbers (the columns are the marker
+    # set's order offline, the scene's order live).
     a, b = read_trc(live), read_trc(offline)
     assert sorted(a.names) == sorted(b.names) and len(a.names) >= 14
     assert a.xyz.shape[0] == FRAMES and np.array_equal(a.time_s, b.time_s)
