@@ -68,7 +68,7 @@ _SEARCH_EVERY = 4
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
 #: Frame sets between two looks for swaps the ranges cannot see.
-_SWAP_CHECK_EVERY = 10
+_SWAP_CHECK_EVERY = 5
 
 
 @dataclass(frozen=True)
@@ -488,18 +488,22 @@ class MarkerSetLabeller(AbstractLabeller):
         )
 
     def _undo_swaps(self, xyz: np.ndarray, valid: np.ndarray) -> dict[int, np.ndarray]:
-        """``{slot: its right point}`` for the named markers :func:`refine_by_swaps`
-        moves (the points of the named markers, exchanged among them)."""
+        """``{slot: NaN}`` for the named markers :func:`refine_by_swaps` would move or
+        drop (their names are searched for again)."""
         slots = np.flatnonzero(valid)
         if len(slots) < 3:
             return {}
         start = {int(s_): k for k, s_ in enumerate(slots)}
         refined = refine_by_swaps(self._mean, self._sd, start, xyz[slots])
-        out = {s_: xyz[slots[k]] for s_, k in refined.items() if k != start[s_]}
-        # A name that fits none of the others (on a point no name of ours fits):
-        # NaN, it is dropped and searched for again.
-        out.update({s_: np.full(3, np.nan) for s_ in start if s_ not in refined})
-        return out
+        # The names a swap would move, and those that fit none of the others, are in
+        # doubt: they lose their points (NaN) and are named again by the search,
+        # which sees every point (a swap may be one step of a longer cycle, through
+        # a point no name holds).
+        doubt = [s_ for s_ in start if refined.get(s_, -1) != start[s_]]
+        if doubt:
+            self._pending = True
+            self._tried = set()  # search for them at once, among every point
+        return {s_: np.full(3, np.nan) for s_ in doubt}
 
     def _apply_swaps(
         self, rec: Reconstruction, swapped: dict[int, np.ndarray], repairs: dict[str, Repairs]
