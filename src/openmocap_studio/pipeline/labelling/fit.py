@@ -220,14 +220,19 @@ def _misfit(
     point: np.ndarray,
     anchors: np.ndarray,
     anchor_xyz: np.ndarray,
+    telling: int = 6,
 ) -> float:
     """Mean squared spreads the distances of ``point`` (as name ``slot``) to the
-    anchors are off, over the pairs with statistics (0 with none)."""
+    anchors are off, over its ``telling`` pairs with the smallest spreads (0 with
+    no statistics)."""
     mean, sd = stats
     mu, sg = mean[slot, anchors], sd[slot, anchors]
-    known = np.isfinite(mu) & np.isfinite(sg)
-    if not known.any():
+    known = np.flatnonzero(np.isfinite(mu) & np.isfinite(sg))
+    if not len(known):
         return 0.0
+    # Its neighbours say the most (the pairs that vary least); far markers' loose
+    # distances would dilute them.
+    known = known[np.argsort(sg[known])[:telling]]
     d = np.linalg.norm(anchor_xyz[known] - point, axis=1)
     z = (d - mu[known]) / sg[known]
     return float(np.mean(np.minimum(z * z, 100.0)))
@@ -297,10 +302,17 @@ def refine_by_swaps(
 
 
 def name_costs(
-    mean: np.ndarray, sd: np.ndarray, assignment: dict[int, int], points: np.ndarray
+    mean: np.ndarray,
+    sd: np.ndarray,
+    assignment: dict[int, int],
+    points: np.ndarray,
+    *,
+    telling: int | None = None,
 ) -> dict[int, float]:
     """``{slot: misfit}``: each placed name's mean squared number of spreads its
-    distances to the other placed names are off (0 when none is known)."""
+    distances to the other placed names are off (0 when none is known); with
+    ``telling``, over only that many of its pairs with the smallest spreads (its
+    neighbours: far markers' loose distances would dilute them)."""
     slots = np.array(list(assignment), np.int64)
     if len(slots) < 2:
         return dict.fromkeys(assignment, 0.0)
@@ -312,6 +324,10 @@ def name_costs(
     with np.errstate(invalid="ignore"):
         z = (d - mu) / sg
     z2 = np.where(known, np.minimum(z * z, 100.0), 0.0)
+    if telling is not None:
+        order = np.argsort(np.where(known, sg, np.inf), axis=1)[:, :telling]
+        rows = np.arange(len(slots))[:, None]
+        z2, known = z2[rows, order], known[rows, order]
     count = known.sum(axis=1)
-    cost = np.where(count > 0, z2.sum(axis=1) / np.maximum(count, 1), 0.0)
+    cost = np.where(count > 0, (z2 * known).sum(axis=1) / np.maximum(count, 1), 0.0)
     return {int(s): float(c) for s, c in zip(slots, cost, strict=True)}

@@ -41,6 +41,7 @@ from openmocap_studio.pipeline.labelling.fit import (
     grow,
     kabsch_rms,
     match_group,
+    name_costs,
     refine_by_swaps,
 )
 from openmocap_studio.pipeline.labelling.tracks3d import PointTracks, TrackParams
@@ -69,6 +70,10 @@ _SEARCH_EVERY = 4
 _COOLDOWN = 100
 #: Frame sets between two looks for swaps the ranges cannot see.
 _SWAP_CHECK_EVERY = 5
+#: A name is judged by its distances to this many placed names, those that vary
+#: least, and doubted when they are off by more than this (mean squared spreads).
+_TELLING = 6
+_LOCAL_MISFIT = 25.0
 
 
 @dataclass(frozen=True)
@@ -495,6 +500,9 @@ class MarkerSetLabeller(AbstractLabeller):
             return {}
         start = {int(s_): k for k, s_ in enumerate(slots)}
         refined = refine_by_swaps(self._mean, self._sd, start, xyz[slots])
+        # A name its neighbours disown (on a neighbour's point, say) is in doubt too.
+        local = name_costs(self._mean, self._sd, start, xyz[slots], telling=_TELLING)
+        refined = {s_: k for s_, k in refined.items() if local.get(s_, 0.0) <= _LOCAL_MISFIT}
         # The names a swap would move, and those that fit none of the others, are in
         # doubt: they lose their points (NaN) and are named again by the search,
         # which sees every point (a swap may be one step of a longer cycle, through
