@@ -74,6 +74,8 @@ _SWAP_CHECK_EVERY = 5
 #: least, and doubted when they are off by more than this (mean squared spreads).
 _TELLING = 6
 _LOCAL_MISFIT = 25.0
+#: Markers whose distances spread at most this much (mm) form a cluster.
+_CLUSTER_SD_MM = 6.0
 
 
 @dataclass(frozen=True)
@@ -290,6 +292,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._recovering_until = -1
         self._tried: set[int] = set()
         self._pending = False
+        self._cluster_cache: list[np.ndarray] | None = None
         self._unlabelled = np.zeros((0, 3))
         self._relabelled_at = -(10**9)
         self._tried_at = -_RETRY_FRAMES
@@ -467,6 +470,17 @@ class MarkerSetLabeller(AbstractLabeller):
                 s: q for s, q in named.items() if not (doubted[s] and _same(xyz[s], points.xyz[q]))
             }
 
+        # A cluster of markers left part-named while as many unnamed points wait
+        # beside it may have been named shifted (a foot's markers each on a
+        # neighbour's point: distances alone cannot tell): name it again as a
+        # whole, preferring the placement that names every one of them.
+        if search and not taught_only and not relabel and len(points):
+            for s_, point in self._rematch_clusters(bounds, xyz, valid, named, points, usable):
+                if np.isfinite(point).all():
+                    swapped[s_] = point
+                    xyz[s_] = point
+                    valid[s_] = True
+
         # 4. Into the reconstruction and the 2D trackers.
         if swapped:
             rec = self._apply_swaps(rec, swapped, repairs)
@@ -491,6 +505,74 @@ class MarkerSetLabeller(AbstractLabeller):
             tuple(self.names[s] for s in [*named, *swapped]),
             tuple(dropped),
         )
+
+    def _clusters(self) -> list[np.ndarray]:
+        """Groups of markers that keep their distances closely (learned spread at
+        most :data:`_CLUSTER_SD_MM`), 3 or more: a foot, a thigh cluster."""
+        if self._cluster_cache is None:
+            tight = np.isfinite(self._sd) & (self._sd <= _CLUSTER_SD_MM)
+            np.fill_diagonal(tight, True)
+            # Connected components of the tight graph.
+            label = -np.ones(len(tight), np.int64)
+            groups = []
+            for start in range(len(tight)):
+                if label[start] >= 0:
+                    continue
+                stack, members = [start], []
+                label[start] = start
+                while stack:
+                    k = stack.pop()
+                    members.append(k)
+                    for j in np.flatnonzero(tight[k] & (label < 0)):
+                        label[j] = start
+                        stack.append(int(j))
+                if 3 <= len(members) <= 8:
+                    groups.append(np.array(sorted(members), np.int64))
+            self._cluster_cache = groups
+        return self._cluster_cache
+
+    def _rematch_clusters(
+        self,
+        bounds: Bounds,
+        xyz: np.ndarray,
+        valid: np.ndarray,
+        named: dict[int, int],
+        points: AnonymousPoints,
+        usable: np.ndarray,
+    ) -> list[tuple[int, np.ndarray]]:
+        """``[(slot, point)]``: a better placement of a part-named cluster over its
+        points and the unnamed points near it (one that names more of it)."""
+        if not np.isfinite(self._sd).any():
+            return []
+        taken = set(named.values())
+        free = [q for q in range(len(points)) if q not in taken and usable[q]]
+        if not free:
+            return []
+        out: list[tuple[int, np.ndarray]] = []
+        for group in self._clusters():
+            have = group[valid[group]]
+            missing = len(group) - len(have)
+            if not len(have) or not missing:
+                continue
+            centre = xyz[have].mean(axis=0)
+            reach = float(np.nanmax(self._mean[np.ix_(group, group)])) + 30.0
+            near = [q for q in free if np.linalg.norm(points.xyz[q] - centre) <= reach]
+            if len(near) < missing:
+                continue
+            region = np.vstack([xyz[have], points.xyz[near]])
+            matches = match_group(bounds, group, region, limit=64, max_steps=5000)
+            if not matches:
+                continue
+            # The whole cluster placed: the one that fits its learned distances best.
+            costs = []
+            for m in matches:
+                assign = {int(s_): int(q) for s_, q in zip(group, m, strict=True)}
+                costs.append(sum(name_costs(self._mean, self._sd, assign, region).values()))
+            best = matches[int(np.argmin(costs))]
+            for s_, q in zip(group, best, strict=True):
+                out.append((int(s_), region[q]))
+            self._pending = True
+        return out
 
     def _undo_swaps(self, xyz: np.ndarray, valid: np.ndarray) -> dict[int, np.ndarray]:
         """``{slot: NaN}`` for the named markers :func:`refine_by_swaps` would move or
