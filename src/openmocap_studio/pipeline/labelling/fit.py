@@ -191,10 +191,19 @@ def grow(
             if top < min_support:
                 continue
             second = int(score[i, order[1]]) if len(order) > 1 else -1
-            if second >= top:
-                continue  # two points fit as well: wait for more anchors
             q = int(free[order[0]])
-            if stats is not None and _misfit(stats, w, points[q], slots, anchor_xyz) > max_misfit:
+            if second >= top:
+                # Two points keep as many ranges (a pair of alike markers, a wrist's):
+                # the learned distances may still tell them apart, clearly.
+                if stats is None:
+                    continue  # wait for more anchors
+                tied = [int(free[k]) for k in order if score[i, k] == top]
+                fits = [_misfit(stats, w, points[t], slots, anchor_xyz) for t in tied]
+                rank = np.argsort(fits)
+                if not (fits[rank[0]] <= max_misfit and fits[rank[1]] >= 2 * fits[rank[0]] + 6):
+                    continue
+                q = tied[int(rank[0])]
+            elif stats is not None and _misfit(stats, w, points[q], slots, anchor_xyz) > max_misfit:
                 continue
             best[w] = (q, top)
         # A point wanted by two names goes to neither (unless one is clearly better).
