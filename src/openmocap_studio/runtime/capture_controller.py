@@ -674,6 +674,14 @@ class CaptureController:
         stages = {c: vc.stage for c, vc in self.cameras.items()}
         recon_before = self.stage.timings.total_s.get("reconstruct", 0.0)
         t0 = time.perf_counter()
+        if self.engine.labeller is not None:
+            # Behind the cameras: the labeller's optional searches wait (they cost
+            # milliseconds now and then), and a gap is not taken for a stall.
+            self.engine.labeller.behind = (
+                self.overloaded  # it left frame sets out lately: their gaps are its own
+                or self._outstanding > 1
+                or self.backlog() > len(self.cameras)
+            )
         results, rec, _ = self.engine.process(detected, fs.index, time_s, stages, self._guard)
         for cam, result in results.items():
             vc = self.cameras[cam]

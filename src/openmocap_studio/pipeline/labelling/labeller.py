@@ -33,7 +33,11 @@ from openmocap_studio.errors import InputError
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.marker_set import MarkerSet
 from openmocap_studio.model.reconstruction import Reconstruction
-from openmocap_studio.pipeline.labelling.anonymous import AnonymousPoints, AnonymousReconstructor
+from openmocap_studio.pipeline.labelling.anonymous import (
+    AnonymousPoints,
+    AnonymousReconstructor,
+    empty_points,
+)
 from openmocap_studio.pipeline.labelling.fit import (
     Bounds,
     candidate_scores,
@@ -58,6 +62,8 @@ LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
 _SOURCE = "labeller"
 #: Learning on the fly samples every this many frame sets (distances change slowly).
 _LEARN_EVERY = 2
+#: Frame sets between two checks of the named markers' ranges (swaps, confidence).
+_CHECK_EVERY = 5
 #: Added to a learned distance's spread: the reconstruction's own noise, mm.
 _NOISE_MM = 1.0
 #: Frame sets after a stall in which what the clicks taught still names markers.
@@ -65,11 +71,11 @@ _RECOVERY_FRAMES = 10
 #: Frame sets between two searches for names among the same unnamed points.
 _RETRY_FRAMES = 10
 #: Frame sets between two searches for unnamed markers (outside a stall's recovery).
-_SEARCH_EVERY = 4
+_SEARCH_EVERY = 10
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
 #: Frame sets between two looks for swaps the ranges cannot see.
-_SWAP_CHECK_EVERY = 5
+_SWAP_CHECK_EVERY = 20
 #: A name is judged by its distances to this many placed names, those that vary
 #: least, and doubted when they are off by more than this (mean squared spreads).
 _TELLING = 6
@@ -156,6 +162,8 @@ class AbstractLabeller(Stage):
         self.calibration = calibration
         self.marker_set = marker_set
         self.timings = StageTimings()
+        #: Set by a live capture that is behind its cameras: skip what can wait.
+        self.behind = False
         self.set_names(names)
 
     def set_names(self, names: Sequence[str]) -> None:
@@ -295,6 +303,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._cluster_cache: list[np.ndarray] | None = None
         self._unlabelled = np.zeros((0, 3))
         self._relabelled_at = -(10**9)
+        self._behind_at = -(10**9)
         self._tried_at = -_RETRY_FRAMES
         self._confidence: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0))
 
@@ -364,21 +373,34 @@ class MarkerSetLabeller(AbstractLabeller):
         confidence = np.zeros(n)
         gap = rec.index - self._last_index if self._last_index is not None else 1
         self._last_index = rec.index
-        # Not again within a second of the last (a machine that cannot keep up
-        # leaves gaps too: relabelling each would only deepen them).
-        relabel = gap > p.relabel_gap_frames and rec.index - self._relabelled_at >= _COOLDOWN
-        if relabel:
-            self._relabelled_at = rec.index
         # What the clicks taught (no marker set) is trusted around a stall only: in
         # between, the clicks' own path runs as it always did (its ranges come from
         # a few seconds of motion; the next motion may stretch them).
         taught_only = self.marker_set is None
+        stalled = gap > p.relabel_gap_frames
+        # After a stall the frame set is labelled afresh — not again within a
+        # second, and not after frames the capture left out itself (a machine that
+        # cannot keep up leaves gaps too: relabelling each would only deepen them).
+        if self.behind:
+            self._behind_at = rec.index
+        # A gap right after the capture was behind is frames it left out itself (an
+        # overload, the cameras went on): the names are checked, not relabelled.
+        overload = rec.index - self._behind_at <= _COOLDOWN
+        relabel = stalled and not overload and rec.index - self._relabelled_at >= _COOLDOWN
+        if relabel:
+            self._relabelled_at = rec.index
+        if stalled and not relabel and not taught_only:
+            self._recovering_until = rec.index + _RECOVERY_FRAMES
         recovering = relabel or rec.index <= self._recovering_until
-        # The per-frame cost stays small: the checks every 2nd frame set, the search
-        # for unnamed markers every 4th, every frame set only around a stall.
-        check = recovering or self._frames % _LEARN_EVERY == 0
+        # The per-frame cost stays small: the range checks every 5th frame set, the
+        # search for unnamed markers every 10th, every frame set around a stall.
+        check = recovering or self._frames % _CHECK_EVERY == 0
         # ... and every frame set while unnamed points wait for names that are missing.
         search = recovering or self._pending or self._frames % _SEARCH_EVERY == 0
+        if self.behind and not recovering:
+            # The capture is behind the cameras: what can wait, waits (the names
+            # are carried by the 2D tracking meanwhile).
+            check = search = False
         if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
@@ -407,6 +429,7 @@ class MarkerSetLabeller(AbstractLabeller):
         if (
             not taught_only
             and not relabel
+            and not self.behind
             and (recovering or self._frames % _SWAP_CHECK_EVERY == 0)
             and np.isfinite(self._mean).any()
         ):
@@ -421,7 +444,8 @@ class MarkerSetLabeller(AbstractLabeller):
             held = [np.zeros(len(h), bool) for h in held]
             self._tracks = PointTracks(self._tracks.params)
         self._frames += 1
-        if self._frames % _LEARN_EVERY == 0 and not dropped and not relabel:
+        # Learning on the fly is for the clicks (a marker set knows its distances).
+        if taught_only and self._frames % _LEARN_EVERY == 0 and not dropped and not relabel:
             self._stats.add(xyz, valid)
 
         # 2. The POIs left over: views of named markers that their 3D point did not
@@ -430,10 +454,11 @@ class MarkerSetLabeller(AbstractLabeller):
         if search and any(f.any() for f in free_mask) and not taught_only:
             self._attach_views(rec, slot_of_rec, valid, pois_px, free_mask, repairs)
         free = [np.asarray(px)[f] for px, f in zip(pois_px, free_mask, strict=True)]
-        seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
-        if not search:
-            free = [f[:0] for f in free]
-        points = self._anonymous.reconstruct(free, seeds)
+        if search:
+            seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
+            points = self._anonymous.reconstruct(free, seeds)
+        else:
+            points = empty_points(len(free))
         if search and (len(points) or len(self._tracks)):
             track_ids = self._tracks.update(points.xyz, rec.index)
             hits = self._tracks.hits_of(track_ids)
@@ -444,8 +469,6 @@ class MarkerSetLabeller(AbstractLabeller):
         # 3. Names for them.
         named: dict[int, int] = {}  # slot → point
         wanted = np.flatnonzero(~valid)
-        if search:
-            self._pending = bool(len(points)) and bool(len(wanted)) and not taught_only
         if relabel:
             usable = points.n_views >= 2  # no track history to wait for
         if relabel:
@@ -455,6 +478,16 @@ class MarkerSetLabeller(AbstractLabeller):
         # for a while would make every frame set search for it).
         usable_ids = set(track_ids[usable].tolist()) if len(points) else set()
         fresh = bool(usable_ids - self._tried) or self._frames - self._tried_at >= _RETRY_FRAMES
+        if search:
+            # The next frame set searches too only while something new waits: a
+            # point not confirmed yet (its track needs searches in a row), or one
+            # not tried; points tried in vain wait for the next regular search.
+            waiting = (len(points) > 0) & ~usable
+            self._pending = (
+                bool(len(wanted))
+                and not taught_only
+                and (bool(np.any(waiting)) or bool(usable_ids - self._tried))
+            )
         if (
             len(wanted)
             and np.any(usable)
