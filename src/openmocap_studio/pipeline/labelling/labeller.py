@@ -389,7 +389,7 @@ class MarkerSetLabeller(AbstractLabeller):
         relabel = stalled and not overload and rec.index - self._relabelled_at >= _COOLDOWN
         if relabel:
             self._relabelled_at = rec.index
-        if stalled and not relabel and not taught_only:
+        if stalled and not overload and not relabel and not taught_only:
             self._recovering_until = rec.index + _RECOVERY_FRAMES
         recovering = relabel or rec.index <= self._recovering_until
         # The per-frame cost stays small: the range checks every 5th frame set, the
