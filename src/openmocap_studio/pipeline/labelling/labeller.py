@@ -72,6 +72,8 @@ _RECOVERY_FRAMES = 10
 _RETRY_FRAMES = 10
 #: Frame sets between two searches for unnamed markers (outside a stall's recovery).
 _SEARCH_EVERY = 10
+#: Frame sets from the start in which every one searches for names.
+_STARTUP_FRAMES = 100
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
 #: Below this share of the marker set's names placed, a capture that is behind
@@ -402,7 +404,9 @@ class MarkerSetLabeller(AbstractLabeller):
         # search for unnamed markers every 10th, every frame set around a stall.
         check = recovering or self._frames % _CHECK_EVERY == 0
         # ... and every frame set while unnamed points wait for names that are missing.
-        search = recovering or self._pending or self._frames % _SEARCH_EVERY == 0
+        # (every frame set in the first second too: a subject is named at the start)
+        starting = self._frames < _STARTUP_FRAMES
+        search = recovering or starting or self._pending or self._frames % _SEARCH_EVERY == 0
         if self.behind and not recovering:
             # The capture is behind the cameras: what can wait, waits (the names
             # are carried by the 2D tracking meanwhile) — but not the naming of a
