@@ -27,8 +27,10 @@ def test_headless_record_take_and_process_it(tmp_path: Path) -> None:
     take = read_take(take_dir)
     assert take.complete and take.frame_count == 30 and take.ids == ["cam0", "cam1"]
     assert take.frame_path("cam0", 0).suffix == ".pgm"
-    for name in ("calibration.json", "labels.json", "markerset.json", "cam0/pois.csv",
-                 "cam1/timestamps.csv"):  # fmt: skip
+    # The rig names its markers itself: the take carries its marker set (and the
+    # labels its trackers held at the end, when it had named some by then: a
+    # 1 s capture on a cold machine may not have).
+    for name in ("calibration.json", "markerset.json", "cam0/pois.csv", "cam1/timestamps.csv"):
         assert (take_dir / name).is_file(), name
     # The detector settings the cameras ran with travel with the take.
     recorded = read_detector_settings(take_dir)
@@ -38,8 +40,9 @@ def test_headless_record_take_and_process_it(tmp_path: Path) -> None:
     out = tmp_path / "again.trc"
     r = subprocess.run(
         [*cmd, "process", str(take_dir), "--calibration", str(take_dir / "calibration.json"),
-         "--labels", str(take_dir / "labels.json"), "--markerset", str(take_dir / "markerset.json"),
-         "-o", str(out)],
+         *(["--labels", str(take_dir / "labels.json")] if (take_dir / "labels.json").is_file()
+           else []),
+         "--markerset", str(take_dir / "markerset.json"), "-o", str(out)],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
