@@ -232,6 +232,10 @@ class NodeRunner:
         self._hub_start: float | None = None  # start_at of the latest pong
         self._fresh_after = math.inf  # a ping sent after this (node time) is fresh
         self._next_offset = proto.ClockOffset()  # the round trips of a session not used yet
+        # After a (re)connection, frames wait for the answer to a ping sent after it
+        # (node time): the hub may have restarted, and the frames made meanwhile are
+        # on the old session's schedule, which the new hub would misread.
+        self._confirm_after: float | None = None
         # Settings messages not applied yet, in order: (detector changes, camera controls).
         self._pending: list[tuple[dict[str, Any], dict[str, Any]]] = []
         self._error: BaseException | None = None
@@ -396,6 +400,8 @@ class NodeRunner:
             if dealer in events:
                 self._receive(dealer)
             if monitor in events and self._monitor_event(monitor, told):
+                with self._lock:
+                    self._confirm_after = self.clock()
                 self._send_hello(dealer)  # a new connection: be known at once
             if pull in events and self._forward(pull, dealer):
                 return  # the source ended and `end` went out
@@ -484,6 +490,8 @@ class NodeRunner:
             if start_at == st.start_at:  # the session in use
                 self._offset.add(t0, float(h["t_hub"]), t1)
                 begin = pending = False
+                if self._confirm_after is not None and t0 >= self._confirm_after:
+                    self._confirm_after = None  # the same hub: frames flow again
             else:
                 if start_at != self._hub_start:
                     # Another session (a restarted hub, maybe on another clock):
@@ -498,6 +506,7 @@ class NodeRunner:
                     self._offset = self._next_offset
                     self._session += 1
                     st.start_at = start_at
+                    self._confirm_after = None
             st.offset_s = self._offset.offset_s
             st.offset_error_s = self._offset.error_s
             again = self._session > 1
@@ -528,6 +537,8 @@ class NodeRunner:
                 frames = pull.recv_multipart(zmq.NOBLOCK)
             except zmq.Again:
                 return False
+            session = int.from_bytes(frames[0], "little")
+            frames = frames[1:]
             kind = frames[0]
             if kind == _END:
                 dealer.setsockopt(zmq.SNDTIMEO, max(0, round(self.end_timeout_s * 1000)))
@@ -536,7 +547,10 @@ class NodeRunner:
                     self._log(f"node {self.camera_id}: the hub did not take the end message")
                 self._report()
                 return True
-            ok = self._send(dealer, frames)
+            with self._lock:
+                # A frame of a session that is not (or not yet known to be) the hub's.
+                stale = session != self._session or self._confirm_after is not None
+            ok = not stale and self._send(dealer, frames)
             with self._lock:
                 st = self._stats
                 if kind == b"pois":
@@ -601,7 +615,9 @@ class NodeRunner:
             produce = self._produce_scheduled if self._scheduled else self._produce_live
             last = produce(push)
             if last is not None and not self._stop.is_set():
-                push.send_multipart(proto.encode("end", {"last_index": int(last)}))
+                push.send_multipart(
+                    [self._tag(self._timing()[0]), *proto.encode("end", {"last_index": int(last)})]
+                )
         except BaseException as exc:
             if not self._stop.is_set():
                 self._error = exc
@@ -652,7 +668,7 @@ class NodeRunner:
                 return None
             if self._timing()[0] != session:
                 continue
-            self._send_frame(push, k, image, exposure, exposure - offset)
+            self._send_frame(push, k, image, exposure, exposure - offset, session)
             k += 1
         return None
 
@@ -698,8 +714,9 @@ class NodeRunner:
                 arrival = now
             if not self._started.is_set():
                 continue  # before the hub's first answer: nothing to time it with
-            offset = self._timing()[2]
-            self._send_frame(push, int(frame.index), frame.image, arrival + offset, arrival)
+            session, _, offset = self._timing()
+            index = int(frame.index)
+            self._send_frame(push, index, frame.image, arrival + offset, arrival, session)
             last = int(frame.index)
         return None
 
@@ -742,10 +759,22 @@ class NodeRunner:
             return
         self._log(f"node {self.camera_id}: camera {name} = {got:g}")
 
+    @staticmethod
+    def _tag(session: int) -> bytes:
+        """The session a frame was made in, ahead of its message on the inproc pipe."""
+        return int(session).to_bytes(4, "little")
+
     def _send_frame(
-        self, push: zmq.Socket, index: int, image: np.ndarray, time_s: float, node_time_s: float
+        self,
+        push: zmq.Socket,
+        index: int,
+        image: np.ndarray,
+        time_s: float,
+        node_time_s: float,
+        session: int,
     ) -> None:
-        """Detect and hand the ``pois`` (and maybe a ``preview``) to the I/O thread."""
+        """Detect and hand the ``pois`` (and maybe a ``preview``) of session
+        ``session`` to the I/O thread."""
         if self._pending:
             self._apply_settings()
         pois = _cap_pois(self.detector.detect(image))
@@ -760,7 +789,10 @@ class NodeRunner:
             "node_dropped": dropped,
         }
         try:
-            push.send_multipart(proto.encode("pois", header, proto.pois_payload(pois)), zmq.NOBLOCK)
+            push.send_multipart(
+                [self._tag(session), *proto.encode("pois", header, proto.pois_payload(pois))],
+                zmq.NOBLOCK,
+            )
         except zmq.Again:
             self._count(node_dropped=1)
         now = self.clock()
@@ -769,7 +801,9 @@ class NodeRunner:
             jpeg, w, h = preview_jpeg(image)
             header = {"index": index, "width": w, "height": h}
             with contextlib.suppress(zmq.Again):
-                push.send_multipart(proto.encode("preview", header, jpeg), zmq.NOBLOCK)
+                push.send_multipart(
+                    [self._tag(session), *proto.encode("preview", header, jpeg)], zmq.NOBLOCK
+                )
 
     def _count(self, **increments: int) -> None:
         with self._lock:
