@@ -76,9 +76,6 @@ _SEARCH_EVERY = 10
 _STARTUP_FRAMES = 100
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
-#: Below this share of the marker set's names placed, a capture that is behind
-#: still searches for names (every _SEARCH_EVERY frame sets).
-_FEW_NAMED = 0.8
 #: Frame sets between two looks for swaps the ranges cannot see.
 _SWAP_CHECK_EVERY = 20
 #: A name is judged by its distances to this many placed names, those that vary
@@ -307,7 +304,9 @@ class MarkerSetLabeller(AbstractLabeller):
         self._pending = False
         self._cluster_cache: list[np.ndarray] | None = None
         self._set_names = (
-            np.array([self._slot[x] for x in ms.names], np.int64) if ms is not None else np.zeros(0)
+            np.array([self._slot[x] for x in ms.names], np.int64)
+            if ms is not None
+            else np.zeros(0, np.int64)
         )
         self._unlabelled = np.zeros((0, 3))
         self._relabelled_at = -(10**9)
@@ -409,11 +408,12 @@ class MarkerSetLabeller(AbstractLabeller):
         search = recovering or starting or self._pending or self._frames % _SEARCH_EVERY == 0
         if self.behind and not recovering:
             # The capture is behind the cameras: what can wait, waits (the names
-            # are carried by the 2D tracking meanwhile) — but not the naming of a
-            # subject barely named yet (nothing would carry it), now and then.
+            # are carried by the 2D tracking meanwhile) — but not the naming of
+            # markers still unnamed (nothing else would name them: a capture that
+            # stays a little behind for minutes kept 3 of 18 unnamed), now and then.
             check = False
-            few = valid.sum() < _FEW_NAMED * max(len(self._set_names), 1)
-            search = search and few and self._frames % _SEARCH_EVERY == 0
+            missing = valid[self._set_names].sum() < len(self._set_names)
+            search = missing and self._frames % _SEARCH_EVERY == 0
         if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
