@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import math
 import threading
 import time
@@ -95,6 +96,13 @@ class NodeStats:
             self._window_bytes -= self._window.popleft()[1]
         self.messages_per_s = float(len(self._window))
         self.bytes_per_s = float(self._window_bytes)
+
+    def snapshot(self) -> NodeStats:
+        """A copy the hub's thread no longer changes (its deques copied at once:
+        iterating the live ones while frames arrive fails)."""
+        return dataclasses.replace(
+            self, transport_s=self.transport_s.copy(), _window=self._window.copy()
+        )
 
 
 class NodeCamera(AbstractCamera):
@@ -272,7 +280,7 @@ class NodeHub:
         now = time.monotonic()
         for cam in self.cameras.values():
             cam.stats.connected = now - cam.stats.last_seen < NODE_TIMEOUT_S
-        return {cid: cam.stats for cid, cam in self.cameras.items()}
+        return {cid: cam.stats.snapshot() for cid, cam in self.cameras.items()}
 
     def close(self) -> None:
         self._stop.set()
