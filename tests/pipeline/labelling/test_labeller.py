@@ -12,7 +12,7 @@ import pytest
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import TrajectoryScene
 from openmocap_studio.model.trajectory import MarkerTrajectories
-from openmocap_studio.pipeline.labelling.labeller import LABELLERS, NoLabeller
+from openmocap_studio.pipeline.labelling.labeller import LABELLERS, NoLabeller, is_stall
 from openmocap_studio.pipeline.labelling.learn import learn_marker_set
 from openmocap_studio.pipeline.labelling.trial import run_trial
 from openmocap_studio.pipeline.runner import PipelineSettings
@@ -29,9 +29,7 @@ def walk() -> MarkerTrajectories:
 @pytest.fixture(scope="module")
 def learned(walk):
     """The subject's marker set, learned from frames 0-69."""
-    return learn_marker_set(
-        MarkerTrajectories(walk.names, walk.xyz[:70], walk.rate_hz, walk.units)
-    )
+    return learn_marker_set(MarkerTrajectories(walk.names, walk.xyz[:70], walk.rate_hz, walk.units))
 
 
 def _rig(n_cameras: int):
@@ -98,6 +96,15 @@ def test_a_stall_in_every_camera_is_recovered_from(walk, learned, stall, with_ma
     assert trial.gross() == 0
     rest = slice(75 + stall + 5, None)  # found again within 5 frames of the stall
     assert trial.coverage(rest) >= 0.97
+
+
+def test_a_gap_is_a_stall_beyond_the_captures_own_cadence() -> None:
+    assert not is_stall(3, [1] * 20, 3)  # not over the minimum
+    assert is_stall(4, [1] * 20, 3)  # after frame-by-frame tracking
+    assert is_stall(20, [], 3)  # nothing to compare with yet
+    assert not is_stall(4, [4] * 20, 3)  # every 4th frame is the cadence
+    assert not is_stall(21, [1, 21] * 10, 3)  # bursts of 2 frames: still the cadence
+    assert is_stall(40, [4] * 20, 3)  # a stall of a capture at every 4th frame
 
 
 def test_with_clicks_only_and_no_stall_the_clicks_path_is_unchanged(walk) -> None:

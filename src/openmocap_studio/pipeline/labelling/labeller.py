@@ -22,6 +22,7 @@ distances while they are named), so that a stall is recovered from.
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -76,6 +77,10 @@ _SEARCH_EVERY = 10
 _STARTUP_FRAMES = 100
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
+#: Gaps between the last this many frame sets set the capture's own cadence.
+_CADENCE_SETS = 20
+#: A gap is a stall only beyond this many times the cadence's mean gap.
+_STALL_FACTOR = 3.0
 #: Frame sets between two looks for swaps the ranges cannot see.
 _SWAP_CHECK_EVERY = 20
 #: A name is judged by its distances to this many placed names, those that vary
@@ -96,7 +101,8 @@ class LabellerParams:
     confirm_frames: an anonymous point seen by two cameras only is named once its
         track has been seen this many frame sets in a row.
     relabel_gap_frames: frame sets missed by every camera after which every name
-        is in doubt and the frame set is labelled afresh (a stall).
+        is in doubt and the frame set is labelled afresh (a stall), when the gap is
+        also well beyond the capture's own recent cadence (:func:`is_stall`).
     learn_frames: samples (every second frame set) of two clicked markers seen
         together before their distance is used (learning on the fly).
     learn_max_std_mm: a learned pair spreading more than this is not tight.
@@ -243,6 +249,17 @@ class _PairStats:
         return lo, hi
 
 
+def is_stall(gap: int, recent: Sequence[int], min_gap: int) -> bool:
+    """A gap of ``gap`` frames (index steps) since the last frame set is a stall,
+    every name in doubt, when it is over ``min_gap`` and over _STALL_FACTOR times
+    the mean of the ``recent`` gaps: a capture that steadily gets every 4th frame (a
+    slow machine, a take thinned out) tracks at its own cadence, and relabelling
+    each of its frame sets as a stall misnamed a third of the markers."""
+    if gap <= min_gap:
+        return False
+    return not recent or gap > _STALL_FACTOR * (sum(recent) / len(recent))
+
+
 @LABELLERS.register("marker-set")
 class MarkerSetLabeller(AbstractLabeller):
     """Fits the marker set (or what the clicks taught it) to the 3D points; see the
@@ -299,6 +316,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._bounds_age = 0
         self._frames = 0
         self._last_index: int | None = None
+        self._gaps: collections.deque[int] = collections.deque(maxlen=_CADENCE_SETS)
         self._recovering_until = -1
         self._tried: set[int] = set()
         self._pending = False
@@ -384,7 +402,8 @@ class MarkerSetLabeller(AbstractLabeller):
         # between, the clicks' own path runs as it always did (its ranges come from
         # a few seconds of motion; the next motion may stretch them).
         taught_only = self.marker_set is None
-        stalled = gap > p.relabel_gap_frames
+        stalled = is_stall(gap, self._gaps, p.relabel_gap_frames)
+        self._gaps.append(gap)
         # After a stall the frame set is labelled afresh — not again within a
         # second, and not after frames the capture left out itself (a machine that
         # cannot keep up leaves gaps too: relabelling each would only deepen them).
@@ -414,6 +433,7 @@ class MarkerSetLabeller(AbstractLabeller):
             check = False
             missing = valid[self._set_names].sum() < len(self._set_names)
             search = missing and self._frames % _SEARCH_EVERY == 0
+        bad = np.zeros(0, np.int64)
         if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
@@ -508,7 +528,16 @@ class MarkerSetLabeller(AbstractLabeller):
             and (fresh or relabel)
         ):
             self._tried, self._tried_at = usable_ids, self._frames
-            named = self._name_points(bounds, xyz, valid, wanted, points, usable)
+            # A fresh labelling weighs the names held before it (where they still
+            # sit on a point) against what it finds: a symmetric body whose seed
+            # segment has a marker hidden fits only mirrored, and continuity is
+            # then the better guess (the demo walker was named left for right).
+            prior = None
+            if relabel:  # (not the names that break their ranges)
+                keep_prior = doubted.copy()
+                keep_prior[bad] = False
+                prior = np.where(keep_prior[:, None], xyz, np.nan)
+            named = self._name_points(bounds, xyz, valid, wanted, points, usable, prior)
         if np.any(doubted):
             dropped = self._settle_doubted(bounds, xyz, doubted, named, points)
             confidence[doubted] = 0.0
@@ -749,8 +778,12 @@ class MarkerSetLabeller(AbstractLabeller):
         wanted: np.ndarray,
         points: AnonymousPoints,
         usable: np.ndarray,
+        prior: np.ndarray | None = None,
     ) -> dict[int, int]:
-        """``{slot: point index}`` for wanted names among the usable points."""
+        """``{slot: point index}`` for wanted names among the usable points.
+        ``prior``: ``(n, 3)`` mm where each name was before a fresh labelling (NaN:
+        nowhere); a fresh labelling keeps those names on the points still there
+        unless it finds a solution that names more or fits the reference better."""
         cand = np.flatnonzero(usable)
         anchors = np.flatnonzero(valid)
         # One array of every point: the named markers first, then the candidates.
@@ -768,7 +801,18 @@ class MarkerSetLabeller(AbstractLabeller):
                     if int(s) not in assignment:
                         assignment[int(s)] = int(q)
         if len(assignment) < self.params.min_anchors:
-            assignment = self._from_scratch(bounds, all_xyz, assignment)
+            held = dict(assignment)
+            if prior is not None and len(cand):
+                # Each earlier name on the candidate its point is (within 5 mm).
+                cand_xyz = points.xyz[cand]
+                for s in np.flatnonzero(np.isfinite(prior).all(axis=1)):
+                    if int(s) in held:
+                        continue
+                    d = np.linalg.norm(cand_xyz - prior[s], axis=1)
+                    q = int(np.argmin(d))
+                    if d[q] < 5.0 and offset + q not in held.values():
+                        held[int(s)] = offset + q
+            assignment = self._from_scratch(bounds, all_xyz, assignment, held)
         wanted_list = [int(w) for w in wanted]
         assignment = grow(bounds, assignment, all_xyz, wanted_list, stats=self._grow_stats())
         # Groups nobody is named in yet (a foot that came into view): match each as
@@ -846,14 +890,27 @@ class MarkerSetLabeller(AbstractLabeller):
         return best
 
     def _from_scratch(
-        self, bounds: Bounds, points: np.ndarray, assignment: dict[int, int]
+        self,
+        bounds: Bounds,
+        points: np.ndarray,
+        assignment: dict[int, int],
+        prior: dict[int, int] | None = None,
     ) -> dict[int, int]:
         """No (or too few) named markers: match each segment in turn, grow from it,
-        keep the solution naming the most markers whose reference pose fits best."""
+        keep the solution naming the most markers whose reference pose fits best.
+        ``prior`` (the names held before, on their points) is kept instead when it
+        names about as many (one fewer at most) and fits the reference pose less
+        than half as far: the fresh solution is then a mirror image or a shift."""
         groups = self._seed_groups(bounds)
         wanted = list(range(len(self.names)))
         reference = self.reference_pose()
         best, best_key = assignment, (len(assignment), -np.inf)
+
+        def key(solution: dict[int, int]) -> tuple[int, float]:
+            named = np.array(list(solution), np.int64)
+            fit = kabsch_rms(reference[named], points[[solution[s] for s in named]])
+            return len(solution), -fit if np.isfinite(fit) else -1e9
+
         taken = set(assignment.values())
         # The most telling groups first: those that fit the fewest places (a
         # triangle of skin markers may fit a dozen triangles of other markers).
@@ -875,11 +932,14 @@ class MarkerSetLabeller(AbstractLabeller):
                 start = dict(assignment)
                 start.update({int(s): int(q) for s, q in zip(group, match, strict=True)})
                 grown = grow(bounds, start, points, wanted, stats=self._grow_stats())
-                named = np.array(list(grown), np.int64)
-                fit = kabsch_rms(reference[named], points[[grown[s] for s in named]])
-                key = (len(grown), -fit if np.isfinite(fit) else -1e9)
-                if key > best_key:
-                    best, best_key = grown, key
+                grown_key = key(grown)
+                if grown_key > best_key:
+                    best, best_key = grown, grown_key
+        if prior and len(prior) > len(assignment):
+            kept = grow(bounds, prior, points, wanted, stats=self._grow_stats())
+            kept_key = key(kept)
+            if kept_key[0] >= best_key[0] - 1 and -kept_key[1] < 0.5 * -best_key[1]:
+                best = kept
         return self._refine(best, points)
 
     def _grow_stats(self) -> tuple[np.ndarray, np.ndarray] | None:
