@@ -75,6 +75,8 @@ _RETRY_FRAMES = 10
 _SEARCH_EVERY = 10
 #: Frame sets from the start in which every one searches for names.
 _STARTUP_FRAMES = 100
+#: ... or every this many when the capture is behind.
+_BEHIND_EXTRA_EVERY = 2
 #: Frame sets after a relabel before a gap may cause another.
 _COOLDOWN = 100
 #: Gaps between the last this many frame sets set the capture's own cadence.
@@ -426,13 +428,15 @@ class MarkerSetLabeller(AbstractLabeller):
         starting = self._frames < _STARTUP_FRAMES
         search = recovering or starting or self._pending or self._frames % _SEARCH_EVERY == 0
         if self.behind and not recovering:
-            # The capture is behind the cameras: what can wait, waits (the names
-            # are carried by the 2D tracking meanwhile) — but not the naming of
-            # markers still unnamed (nothing else would name them: a capture that
-            # stays a little behind for minutes kept 3 of 18 unnamed), now and then.
-            check = False
+            # The capture is behind the cameras: the extra searches (every frame set
+            # at the start or while points wait for names) come every 2nd. The regular
+            # checks and searches go on: the frame sets it gets are further apart,
+            # so names break more often (skipping the checks when behind left 16
+            # misnamed marker-frames, and 8 % unnamed, in a capture of every 5th
+            # frame set), and nothing else names a marker still unnamed.
             missing = valid[self._set_names].sum() < len(self._set_names)
-            search = missing and self._frames % _SEARCH_EVERY == 0
+            extra = (starting or self._pending) and self._frames % _BEHIND_EXTRA_EVERY == 0
+            search = missing and (extra or self._frames % _SEARCH_EVERY == 0)
         bad = np.zeros(0, np.int64)
         if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
