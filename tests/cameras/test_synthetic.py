@@ -12,8 +12,12 @@ import pytest
 from openmocap_studio.cameras.base import CameraError
 from openmocap_studio.cameras.scenes import LFrameScene, PendulumScene, Scene
 from openmocap_studio.cameras.synthetic import (
+    EDGE_SIGMA_PX,
     SyntheticCamera,
+    _draw_disks,
+    _draw_disks_numpy,
     project_markers,
+    project_markers_numpy,
     render_markers,
     render_static_artifacts,
 )
@@ -166,6 +170,38 @@ def test_behind_camera_offimage_and_folded_points_are_not_visible() -> None:
     # the folded one really would land inside the image without the guard
     folded = cam.project(points[4:5])[0]
     assert cam.in_image(folded[None])[0]
+
+
+def test_the_compiled_projection_is_the_numpy_one() -> None:
+    """project_markers' compiled pass against project_markers_numpy: random points
+    through a distorted lens, some behind, off the image, folded or absent."""
+    cam = axis_camera(dist=np.array([-0.12, 0.03, 0.001, -0.002, 0.004]))
+    rng = np.random.default_rng(3)
+    points = rng.uniform([-3000, -1500, -2000], [3000, 5000, 2000], (2000, 3))
+    points[::37] = np.nan
+    got = project_markers(cam, points, 20.0)
+    want = project_markers_numpy(cam, points, 20.0)
+    assert 200 < want[2].sum() < 1900  # every case is there
+    np.testing.assert_array_equal(got[2], want[2])
+    np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("peak", [255.0, 140.0, 12.6])
+def test_the_compiled_drawer_draws_the_numpy_image(peak) -> None:
+    """The compiled drawer skips pixels a disk changes by under half a grey level:
+    the image is the plain numpy drawing's, pixel for pixel (overlaps and dim
+    disks included)."""
+    rng = np.random.default_rng(5)
+    centers = rng.uniform([-5, -5], [165, 125], (60, 2))
+    radii = rng.uniform(0.5, 9.0, 60)
+    base = rng.integers(0, 60, (120, 160)).astype(np.uint8)
+    got, want = base.copy(), base.copy()
+    amplitude, scale = peak - BACKGROUND, 1.0 / (EDGE_SIGMA_PX * math.sqrt(2.0))
+    margin = 4.0 * EDGE_SIGMA_PX + 1.0
+    _draw_disks(got, centers, radii, amplitude, scale, margin)
+    _draw_disks_numpy(want, centers, radii, amplitude, scale, margin)
+    np.testing.assert_array_equal(got, want)
 
 
 # ------------------------------------------------------------- SyntheticCamera

@@ -180,9 +180,23 @@ def _make_numba_drawer():  # -> a compiled function, or None
     @numba.njit(cache=True, nogil=True)
     def draw(out, centers, radii, amplitude, scale, margin):  # pragma: no cover - compiled
         height, width = out.shape
+        # Beyond d - r = cut / scale a disk adds under 0.49 grey levels, which the
+        # rounding below turns into nothing: those pixels are skipped (the image is
+        # the same; half the erfc calls of a disk's square patch are saved).
+        lo, hi = -10.0, 10.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if amplitude * 0.5 * math.erfc(mid) >= 0.49:
+                lo = mid
+            else:
+                hi = mid
+        cut = hi / scale if amplitude > 0.0 else 1e9  # (a dark disk: no cut)
         for k in range(centers.shape[0]):
             cx, cy, r = centers[k, 0], centers[k, 1], radii[k]
-            reach = r + margin
+            if r + cut <= 0.0:
+                continue  # too faint to change any pixel
+            reach = min(r + margin, r + cut + 1.0)
+            far = (r + cut) * (r + cut)
             # int(): an integer type for numba's range on every numba version.
             x0 = max(0, int(math.floor(cx - reach)))  # noqa: RUF046
             x1 = min(width, int(math.ceil(cx + reach)) + 1)  # noqa: RUF046
@@ -192,7 +206,10 @@ def _make_numba_drawer():  # -> a compiled function, or None
                 dy = y - cy
                 for x in range(x0, x1):
                     dx = x - cx
-                    d = math.sqrt(dx * dx + dy * dy)
+                    d2 = dx * dx + dy * dy
+                    if d2 > far:
+                        continue
+                    d = math.sqrt(d2)
                     value = np.float32(out[y, x]) + np.float32(
                         amplitude * 0.5 * math.erfc((d - r) * scale)
                     )
@@ -341,6 +358,84 @@ def _monotonic_radius_cached(k1: float, k2: float, k3: float) -> float:
 
 
 def project_markers(
+    model: CameraModel, points: np.ndarray, radius_mm: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a camera sees spherical markers (:func:`project_markers_numpy`, in one
+    compiled ``nogil`` pass where numba is there: a live synthetic camera projects
+    every frame, and ~30 small numpy calls held the interpreter ~0.25 ms a frame)."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    kernel = _project_kernel()
+    if kernel is None:  # pragma: no cover - numba is a dependency
+        return project_markers_numpy(model, points, radius_mm)
+    m = len(points)
+    centers = np.empty((m, 2))
+    radii = np.empty(m)
+    visible = np.empty(m, np.bool_)
+    kernel(
+        np.ascontiguousarray(points),
+        np.ascontiguousarray(model.R, np.float64),
+        np.ascontiguousarray(model.t, np.float64),
+        np.ascontiguousarray(model.K, np.float64),
+        np.ascontiguousarray(model.dist, np.float64),
+        bool(model.has_distortion),
+        max(float(radius_mm), 1e-6),
+        float(radius_mm),
+        _monotonic_radius(model.dist),
+        float(model.width),
+        float(model.height),
+        centers,
+        radii,
+        visible,
+    )
+    return centers, radii, visible
+
+
+@functools.lru_cache(maxsize=1)
+def _project_kernel():  # -> a compiled function, or None
+    """:func:`project_markers_numpy`'s arithmetic per point, compiled."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency; keep working without
+        return None
+
+    @numba.njit(cache=True, nogil=True)
+    def project(  # pragma: no cover - compiled
+        points, R, t, K, dist, has_dist, min_depth, radius_mm, r_max, width, height,
+        centers, radii, visible,
+    ):  # fmt: skip
+        k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
+        focal = 0.5 * (K[0, 0] + K[1, 1])
+        for i in range(points.shape[0]):
+            X, Y, Z = points[i, 0], points[i, 1], points[i, 2]
+            x = X * R[0, 0] + Y * R[0, 1] + Z * R[0, 2] + t[0]
+            y = X * R[1, 0] + Y * R[1, 1] + Z * R[1, 2] + t[1]
+            z = X * R[2, 0] + Y * R[2, 1] + Z * R[2, 2] + t[2]
+            ok = math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and z > min_depth
+            u = v = math.nan
+            if ok:
+                xn, yn = x / z, y / z
+                ok = math.hypot(x, y) / z < r_max
+                if has_dist:
+                    r2 = xn * xn + yn * yn
+                    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                    xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
+                    yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
+                else:
+                    xd, yd = xn, yn
+                u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+                v = K[1, 1] * yd + K[1, 2]
+                ok = ok and -0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5
+            visible[i] = ok
+            if ok:
+                centers[i, 0], centers[i, 1] = u, v
+                radii[i] = focal * radius_mm / z
+            else:
+                centers[i, 0] = centers[i, 1] = radii[i] = math.nan
+
+    return project
+
+
+def project_markers_numpy(
     model: CameraModel, points: np.ndarray, radius_mm: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where a camera sees spherical markers.
