@@ -4,8 +4,11 @@ numpy builds as several ``(C, M, M)`` temporaries) and the split of merged blobs
 (a Python loop over cameras and markers in numpy).
 
 Imported lazily (importing numba costs about half a second). The kernels are
-``nogil`` and ``cache=True`` (compiled once per machine); :func:`warm_up` runs each
-with the argument types of the hot path (pipeline/tracking/warm_up.py calls it).
+``cache=True`` (compiled once per machine), not ``nogil`` (they keep the interpreter
+lock: they take microseconds on the capture thread, and releasing the lock around
+each let a camera thread take it for up to a switch interval (1 ms) per call);
+:func:`warm_up` runs each with the argument types of the hot path
+(pipeline/tracking/warm_up.py calls it).
 
 Every float is computed with the same IEEE operations in the same order as the
 numpy expressions these loops replace (``np.linalg.norm`` of a 2-vector is
@@ -24,7 +27,7 @@ from numba import njit
 _BIG = np.finfo(np.float64).max  # np.nan_to_num's value for +inf
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _nan_to_num(value: float, nan: float) -> float:
     """``np.nan_to_num(value, nan=nan)`` of one float."""
     if math.isnan(value):
@@ -34,7 +37,7 @@ def _nan_to_num(value: float, nan: float) -> float:
     return value
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _numpy_sum(a: np.ndarray) -> float:
     """``a.sum()`` of a 1D float64 array, summed as numpy does (pairwise: runs of
     fewer than 8 in order, blocks of up to 128 with 8 interleaved partial sums)."""
@@ -61,7 +64,7 @@ def _numpy_sum(a: np.ndarray) -> float:
     return _numpy_sum(a[:half]) + _numpy_sum(a[half:])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def merged_views(
     points: np.ndarray,
     area: np.ndarray,
@@ -103,7 +106,7 @@ def merged_views(
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def coincident_markers(projected: np.ndarray, valid: np.ndarray, tolerance_px: float) -> np.ndarray:
     """:func:`openmocap_studio.pipeline.merged_blobs.coincident_markers` (see there):
     ``projected`` ``(C, M, 2)`` px, ``valid`` ``(M,)`` → ``(P, 2)`` int64 marker pairs
@@ -135,7 +138,7 @@ def coincident_markers(projected: np.ndarray, valid: np.ndarray, tolerance_px: f
     return out[:count]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def split_merged_blobs(
     poi_xy: np.ndarray,
     poi_area: np.ndarray,
@@ -210,7 +213,7 @@ def split_merged_blobs(
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def gather_labels(
     slots: np.ndarray,
     poi_index: np.ndarray,

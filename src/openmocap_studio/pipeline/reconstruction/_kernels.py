@@ -2,9 +2,12 @@
 model and the intrinsics, per camera-frame point, in one pass instead of some 30
 numpy operations on ``(C, M)`` temporaries.
 
-Imported lazily (importing numba costs about half a second). ``nogil`` and
-``cache=True`` (compiled once per machine); :func:`warm_up` runs it with the
-argument types of the hot path (pipeline/tracking/warm_up.py calls it).
+Imported lazily (importing numba costs about half a second). ``cache=True``
+(compiled once per machine), not ``nogil`` (they keep the interpreter lock: they
+take microseconds on the capture thread, and releasing the lock around each let a
+camera thread take it for up to a switch interval (1 ms) per call); :func:`warm_up`
+runs it with the argument types of the hot path (pipeline/tracking/warm_up.py calls
+it).
 
 Every float is computed with the same IEEE operations in the same order as the
 numpy expressions this loop replaces (no fastmath, so no fused multiply-add): the
@@ -16,7 +19,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def camera_to_px(
     pc: np.ndarray, dist: np.ndarray, intrinsics: np.ndarray, distort: bool
 ) -> np.ndarray:

@@ -2,8 +2,9 @@
 the per-label state after association, the Kalman filter's equations.
 
 Imported lazily (importing numba costs about half a second). The kernels are
-``nogil`` (one tracker per camera thread) and ``cache=True`` (compiled once per
-machine).
+``cache=True`` (compiled once per machine) and not ``nogil``: they take microseconds
+on the capture thread, and releasing the lock around each let a camera thread take
+it for up to a switch interval (1 ms) per call.
 
 Every float is computed with the same IEEE operations in the same order as the
 numpy expressions these loops replace (``dx * dx + dy * dy`` is what
@@ -34,7 +35,7 @@ _MARGIN = 1e-9
 _MAX_TRIALS = 1024
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _root(parent: np.ndarray, k: int) -> int:
     while parent[k] != k:
         parent[k] = parent[parent[k]]  # path halving
@@ -42,7 +43,7 @@ def _root(parent: np.ndarray, k: int) -> int:
     return k
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _solve_components(
     cost: np.ndarray,
     allowed: np.ndarray,
@@ -154,7 +155,7 @@ def _solve_components(
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def gate_and_cost(
     centers: np.ndarray,
     gates: np.ndarray,
@@ -285,7 +286,7 @@ def gate_and_cost(
     return SOLVE, full, index, forbidden
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def scatter(
     col_of_row: np.ndarray, full: np.ndarray, index: np.ndarray, forbidden: float, out: np.ndarray
 ) -> None:
@@ -300,7 +301,7 @@ def scatter(
             out[index[a]] = index[k + b]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def split_hints(
     rows_of_hint: np.ndarray,
     xy: np.ndarray,
@@ -364,7 +365,7 @@ def split_hints(
     return rows[:k], held_xy[:k], gates[:k], new[:n_new]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def free_points_near(
     centers: np.ndarray, radius: float, points: np.ndarray, poi_of_row: np.ndarray
 ) -> np.ndarray:
@@ -410,7 +411,7 @@ def free_points_near(
     return free
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def hint_centers(
     pos: np.ndarray,
     gates: np.ndarray,
@@ -432,7 +433,7 @@ def hint_centers(
     return centers
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def settle(
     assign: np.ndarray,
     pos_m: np.ndarray,
@@ -501,7 +502,7 @@ def settle(
     return pos, vel, ext, new_coast, kept
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def kalman_predict(
     pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, q2: float, steps: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -549,7 +550,7 @@ def kalman_predict(
     return pos_p, vel_p, cov_p
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def kalman_measure(
     pos: np.ndarray, vel: np.ndarray, cov: np.ndarray, z: np.ndarray, r2: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -576,7 +577,7 @@ def kalman_measure(
     return pos_u, vel_u, cov_u
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def unpack_hints(
     flat: np.ndarray, lengths: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
