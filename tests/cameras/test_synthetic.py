@@ -189,9 +189,9 @@ def test_the_compiled_projection_is_the_numpy_one() -> None:
 
 @pytest.mark.parametrize("peak", [255.0, 140.0, 12.6])
 def test_the_compiled_drawer_draws_the_numpy_image(peak) -> None:
-    """The compiled drawer skips pixels a disk changes by under half a grey level:
-    the image is the plain numpy drawing's, pixel for pixel (overlaps and dim
-    disks included)."""
+    """The compiled drawer skips pixels a disk changes by under half a grey level,
+    and the disks render_markers leaves out: the image is the plain numpy
+    drawing's, pixel for pixel (overlaps and dim disks included)."""
     rng = np.random.default_rng(5)
     centers = rng.uniform([-5, -5], [165, 125], (60, 2))
     radii = rng.uniform(0.5, 9.0, 60)
@@ -199,8 +199,17 @@ def test_the_compiled_drawer_draws_the_numpy_image(peak) -> None:
     got, want = base.copy(), base.copy()
     amplitude, scale = peak - BACKGROUND, 1.0 / (EDGE_SIGMA_PX * math.sqrt(2.0))
     margin = 4.0 * EDGE_SIGMA_PX + 1.0
+    radii[::7] = np.nan  # the compiled drawer skips these and off-image centres itself
     _draw_disks(got, centers, radii, amplitude, scale, margin)
-    _draw_disks_numpy(want, centers, radii, amplitude, scale, margin)
+    drawn = (
+        np.isfinite(radii)
+        & (centers[:, 0] >= -0.5)
+        & (centers[:, 0] <= 160 - 0.5)
+        & (centers[:, 1] >= -0.5)
+        & (centers[:, 1] <= 120 - 0.5)
+    )
+    _draw_disks_numpy(want, centers[drawn], radii[drawn], amplitude, scale, margin)
+    assert 30 < drawn.sum() < 60
     np.testing.assert_array_equal(got, want)
 
 

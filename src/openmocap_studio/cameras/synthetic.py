@@ -131,6 +131,18 @@ def render_markers(
     else:
         out.fill(round(background))
     amplitude = float(peak) - background
+    scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
+    margin = 4.0 * edge_sigma_px + 1.0
+    if _NUMBA_DRAW is not None:  # it skips the disks below itself, in the same pass
+        _NUMBA_DRAW(
+            out,
+            np.ascontiguousarray(centers),
+            np.ascontiguousarray(radii),
+            float(amplitude),
+            scale,
+            margin,
+        )
+        return out
     with np.errstate(invalid="ignore"):
         ok = (
             np.all(np.isfinite(centers), axis=1)
@@ -141,8 +153,7 @@ def render_markers(
             & (centers[:, 1] >= -0.5)
             & (centers[:, 1] <= height - 0.5)
         )
-    scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
-    _draw_disks(out, centers[ok], radii[ok], float(amplitude), scale, 4.0 * edge_sigma_px + 1.0)
+    _draw_disks_numpy(out, centers[ok], radii[ok], float(amplitude), scale, margin)
     return out
 
 
@@ -193,6 +204,11 @@ def _make_numba_drawer():  # -> a compiled function, or None
         cut = hi / scale if amplitude > 0.0 else 1e9  # (a dark disk: no cut)
         for k in range(centers.shape[0]):
             cx, cy, r = centers[k, 0], centers[k, 1], radii[k]
+            # Not drawn: a NaN, a non-positive radius, a centre off the image.
+            if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(r) and r > 0.0):
+                continue
+            if not (-0.5 <= cx <= width - 0.5 and -0.5 <= cy <= height - 0.5):
+                continue
             if r + cut <= 0.0:
                 continue  # too faint to change any pixel
             reach = min(r + margin, r + cut + 1.0)
@@ -363,30 +379,40 @@ def project_markers(
     """Where a camera sees spherical markers (:func:`project_markers_numpy`, in one
     compiled ``nogil`` pass where numba is there: a live synthetic camera projects
     every frame, and ~30 small numpy calls held the interpreter ~0.25 ms a frame)."""
-    points = np.asarray(points, np.float64).reshape(-1, 3)
-    kernel = _project_kernel()
-    if kernel is None:  # pragma: no cover - numba is a dependency
+    if _project_kernel() is None:  # pragma: no cover - numba is a dependency
         return project_markers_numpy(model, points, radius_mm)
-    m = len(points)
-    centers = np.empty((m, 2))
-    radii = np.empty(m)
-    visible = np.empty(m, np.bool_)
-    kernel(
-        np.ascontiguousarray(points),
+    return _project_with(_lens_of(model), points, radius_mm)
+
+
+def _lens_of(model: CameraModel) -> tuple:
+    """What the compiled projection needs of ``model`` (computed once per camera:
+    a synthetic camera projects every frame)."""
+    return (
         np.ascontiguousarray(model.R, np.float64),
         np.ascontiguousarray(model.t, np.float64),
         np.ascontiguousarray(model.K, np.float64),
         np.ascontiguousarray(model.dist, np.float64),
         bool(model.has_distortion),
-        max(float(radius_mm), 1e-6),
-        float(radius_mm),
         _monotonic_radius(model.dist),
         float(model.width),
         float(model.height),
-        centers,
-        radii,
-        visible,
     )
+
+
+def _project_with(
+    lens: tuple, points: np.ndarray, radius_mm: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`project_markers` through the compiled pass, given :func:`_lens_of`."""
+    R, t, K, dist, has_dist, r_max, width, height = lens
+    points = np.ascontiguousarray(points, np.float64).reshape(-1, 3)
+    m = len(points)
+    centers = np.empty((m, 2))
+    radii = np.empty(m)
+    visible = np.empty(m, np.bool_)
+    _project_kernel()(
+        points, R, t, K, dist, has_dist, max(float(radius_mm), 1e-6), float(radius_mm),
+        r_max, width, height, centers, radii, visible,
+    )  # fmt: skip
     return centers, radii, visible
 
 
@@ -568,6 +594,7 @@ class SyntheticCamera(AbstractCamera):
         if reflections < 0 or hot_pixels < 0:
             raise InputError("reflections and hot_pixels must be >= 0", source)
         self.model = model
+        self._lens: tuple | None = None  # (model, _lens_of(model)) for project()
         self.scene = scene
         self.camera_id = model.id
         self.noise_sigma = float(noise_sigma)
@@ -672,7 +699,11 @@ class SyntheticCamera(AbstractCamera):
     def project(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ground truth of frame ``index``: ``(centers (M, 2) px, radii (M,) px,
         visible (M,) bool)`` of the scene's markers (:func:`project_markers`)."""
-        return project_markers(self.model, self.positions(index), self.marker_radius_mm)
+        if _project_kernel() is None:  # pragma: no cover - numba is a dependency
+            return project_markers(self.model, self.positions(index), self.marker_radius_mm)
+        if self._lens is None or self._lens[0] is not self.model:
+            self._lens = (self.model, _lens_of(self.model))
+        return _project_with(self._lens[1], self.positions(index), self.marker_radius_mm)
 
     def tuning_frames(self) -> list:
         """Frames spread over its first 10 s (or its whole scene): a synthetic camera
