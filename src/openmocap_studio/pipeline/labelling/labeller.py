@@ -424,8 +424,10 @@ class MarkerSetLabeller(AbstractLabeller):
         # search for unnamed markers every 10th, every frame set around a stall.
         check = recovering or self._frames % _CHECK_EVERY == 0
         # ... and every frame set while unnamed points wait for names that are missing.
-        # (every frame set in the first second too: a subject is named at the start)
-        starting = self._frames < _STARTUP_FRAMES
+        # (every frame set in the first second too while names are missing: a
+        # subject is named at the start; once it is, those searches only cost)
+        missing = valid[self._set_names].sum() < len(self._set_names)
+        starting = self._frames < _STARTUP_FRAMES and (missing or taught_only)
         search = recovering or starting or self._pending or self._frames % _SEARCH_EVERY == 0
         if self.behind and not recovering:
             # The capture is behind the cameras: the extra searches (every frame set
@@ -434,7 +436,6 @@ class MarkerSetLabeller(AbstractLabeller):
             # so names break more often (skipping the checks when behind left 16
             # misnamed marker-frames, and 8 % unnamed, in a capture of every 5th
             # frame set), and nothing else names a marker still unnamed.
-            missing = valid[self._set_names].sum() < len(self._set_names)
             extra = (starting or self._pending) and self._frames % _BEHIND_EXTRA_EVERY == 0
             search = missing and (extra or self._frames % _SEARCH_EVERY == 0)
         bad = np.zeros(0, np.int64)
