@@ -675,9 +675,12 @@ class CaptureController:
         recon_before = self.stage.timings.total_s.get("reconstruct", 0.0)
         t0 = time.perf_counter()
         if self.engine.labeller is not None:
+            # Free-running, its checks come at a bounded cadence; in lockstep every
+            # frame set is checked, as offline (the same TRC as `process`).
+            self.engine.labeller.realtime = not lockstep
             # Behind the cameras: the labeller's optional searches wait (they cost
             # milliseconds now and then), and a gap is not taken for a stall.
-            self.engine.labeller.behind = (
+            self.engine.labeller.behind = not lockstep and (
                 self.overloaded  # it left frame sets out lately: their gaps are its own
                 or self._outstanding > 1
                 or self.backlog() > len(self.cameras)

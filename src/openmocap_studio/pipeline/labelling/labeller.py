@@ -174,6 +174,11 @@ class AbstractLabeller(Stage):
         self.timings = StageTimings()
         #: Set by a live capture that is behind its cameras: skip what can wait.
         self.behind = False
+        #: Set by a free-running (live) capture: the checks and searches come at a
+        #: cadence that bounds their cost. Offline and in lockstep every frame set
+        #: is checked and searched (a few misnamed marker-frames fewer: 2 instead
+        #: of 5 on the Hamner run, 13 instead of 18 with markers vanishing).
+        self.realtime = False
         self.set_names(names)
 
     def set_names(self, names: Sequence[str]) -> None:
@@ -422,13 +427,16 @@ class MarkerSetLabeller(AbstractLabeller):
         recovering = relabel or rec.index <= self._recovering_until
         # The per-frame cost stays small: the range checks every 5th frame set, the
         # search for unnamed markers every 10th, every frame set around a stall.
-        check = recovering or self._frames % _CHECK_EVERY == 0
+        # Live, the cadence bounds the cost; offline every frame set (0) — but what
+        # the clicks taught is used around stalls only: its searches keep the cadence.
+        every = self._frames if self.realtime or taught_only else 0
+        check = recovering or every % _CHECK_EVERY == 0
         # ... and every frame set while unnamed points wait for names that are missing.
         # (every frame set in the first second too while names are missing: a
         # subject is named at the start; once it is, those searches only cost)
         missing = valid[self._set_names].sum() < len(self._set_names)
         starting = self._frames < _STARTUP_FRAMES and (missing or taught_only)
-        search = recovering or starting or self._pending or self._frames % _SEARCH_EVERY == 0
+        search = recovering or starting or self._pending or every % _SEARCH_EVERY == 0
         if self.behind and not recovering:
             # The capture is behind the cameras: the extra searches (every frame set
             # at the start or while points wait for names) come every 2nd. The regular
@@ -468,7 +476,7 @@ class MarkerSetLabeller(AbstractLabeller):
             not taught_only
             and not relabel
             and not self.behind
-            and (recovering or self._frames % _SWAP_CHECK_EVERY == 0)
+            and (recovering or every % _SWAP_CHECK_EVERY == 0)
             and np.isfinite(self._mean).any()
         ):
             swapped = self._undo_swaps(xyz, valid)
