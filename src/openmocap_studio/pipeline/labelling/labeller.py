@@ -435,7 +435,8 @@ class MarkerSetLabeller(AbstractLabeller):
         # (every frame set in the first second too while names are missing: a
         # subject is named at the start; once it is, those searches only cost)
         missing = valid[self._set_names].sum() < len(self._set_names)
-        starting = self._frames < _STARTUP_FRAMES and (missing or taught_only)
+        # (What the clicks taught names nothing between stalls: no start-up searches.)
+        starting = self._frames < _STARTUP_FRAMES and missing
         search = recovering or starting or self._pending or every % _SEARCH_EVERY == 0
         if self.behind and not recovering:
             # The capture is behind the cameras: the extra searches (every frame set
