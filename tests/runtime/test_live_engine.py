@@ -70,8 +70,9 @@ def test_free_running_cameras_record_what_process_writes(
 
 @pytest.mark.xfail(
     strict=False,
-    reason="known, intermittent (about 1 run in 7, more in a fresh clone): under a 2.5x "
-    "overload from the first frame the labels sometimes fall to ~40 % placed (issue 9)",
+    reason="known, intermittent, depends on the machine's speed: under a 2.5x overload "
+    "from the first frame the labels fell to 52-76 % placed in some runs on a slow "
+    "machine (2026-12-17), passed in others (issue 9)",
 )
 def test_an_overloaded_engine_costs_camera_frames_not_labels(monkeypatch, wait_until) -> None:
     """The engine made slower than the cameras (every frame set costs 25 ms at
