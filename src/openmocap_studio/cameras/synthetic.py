@@ -132,28 +132,7 @@ def render_markers(
         out.fill(round(background))
     amplitude = float(peak) - background
     scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
-    margin = 4.0 * edge_sigma_px + 1.0
-    if _NUMBA_DRAW is not None:  # it skips the disks below itself, in the same pass
-        _NUMBA_DRAW(
-            out,
-            np.ascontiguousarray(centers),
-            np.ascontiguousarray(radii),
-            float(amplitude),
-            scale,
-            margin,
-        )
-        return out
-    with np.errstate(invalid="ignore"):
-        ok = (
-            np.all(np.isfinite(centers), axis=1)
-            & np.isfinite(radii)
-            & (radii > 0)
-            & (centers[:, 0] >= -0.5)
-            & (centers[:, 0] <= width - 0.5)
-            & (centers[:, 1] >= -0.5)
-            & (centers[:, 1] <= height - 0.5)
-        )
-    _draw_disks_numpy(out, centers[ok], radii[ok], float(amplitude), scale, margin)
+    _draw_disks(out, centers, radii, float(amplitude), scale, 4.0 * edge_sigma_px + 1.0)
     return out
 
 
@@ -248,6 +227,9 @@ def _draw_disks(
     scale: float,
     margin: float,
 ) -> None:
+    """Draw the disks whose centre is in the image and radius positive (NaN rows
+    and the others are left out): compiled, the kernel skips them in its pass
+    (building the mask took ~10 numpy calls under the interpreter lock)."""
     if _NUMBA_DRAW is not None:
         _NUMBA_DRAW(
             out,
@@ -257,8 +239,19 @@ def _draw_disks(
             scale,
             margin,
         )
-    else:
-        _draw_disks_numpy(out, centers, radii, amplitude, scale, margin)
+        return
+    height, width = out.shape
+    with np.errstate(invalid="ignore"):
+        ok = (
+            np.all(np.isfinite(centers), axis=1)
+            & np.isfinite(radii)
+            & (radii > 0)
+            & (centers[:, 0] >= -0.5)
+            & (centers[:, 0] <= width - 0.5)
+            & (centers[:, 1] >= -0.5)
+            & (centers[:, 1] <= height - 0.5)
+        )
+    _draw_disks_numpy(out, centers[ok], radii[ok], amplitude, scale, margin)
 
 
 # Sensor noise is cut from a few pre-drawn frames at a random offset: a frame's
