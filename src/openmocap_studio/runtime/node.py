@@ -715,9 +715,8 @@ class NodeRunner:
             if not self._started.is_set():
                 continue  # before the hub's first answer: nothing to time it with
             session, _, offset = self._timing()
-            index = int(frame.index)
-            self._send_frame(push, index, frame.image, arrival + offset, arrival, session)
             last = int(frame.index)
+            self._send_frame(push, last, frame.image, arrival + offset, arrival, session)
         return None
 
     def _apply_settings(self) -> None:

@@ -83,6 +83,8 @@ _COOLDOWN = 100
 _CADENCE_SETS = 20
 #: A gap is a stall only beyond this many times the cadence's mean gap.
 _STALL_FACTOR = 3.0
+#: A name and a point within this distance are the same marker (mm).
+_SAME_POINT_MM = 5.0
 #: Frame sets between two looks for swaps the ranges cannot see.
 _SWAP_CHECK_EVERY = 20
 #: A name is judged by its distances to this many placed names, those that vary
@@ -176,8 +178,8 @@ class AbstractLabeller(Stage):
         self.behind = False
         #: Set by a free-running (live) capture: the checks and searches come at a
         #: cadence that bounds their cost. Offline and in lockstep every frame set
-        #: is checked and searched (a few misnamed marker-frames fewer: 2 instead
-        #: of 5 on the Hamner run, 13 instead of 18 with markers vanishing).
+        #: is checked and searched (bench_labelling: Vicon C3D 7/5 -> 0/0 and the
+        #: Hamner run with markers vanishing 18 -> 6 marker-frames > 30 mm).
         self.realtime = False
         self.set_names(names)
 
@@ -738,7 +740,7 @@ class MarkerSetLabeller(AbstractLabeller):
                 feasible, support, violations = candidate_scores(
                     bounds, anchors, anchor_xyz, np.array([s]), xyz[s][None]
                 )
-                near = np.linalg.norm(anchor_xyz - xyz[s], axis=1) < 5.0
+                near = np.linalg.norm(anchor_xyz - xyz[s], axis=1) < _SAME_POINT_MM
                 enough = support[0, 0] >= 2 or taught_only
                 keep &= bool(feasible[0, 0] and violations[0, 0] == 0 and enough)
                 keep &= not near.any()
@@ -815,18 +817,18 @@ class MarkerSetLabeller(AbstractLabeller):
                     if int(s) not in assignment:
                         assignment[int(s)] = int(q)
         if len(assignment) < self.params.min_anchors:
-            held = dict(assignment)
+            before = dict(assignment)
             if prior is not None and len(cand):
-                # Each earlier name on the candidate its point is (within 5 mm).
+                # Each earlier name on the candidate its point is.
                 cand_xyz = points.xyz[cand]
                 for s in np.flatnonzero(np.isfinite(prior).all(axis=1)):
-                    if int(s) in held:
+                    if int(s) in before:
                         continue
                     d = np.linalg.norm(cand_xyz - prior[s], axis=1)
                     q = int(np.argmin(d))
-                    if d[q] < 5.0 and offset + q not in held.values():
-                        held[int(s)] = offset + q
-            assignment = self._from_scratch(bounds, all_xyz, assignment, held)
+                    if d[q] < _SAME_POINT_MM and offset + q not in before.values():
+                        before[int(s)] = offset + q
+            assignment = self._from_scratch(bounds, all_xyz, assignment, before)
         wanted_list = [int(w) for w in wanted]
         assignment = grow(bounds, assignment, all_xyz, wanted_list, stats=self._grow_stats())
         # Groups nobody is named in yet (a foot that came into view): match each as
