@@ -12,12 +12,14 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import WalkingScene
 from openmocap_studio.cameras.synth_take import render_take
 from openmocap_studio.errors import InputError
+from openmocap_studio.io.take import read_frame, read_take
 from openmocap_studio.io.trc import read_trc
 from openmocap_studio.runtime.core import CoreState, MocapCore, SourceKind
 from openmocap_studio.runtime.remote_core import EngineGone, RemoteCore
@@ -74,12 +76,16 @@ def test_calls_properties_errors_and_signals_cross(remote: RemoteCore, take_dir:
 def test_seek_returns_with_the_frame_already_here(remote: RemoteCore, take_dir: Path) -> None:
     remote.open_take(take_dir, realtime=False)
     remote.start()
+    take = read_take(take_dir)
     for index in (7, 30, 2):
         remote.seek(index)
         # No waiting: the engine published the frame before it answered.
         assert remote.position == index
         assert all(remote.latest_camera(c).index == index for c in remote.camera_ids)
         assert remote.latest_frame_set().index == index
+        # The images came through shared memory: the take's own frames.
+        for c in remote.camera_ids:
+            np.testing.assert_array_equal(remote.latest_camera(c).image, read_frame(take, c, index))
     remote.step(3)  # as MocapCore.step: asked, then shown
     deadline = time.monotonic() + 10
     while remote.latest_camera("cam2").index != 5 and time.monotonic() < deadline:

@@ -17,7 +17,8 @@ by a random key given on the engine's stdin. Over that connection:
 * requests (window → engine): ``(call_id, op, name, args, kwargs)`` with ``op``
   ``"call"`` (a core method), ``"get"`` (a core property), ``"host"`` (a scripted
   capture run here: :class:`HostOps`) or ``"close"``;
-* messages (engine → window): ``("reply", call_id, ok, value)``,
+* messages (engine → window, framed by :mod:`~openmocap_studio.runtime.wire`:
+  images out of band, not copied into a pickle): ``("reply", call_id, ok, value)``,
   ``("event", signal_name, args)`` (every core signal, as emitted) and
   ``("bundle", Bundle)``: what the window draws, published :data:`PUBLISH_HZ`
   times a second and once more before every reply (so a reply never overtakes
@@ -44,7 +45,11 @@ import threading
 import traceback
 from typing import Any
 
+import numpy as np
+
 from openmocap_studio.runtime.events import BoundSignal, Signal
+from openmocap_studio.runtime.shared_frames import FrameRef, FrameRing
+from openmocap_studio.runtime.wire import send_message
 
 #: How often the engine publishes a bundle to the window, Hz (the display draws
 #: at most 60 fps, 30 by default).
@@ -97,6 +102,9 @@ class Bundle:
             ``frame_set_changed`` says whether it did.
         frame_sets: every frame set published since the previous bundle, oldest
             first (``history_reset``: the history starts again with these).
+        images: camera id → where the image of its snapshot in ``cameras`` is in
+            shared memory (runtime/shared_frames.py); that snapshot's own image is
+            then empty. Cameras not here carry their image in the snapshot.
     """
 
     status: dict[str, Any]
@@ -106,6 +114,7 @@ class Bundle:
     frame_set_changed: bool
     frame_sets: list[Any]
     history_reset: bool
+    images: dict[str, FrameRef] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,7 +191,7 @@ class Outbox:
                 return
             try:
                 if not self.broken:
-                    self.connection.send(message)
+                    send_message(self.connection, message)
             except (BrokenPipeError, EOFError, OSError):
                 self.broken = True  # the window is gone: serve() sees it too
             except Exception as exc:  # a value that cannot be pickled
@@ -214,6 +223,10 @@ class Publisher:
         self._sent_status: dict[str, Any] | None = None
         self._sent_resolutions: dict[str, tuple[int, int]] | None = None
         self._sent_any = False
+        #: camera id → its images' ring in shared memory (None: in band, when this
+        #: machine offers no shared memory)
+        self._rings: dict[str, FrameRing] | None = {}
+        self._closed = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="EnginePublisher", daemon=True)
 
@@ -221,8 +234,15 @@ class Publisher:
         self._thread.start()
 
     def stop(self) -> None:
+        """Stop the thread and remove the shared images (nothing is published after)."""
         self._stop.set()
-        self._thread.join()
+        if self._thread.is_alive():
+            self._thread.join()
+        with self._lock:
+            self._closed = True
+            for ring in (self._rings or {}).values():
+                ring.close()
+            self._rings = None
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
@@ -237,6 +257,8 @@ class Publisher:
         """Send what changed since the last bundle (nothing when nothing did: an
         idle studio costs no traffic; the window's first bundle is always sent)."""
         with self._lock:
+            if self._closed:
+                return
             bundle = self._bundle()
             idle = (
                 not bundle.cameras
@@ -257,15 +279,22 @@ class Publisher:
         ids = status["camera_ids"]
         resolutions = {cid: tuple(core.camera_resolution(cid)) for cid in ids}
         cameras = {}
+        images: dict[str, FrameRef] = {}
         for cid in ids:
             snap = core.latest_camera(cid)
             key = _snapshot_key(snap)
             if self._sent_cameras.get(cid, _NEVER) != key:
+                ref = self._share_image(cid, snap)
+                if ref is not None:
+                    images[cid] = ref
+                    snap = dataclasses.replace(snap, image=_NO_IMAGE)
                 cameras[cid] = snap
                 self._sent_cameras[cid] = key
         for cid in list(self._sent_cameras):
             if cid not in ids:
                 del self._sent_cameras[cid]
+                if self._rings and cid in self._rings:
+                    self._rings.pop(cid).close()
         latest = core.latest_frame_set()
         changed = latest is not self._sent_frame_set
         self._sent_frame_set = latest
@@ -274,10 +303,35 @@ class Publisher:
         if reset:
             count, new = core.frame_sets_after(0)
         self._history_count = count
-        return Bundle(status, resolutions, cameras, latest, changed, new, reset)
+        return Bundle(status, resolutions, cameras, latest, changed, new, reset, images)
+
+    def _share_image(self, cid: str, snap: Any) -> FrameRef | None:
+        """Copy ``snap``'s image into camera ``cid``'s shared ring (made, or made
+        again for a new resolution, here); None: send it in band instead."""
+        image = getattr(snap, "image", None)
+        if self._rings is None or not isinstance(image, np.ndarray) or image.size == 0:
+            return None
+        ring = self._rings.get(cid)
+        if ring is None or not ring.fits(image):
+            if ring is not None:
+                ring.close()
+            try:
+                ring = self._rings[cid] = FrameRing(image.shape, image.dtype)
+            except OSError as exc:
+                print(
+                    f"openmocap-studio engine: no shared memory ({exc}); images go by socket",
+                    file=sys.stderr,
+                )
+                for other in self._rings.values():
+                    other.close()
+                self._rings = None
+                return None
+        return ring.write(image)
 
 
 _NEVER = object()
+#: The image of a snapshot whose image is in shared memory.
+_NO_IMAGE = np.zeros((0, 0), np.uint8)
 
 
 def _snapshot_key(snap: Any) -> Any:

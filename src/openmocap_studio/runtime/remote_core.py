@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import itertools
 import os
 import subprocess
@@ -39,7 +40,9 @@ from openmocap_studio.runtime.engine_host import (
     signal_names,
 )
 from openmocap_studio.runtime.events import Signal
+from openmocap_studio.runtime.shared_frames import FrameReader
 from openmocap_studio.runtime.snapshots import CameraSnapshot, FrameSetSnapshot
+from openmocap_studio.runtime.wire import recv_message
 
 #: How long the engine process may take to start (imports, numba's cache), s.
 START_TIMEOUT_S = 120.0
@@ -87,6 +90,8 @@ class RemoteCore:
             maxlen=HISTORY_LENGTH
         )
         self._data_lock = threading.Lock()
+        self._frames = FrameReader()
+        self._ring_of: dict[str, str] = {}  # camera id → its images' shared block
         self._first_bundle = threading.Event()
         self._gone: str | None = None
         self._closing = False
@@ -112,7 +117,7 @@ class RemoteCore:
     def _receive(self) -> None:
         while True:
             try:
-                message = self._messages.recv()
+                message = recv_message(self._messages)
             except (EOFError, OSError):
                 break
             except Exception as exc:  # a message that cannot be unpickled here
@@ -151,12 +156,35 @@ class RemoteCore:
             for cid in list(self._cameras):
                 if cid not in ids:
                     del self._cameras[cid]
-            self._cameras.update(bundle.cameras)
+            self._cameras.update(self._with_images(bundle))
             if bundle.frame_set_changed:
                 self._frame_set = bundle.frame_set
             if bundle.history_reset:
                 self._history.clear()
             self._history.extend(bundle.frame_sets)
+
+    def _with_images(self, bundle: Bundle) -> dict[str, CameraSnapshot | None]:
+        """The bundle's camera snapshots with their images copied out of shared
+        memory. One the engine has overwritten already (this window read it too
+        late) keeps the image shown before, or is left out until the next."""
+        if not bundle.images:
+            return bundle.cameras
+        cameras = dict(bundle.cameras)
+        for cid, ref in bundle.images.items():
+            snap = cameras.get(cid)
+            image = self._frames.read(ref)
+            if image is None:
+                before = self._cameras.get(cid)
+                if before is None or before.image.shape != ref.shape:
+                    del cameras[cid]
+                    continue
+                image = before.image
+            cameras[cid] = dataclasses.replace(snap, image=image)
+        before = set(self._ring_of.values())
+        self._ring_of.update({cid: ref.block for cid, ref in bundle.images.items()})
+        if set(self._ring_of.values()) != before:  # a camera's ring made anew
+            self._frames.forget(set(self._ring_of.values()))
+        return cameras
 
     def _request(self, op: str, name: str, args: tuple = (), kwargs: dict | None = None) -> Any:
         if self._gone:
@@ -184,6 +212,8 @@ class RemoteCore:
                 self._process.kill()
                 self._process.wait()
         self._requests.close()
+        with self._data_lock:
+            self._frames.close()
 
     def close(self) -> None:
         """Stop the engine (its threads joined, every recording finished) and end
