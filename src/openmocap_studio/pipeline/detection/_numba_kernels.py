@@ -7,8 +7,9 @@ All kernels are ``nogil`` so one detector per camera thread runs in parallel, an
 The algorithm is the same as the OpenCV backend (:mod:`centroid`), step by step,
 so the two agree to rounding:
 
-1. Scan rows in 128-pixel segments; a segment whose maximum is below the threshold
-   is skipped after one vectorised pass (nearly all of a mocap frame is dark). In
+1. A row whose maximum is below the threshold is skipped after one vectorised
+   pass (nearly all of a mocap frame is dark); the others are scanned in 128-pixel
+   segments, and a dark segment is skipped likewise. In
    the others, runs of pixels ``>= threshold`` (and not masked) are recorded, 8
    pixels at a time.
 2. Runs are merged with the runs of the previous row they touch (8-connectivity:
@@ -130,6 +131,8 @@ def _scan_runs(
         p = row_start[y - 1] if y > 0 else 0
         prev_end = n
         row0 = y * w
+        if _segment_max(flat, row0, w) < t8:
+            continue  # a dark row (most of them): one vectorised pass, no segments
         in_run = False
         start = 0
         vmax = 0
