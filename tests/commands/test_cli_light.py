@@ -78,3 +78,18 @@ def test_version_prints_the_package_version() -> None:
 
     code, _, out = _run("--version")
     assert (code, out) == (0, f"openmocap-studio {__version__}\n")
+
+
+def test_processing_a_take_does_not_import_scipy_optimize_up_front() -> None:
+    """``process`` builds a labeller for every take; scipy.optimize (~0.5 s of
+    start-up) comes in only with the first assignment that needs it."""
+    code = (
+        "import sys\n"
+        "from openmocap_studio.pipeline.labelling import labeller, tracks3d\n"
+        "from openmocap_studio.pipeline.tracking import association\n"
+        "print('scipy.optimize' in sys.modules)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
+    )
+    assert r.stdout.strip().splitlines()[-1] == "False"

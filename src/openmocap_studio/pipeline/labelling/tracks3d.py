@@ -11,7 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+
+# Imported on the first assignment (scipy.optimize costs ~0.5 s of start-up).
+from openmocap_studio.pipeline.tracking.association import linear_sum_assignment
 
 
 @dataclass(frozen=True)
