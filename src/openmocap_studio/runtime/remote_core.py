@@ -165,21 +165,18 @@ class RemoteCore:
 
     def _with_images(self, bundle: Bundle) -> dict[str, CameraSnapshot | None]:
         """The bundle's camera snapshots with their images copied out of shared
-        memory. One the engine has overwritten already (this window read it too
-        late) keeps the image shown before, or is left out until the next."""
+        memory. A snapshot whose image the engine has overwritten already (this
+        window read it too late) is left out: the camera's snapshot before it
+        stays, image and POIs together, until the next bundle."""
         if not bundle.images:
             return bundle.cameras
         cameras = dict(bundle.cameras)
         for cid, ref in bundle.images.items():
-            snap = cameras.get(cid)
             image = self._frames.read(ref)
             if image is None:
-                before = self._cameras.get(cid)
-                if before is None or before.image.shape != ref.shape:
-                    del cameras[cid]
-                    continue
-                image = before.image
-            cameras[cid] = dataclasses.replace(snap, image=image)
+                del cameras[cid]
+            else:
+                cameras[cid] = dataclasses.replace(cameras[cid], image=image)
         before = set(self._ring_of.values())
         self._ring_of.update({cid: ref.block for cid, ref in bundle.images.items()})
         if set(self._ring_of.values()) != before:  # a camera's ring made anew
