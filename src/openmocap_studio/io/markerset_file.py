@@ -28,6 +28,7 @@ from openmocap_studio.io.json_file import (
     require_key,
     write_json_document,
 )
+from openmocap_studio.model.body_checks import check_rigid_bodies
 from openmocap_studio.model.marker_set import DistanceStats, MarkerSet, Segment
 
 MARKERSET_FORMAT = "openmocap-markerset"
@@ -145,12 +146,8 @@ def read_marker_set(path: str | PathLike[str]) -> MarkerSet:
     than 2 markers, naming an unknown marker or one twice, or ``rigid`` not a bool;
     a rigid body with fewer than 3 markers, a marker without ``position``, or
     collinear markers; two rigid bodies whose distance patterns are too alike
-    (pipeline/labelling/body_checks.py); a malformed ``distances`` entry.
+    (model/body_checks.py); a malformed ``distances`` entry.
     """
-    # The one io → pipeline import: body_checks is a numpy-only leaf (it imports
-    # only model), and a set whose bodies cannot be told apart must not load.
-    from openmocap_studio.pipeline.labelling.body_checks import check_rigid_bodies
-
     path = Path(path)
     doc = read_json_document(path, MARKERSET_FORMAT, MARKERSET_VERSION)
     units = require_key(doc, "units", "", path)
@@ -214,8 +211,6 @@ def write_marker_set(marker_set: MarkerSet, path: str | PathLike[str]) -> None:
     so a written set always reads back: a missing folder, rigid bodies that cannot
     be solved or told apart, non-finite distance statistics, ``extra`` values that
     are not JSON."""
-    from openmocap_studio.pipeline.labelling.body_checks import check_rigid_bodies
-
     path = Path(path)
     if not path.parent.is_dir():
         raise InputError(f"folder {str(path.parent)!r} does not exist", path)

@@ -8,8 +8,8 @@ import pytest
 
 from openmocap_studio.cameras.rigid_bodies import flying_bodies
 from openmocap_studio.errors import InputError
+from openmocap_studio.model.body_checks import check_rigid_bodies
 from openmocap_studio.model.marker_set import MarkerSet, Segment
-from openmocap_studio.pipeline.labelling.body_checks import check_rigid_bodies
 from openmocap_studio.pipeline.labelling.trial import run_rigid_body_trial
 
 

@@ -12,10 +12,10 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
+from openmocap_studio.model.body_checks import mm_per_unit, off_line_distance
 from openmocap_studio.model.marker_set import DistanceStats, MarkerSet, Segment
 from openmocap_studio.model.trajectory import MarkerTrajectories
 from openmocap_studio.pipeline.calibration.geometry import kabsch
-from openmocap_studio.pipeline.labelling.body_checks import mm_per_unit, off_line_distance
 
 #: Largest spread (std, mm) of every distance within a learned segment: skin
 #: markers on one bone move a few mm against each other, across a joint tens of mm.

@@ -109,10 +109,10 @@ class LabellingMixin:
         """Make a rigid body of these named markers, at their positions in the latest
         frame set (its body frame: their centroid, the world's axes), into the
         marker set in use (a new one if none). InputError: fewer than three markers
-        placed, a name taken, or a body too like another (pipeline/labelling/
-        body_checks.py). Labelling and poses use it from the next start."""
+        placed, a name taken, or a body too like another (model/body_checks.py).
+        Labelling and poses use it from the next start."""
+        from openmocap_studio.model.body_checks import check_rigid_bodies
         from openmocap_studio.model.marker_set import MarkerSet, Segment
-        from openmocap_studio.pipeline.labelling.body_checks import check_rigid_bodies
 
         name = str(name).strip()
         snap = self.latest_frame_set()

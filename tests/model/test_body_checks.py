@@ -9,13 +9,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from openmocap_studio.errors import InputError
-from openmocap_studio.model.marker_set import RIGID_TOLERANCE_MM, MarkerSet, Segment
-from openmocap_studio.pipeline.labelling.body_checks import (
+from openmocap_studio.model.body_checks import (
     MIN_SEPARATION_MM,
     check_rigid_bodies,
     distinguishability,
     off_line_distance,
 )
+from openmocap_studio.model.marker_set import RIGID_TOLERANCE_MM, MarkerSet, Segment
 
 # An asymmetric 5-marker body, mm.
 BODY = np.array(
