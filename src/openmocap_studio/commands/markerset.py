@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from openmocap_studio.commands.params_options import add_detector_options
+from openmocap_studio.commands.process import add_run_options, add_stage_options
 from openmocap_studio.commands.progress import ProgressBar
 from openmocap_studio.errors import InputError
 
@@ -41,15 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--calibration", required=True, metavar="CAL.json")
     p.add_argument("--labels", required=True, metavar="LABELS.json")
     p.add_argument("-o", "--output", required=True, metavar="MARKERSET.json")
-    add_detector_options(p.add_argument_group("detector options (spec §6)"))
-    p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
-    p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
-    p.add_argument(
-        "--tolerance-px",
-        type=float,
-        metavar="PX",
-        help="reprojection residual over which a camera is dropped for a marker",
-    )
+    add_stage_options(p)
     p.add_argument(
         "--segment-std-mm",
         type=float,
@@ -66,13 +58,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="fewest frames two markers must be seen together in to learn their "
         f"distance (default {DEFAULT_MIN_FRAMES})",
     )
-    p.add_argument(
-        "--strict",
-        action="store_true",
-        help="a frame file that cannot be decoded is an error (exit 2), "
-        "not a dropped frame with a warning",
-    )
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    add_run_options(p)
     # What settings_from_args (commands/process.py) reads and this command has no flag for.
     p.set_defaults(func=run, no_feedback=False)
     return p

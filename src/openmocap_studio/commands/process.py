@@ -41,15 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="write the marker set's rigid bodies' poses, one row per body per frame (spec §8)",
     )
     p.add_argument("--labeller", default="marker-set", metavar="NAME")
-    add_detector_options(p.add_argument_group("detector options (spec §6)"))
-    p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
-    p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
-    p.add_argument(
-        "--tolerance-px",
-        type=float,
-        metavar="PX",
-        help="reprojection residual over which a camera is dropped for a marker",
-    )
+    add_stage_options(p)
     p.add_argument(
         "--no-feedback",
         action="store_true",
@@ -60,6 +52,27 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         metavar="HOST:PORT",
         help="also send every frame over OSC (docs/streaming.md; host 127.0.0.1 if omitted)",
     )
+    add_run_options(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def add_stage_options(p: argparse.ArgumentParser) -> None:
+    """The stages' options of a command that reconstructs a take as ``process``
+    does (``process``, ``markerset``): detector, tracker, reconstructor."""
+    add_detector_options(p.add_argument_group("detector options (spec §6)"))
+    p.add_argument("--tracker", default="alpha-beta", metavar="NAME")
+    p.add_argument("--reconstructor", default="linear-eigen", metavar="NAME")
+    p.add_argument(
+        "--tolerance-px",
+        type=float,
+        metavar="PX",
+        help="reprojection residual over which a camera is dropped for a marker",
+    )
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """``--strict`` (a damaged frame file is an error) and ``-q``."""
     p.add_argument(
         "--strict",
         action="store_true",
@@ -67,8 +80,6 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "not a dropped frame with a warning",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
-    p.set_defaults(func=run)
-    return p
 
 
 def settings_from_args(args: argparse.Namespace, take: TakeInfo) -> PipelineSettings:
