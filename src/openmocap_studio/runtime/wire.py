@@ -1,15 +1,16 @@
-"""Messages between the capture engine's process and the window's, images out of band.
+"""Messages between the capture engine's process and the window's, big arrays out of band.
 
-The engine sends the window a bundle of camera snapshots up to 60 times a second:
-four 640x480 images are 1.2 MB. ``Connection.send`` pickles a message into one
-``bytes`` (protocol 4 copies every array into it) while holding the interpreter
-lock; profiled in the engine of a live window run (py-spy ``--gil``), that copy
-was 11 % of the time any engine thread held the lock, beside the capture thread
-(42 %) and the camera threads (40 %). Here a message is pickled with protocol 5:
-the pickle holds the small object graph, and every contiguous array's memory is
-written to the socket as it is (``os.write`` releases the lock while the kernel
-copies) and read on the other side into a buffer of its own (so the arrays come
-out writable, as an in-band pickle gives them).
+The engine sends the window a bundle of camera snapshots up to 60 times a second.
+``Connection.send`` pickles a message into one ``bytes`` (protocol 4 copies every
+array into it) while holding the interpreter lock; profiled in the engine of a
+live window run (py-spy ``--gil``), that was 11 % of the time any engine thread
+held the lock when the bundles carried four 640x480 images each (they go through
+shared memory now: runtime/shared_frames.py). Here a message is pickled with
+protocol 5: the object graph and the small arrays in the pickle, and every
+contiguous array of :data:`OUT_OF_BAND_BYTES` or more written to the socket as
+it is (``os.write`` releases the lock while the kernel copies) and read on the
+other side into a buffer of its own (so it comes out writable, as an in-band
+pickle gives it).
 
 On the wire, one message is ``1 + n`` ``send_bytes`` frames: a head (``n``, the
 sizes of the ``n`` buffers, then the pickle), then each buffer. Pure Python: no Qt.
@@ -21,6 +22,11 @@ import pickle
 import struct
 from typing import Any
 
+#: Arrays this large (bytes) or larger go out of band; smaller ones (a camera's
+#: POIs, a frame set's points: dozens per bundle) stay in the pickle, where they
+#: cost a copy instead of a socket frame each.
+OUT_OF_BAND_BYTES = 64 * 1024
+
 _COUNT = struct.Struct("<I")
 _SIZE = struct.Struct("<Q")
 
@@ -30,9 +36,16 @@ def send_message(connection: Any, message: Any) -> None:
     ``multiprocessing.connection.Connection``), its contiguous arrays out of band.
     Raises what pickling raises (nothing is sent then) and the connection's
     ``OSError`` / ``BrokenPipeError``."""
-    buffers: list[pickle.PickleBuffer] = []
-    payload = pickle.dumps(message, protocol=5, buffer_callback=buffers.append)
-    views = [b.raw() for b in buffers]
+    views: list[memoryview] = []
+
+    def out_of_band(buffer: pickle.PickleBuffer) -> bool:
+        view = buffer.raw()
+        if view.nbytes < OUT_OF_BAND_BYTES:
+            return True  # in the pickle: a frame of its own costs more than the copy
+        views.append(view)
+        return False
+
+    payload = pickle.dumps(message, protocol=5, buffer_callback=out_of_band)
     head = _COUNT.pack(len(views)) + b"".join(_SIZE.pack(v.nbytes) for v in views)
     connection.send_bytes(head + payload)
     for view in views:
