@@ -148,7 +148,75 @@ class NameChooser(QMenu):
             self._closed()
 
 
-class CameraView(QWidget):
+class NameChooserHost:
+    """What a view offering a :class:`NameChooser` for a clicked marker shares (a
+    camera pane, the 3D view): one menu at a time, playback paused while it is
+    open so the marker stays where it was clicked, and resumed once it closes.
+
+    The view provides ``_core``, ``_chosen(name)`` (a name was picked),
+    ``_drop_pending_choice()`` (True when a click was waiting for a name: the
+    menu closed without one) and ``_after_choice()`` (after either).
+    """
+
+    chooser: NameChooser | None
+    _core: Any
+    _resume_after_choice: bool
+
+    def _popup_chooser(
+        self, title: str, placed: Collection[str], here: Collection[str], global_pos: QPoint
+    ) -> NameChooser:
+        """Offer the core's names under ``title``: the names ``placed`` now are
+        checked and noted ("this marker" for those in ``here``, the clicked one)."""
+        self.close_chooser()
+        notes = {n: "this marker" if n in here else "on another marker: moves here" for n in placed}
+        menu = NameChooser(
+            self,  # type: ignore[arg-type]  # the host is a QWidget
+            title,
+            list(self._core.names),
+            chosen=self._chosen,
+            closed=self._chooser_closed,
+            notes=notes,
+            checked=placed,
+        )
+        self.chooser = menu
+        if self._core.is_playing:
+            self._core.pause()
+            self._resume_after_choice = True
+        menu.popup(global_pos)
+        return menu
+
+    def chooser_action(self, name: str) -> QAction | None:
+        """The chooser's action for ``name`` (tests and scripts drive the menu with it)."""
+        return self.chooser.action_for(name) if self.chooser is not None else None
+
+    def close_chooser(self) -> None:
+        if self.chooser is not None:
+            self.chooser.close()
+
+    def _chosen(self, name: str) -> None:
+        raise NotImplementedError
+
+    def _drop_pending_choice(self) -> bool:
+        raise NotImplementedError
+
+    def _after_choice(self) -> None:
+        """After a name was picked or the menu cancelled (nothing by default)."""
+
+    def _chooser_closed(self) -> None:
+        if self._drop_pending_choice():  # hidden without a choice: cancelled
+            self._finish_choice()
+        if self.chooser is not None and not self.chooser.isVisible():
+            self.chooser.deleteLater()
+            self.chooser = None
+
+    def _finish_choice(self) -> None:
+        if self._resume_after_choice:
+            self._resume_after_choice = False
+            self._core.play()
+        self._after_choice()
+
+
+class CameraView(NameChooserHost, QWidget):
     """The live view of camera ``camera_id`` of ``core`` (polled with :meth:`refresh`).
 
     Signals:
@@ -543,42 +611,18 @@ class CameraView(QWidget):
         Names already on a POI of this camera are checked; the one on this POI says
         so. Playback pauses while the menu is open, so the marker waits for its name.
         """
-        self.close_chooser()
         snap = self._snapshot
         on_poi: dict[str, int] = {}
         if snap is not None:
             for name, k in zip(snap.tracked.names, snap.tracked.poi_index, strict=True):
                 if k >= 0:
                     on_poi[name] = int(k)
-        notes = {
-            name: "this marker" if k == poi else "on another marker: moves here"
-            for name, k in on_poi.items()
-        }
-        menu = NameChooser(
-            self,
-            f"Name the marker at ({x:.1f}, {y:.1f})",
-            list(self._core.names),
-            chosen=self._chosen,
-            closed=self._chooser_closed,
-            notes=notes,
-            checked=on_poi,
-        )
-        self.chooser = menu
+        here = {name for name, k in on_poi.items() if k == poi}
+        title = f"Name the marker at ({x:.1f}, {y:.1f})"
+        menu = self._popup_chooser(title, set(on_poi), here, global_pos)
         self._choice = None
         self._choosing_at = (x, y)
-        if self._core.is_playing:
-            self._core.pause()
-            self._resume_after_choice = True
-        menu.popup(global_pos)
         return menu
-
-    def chooser_action(self, name: str) -> QAction | None:
-        """The chooser's action for ``name`` (tests and scripts drive the menu with it)."""
-        return self.chooser.action_for(name) if self.chooser is not None else None
-
-    def close_chooser(self) -> None:
-        if self.chooser is not None:
-            self.chooser.close()
 
     def _chosen(self, name: str) -> None:
         if self._choosing_at is None:
@@ -593,20 +637,15 @@ class CameraView(QWidget):
             self.message.emit(f"{self.camera_id}: {name} at ({x:.1f}, {y:.1f})")
         self._finish_choice()
 
-    def _chooser_closed(self) -> None:
-        if self._choosing_at is not None:  # hidden without a choice: cancelled
-            x, y = self._choosing_at
-            self._choosing_at = None
-            self.labelCancelled.emit(x, y)
-            self._finish_choice()
-        if self.chooser is not None and not self.chooser.isVisible():
-            self.chooser.deleteLater()
-            self.chooser = None
+    def _drop_pending_choice(self) -> bool:
+        if self._choosing_at is None:
+            return False
+        x, y = self._choosing_at
+        self._choosing_at = None
+        self.labelCancelled.emit(x, y)
+        return True
 
-    def _finish_choice(self) -> None:
-        if self._resume_after_choice:
-            self._resume_after_choice = False
-            self._core.play()
+    def _after_choice(self) -> None:
         self.refresh(force=True)
 
     # ---------------------------------------------------------- context menu

@@ -22,7 +22,7 @@ from PySide6.QtCore import QPoint, QPointF, Qt, Signal
 from PySide6.QtGui import QAction, QColor, QImage, QMouseEvent, QPainter, QVector3D
 from PySide6.QtWidgets import QWidget
 
-from openmocap_studio.gui.camera_view import DRAG_THRESHOLD_PX, NameChooser
+from openmocap_studio.gui.camera_view import DRAG_THRESHOLD_PX, NameChooser, NameChooserHost
 from openmocap_studio.gui.common import default_core, safe_disconnect
 from openmocap_studio.gui.offscreen_gl import OffscreenGLView
 
@@ -102,7 +102,7 @@ def count_colour_blobs(image: QImage, rgb: tuple[int, int, int], tolerance: int 
     return int(n - 1)
 
 
-class VisualizationView(OffscreenGLView):
+class VisualizationView(NameChooserHost, OffscreenGLView):
     """The core's latest reconstruction in 3D, with the rig that sees it.
 
     Signals:
@@ -341,32 +341,12 @@ class VisualizationView(OffscreenGLView):
         """Offer the core's names for the 3D marker at ``xyz`` (mm) named ``current``
         (None: unlabelled). Names placed in the latest frame set are checked. Playback
         pauses while the menu is open, so the marker stays where it was clicked."""
-        self.close_chooser()
         placed = {n for n in self._pick_names if n is not None}
-        notes = {
-            n: "this marker" if n == current else "on another marker: moves here" for n in placed
-        }
         x, y, z = (float(v) for v in xyz)
-        menu = NameChooser(
-            self,
-            f"Name the 3D marker at ({x:.0f}, {y:.0f}, {z:.0f}) mm",
-            list(self._core.names),
-            chosen=self._chosen,
-            closed=self._chooser_closed,
-            notes=notes,
-            checked=placed,
-        )
-        self.chooser = menu
+        title = f"Name the 3D marker at ({x:.0f}, {y:.0f}, {z:.0f}) mm"
+        menu = self._popup_chooser(title, placed, {current} - {None}, global_pos)
         self._choosing_xyz = np.asarray(xyz, np.float64)
-        if self._core.is_playing:
-            self._core.pause()
-            self._resume_after_choice = True
-        menu.popup(global_pos)
         return menu
-
-    def close_chooser(self) -> None:
-        if self.chooser is not None:
-            self.chooser.close()
 
     def _chosen(self, name: str) -> None:
         xyz, self._choosing_xyz = self._choosing_xyz, None
@@ -381,18 +361,9 @@ class VisualizationView(OffscreenGLView):
             )
         self._finish_choice()
 
-    def _chooser_closed(self) -> None:
-        if self._choosing_xyz is not None:  # hidden without a choice: cancelled
-            self._choosing_xyz = None
-            self._finish_choice()
-        if self.chooser is not None and not self.chooser.isVisible():
-            self.chooser.deleteLater()
-            self.chooser = None
-
-    def _finish_choice(self) -> None:
-        if self._resume_after_choice:
-            self._resume_after_choice = False
-            self._core.play()
+    def _drop_pending_choice(self) -> bool:
+        pending, self._choosing_xyz = self._choosing_xyz is not None, None
+        return pending
 
     # ----------------------------------------------------------------- tests
     def drawn_point_count(self) -> int:
