@@ -1,10 +1,13 @@
 """Camera images from the engine's process to the window's through shared memory.
 
 The engine publishes each camera's latest image to the window up to 60 times a
-second (four 640x480 images: 1.2 MB a bundle). Through the socket that was two
-copies into and out of the kernel plus the buffering of ``multiprocessing``'s
-reader in the window (its receiver thread alone used 0.11 of a core in a live
-window run, the engine's sender about as much). Here each camera has a ring of
+second (four 640x480 images: 1.2 MB a bundle). Through the socket that was a
+copy into the pickle, two through the kernel and the buffering of
+``multiprocessing``'s reader in the window. Measured per thread over 10 s of a
+live window run, back to back with that: the engine's sender 65 → 36 CPU ticks,
+its publisher 13 → 28 (the copies into shared memory), the window's receiver
+70 → 65 (what is left is pickling the snapshots' small objects). Here each
+camera has a ring of
 ``slots`` images in one shared-memory block; the engine copies a new image into
 the next slot and the bundle carries only a :class:`FrameRef` (block, slot,
 sequence number); the window copies the image out when the bundle arrives.
