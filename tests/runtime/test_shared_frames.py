@@ -91,3 +91,96 @@ def test_closing_the_ring_removes_its_block() -> None:
     ring.close()
     ring.close()  # idempotent
     assert not os.path.exists(path)
+
+
+def test_a_full_shared_memory_folder_is_refused_before_the_block_is_made(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A block is sparse: writing into a full tmpfs would kill the engine with
+    SIGBUS, so a ring that does not fit is an OSError up front (the publisher then
+    sends the images through the socket)."""
+    import openmocap_studio.runtime.shared_frames as sf
+
+    class Full:
+        f_bavail, f_frsize = 10, 4096  # 40 kB free
+
+    monkeypatch.setattr(sf.os.path, "isdir", lambda p: True)
+    monkeypatch.setattr(sf.os, "statvfs", lambda p: Full())
+    with pytest.raises(OSError, match="MB free"):
+        FrameRing((480, 640))
+    FrameRing((4, 5)).close()  # 4 small slots fit in 40 kB twice over
+
+
+class _Core:
+    """What Publisher reads of a core: one camera with a snapshot."""
+
+    def __init__(self, snap: object) -> None:
+        from openmocap_studio.runtime.engine_host import STATUS_PROPERTIES
+
+        for name in STATUS_PROPERTIES:
+            setattr(self, name, None)
+        self.camera_ids = ["cam0"]
+        self._snap = snap
+
+    def camera_resolution(self, cid: str) -> tuple[int, int]:
+        return (64, 48)
+
+    def latest_camera(self, cid: str) -> object:
+        return self._snap
+
+    def latest_frame_set(self) -> None:
+        return None
+
+    def frame_sets_after(self, count: int) -> tuple[int, list]:
+        return 0, []
+
+
+class _Outbox:
+    bundles_pending = 0
+
+    def __init__(self) -> None:
+        self.sent: list = []
+
+    def send(self, message: object) -> None:
+        self.sent.append(message)
+
+
+def _snapshot(image: np.ndarray) -> object:
+    from openmocap_studio.model.pois import POIs
+    from openmocap_studio.model.tracked import TrackedPoints
+    from openmocap_studio.runtime.snapshots import CameraSnapshot
+
+    return CameraSnapshot("cam0", 3, 0.03, image, POIs(), TrackedPoints(), 100.0, 0, 1.0, "ok")
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_the_publisher_shares_images_or_falls_back_to_the_socket(
+    shared: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from openmocap_studio.runtime import engine_host
+
+    if not shared:
+
+        def no_room(*args: object, **kwargs: object) -> None:
+            raise OSError("no room")
+
+        monkeypatch.setattr(engine_host, "FrameRing", no_room)
+    image = _image(7)
+    outbox = _Outbox()
+    publisher = engine_host.Publisher(_Core(_snapshot(image)), outbox)  # type: ignore[arg-type]
+    reader = FrameReader()
+    try:
+        publisher.publish()
+        bundle = outbox.sent[-1][1]
+        snap = bundle.cameras["cam0"]
+        if shared:
+            assert snap.image.size == 0 and set(bundle.images) == {"cam0"}
+            np.testing.assert_array_equal(reader.read(bundle.images["cam0"]), image)
+        else:
+            assert bundle.images == {}
+            np.testing.assert_array_equal(snap.image, image)
+    finally:
+        reader.close()
+        publisher.stop()
+    publisher.publish()  # after stop: nothing more is sent
+    assert len(outbox.sent) == 1

@@ -71,6 +71,30 @@ def _attach(name: str) -> shared_memory.SharedMemory:
         return block
 
 
+#: Where POSIX shared memory lives on Linux (a tmpfs: 64 MB in a default Docker
+#: container).
+SHM_DIR = "/dev/shm"
+
+
+def _check_room(size: int) -> None:
+    """OSError unless ``SHM_DIR`` (when there is one) has room for ``size`` bytes
+    more, twice over. A block is created sparse: writing into pages the tmpfs has
+    no room for kills the process with SIGBUS instead of raising, so a full
+    ``/dev/shm`` must be seen before the block is made (the caller then sends the
+    images through the socket)."""
+    if not os.path.isdir(SHM_DIR):
+        return
+    try:
+        st = os.statvfs(SHM_DIR)
+    except OSError:
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < 2 * size:
+        raise OSError(
+            f"{SHM_DIR} has {free / 1e6:.1f} MB free, a camera's images need {size / 1e6:.1f} MB"
+        )
+
+
 class FrameRing:
     """One camera's ring of images in shared memory (the engine's side: it creates,
     writes and finally unlinks the block).
@@ -89,10 +113,10 @@ class FrameRing:
         self.slots = max(2, int(slots))
         self.image_bytes = int(np.prod(self.shape)) * self.dtype.itemsize
         header = 8 * self.slots
+        size = header + self.slots * max(self.image_bytes, 1)
+        _check_room(size)
         name = f"omc{os.getpid()}_{next(_names)}"
-        self._block = shared_memory.SharedMemory(
-            name=name, create=True, size=header + self.slots * max(self.image_bytes, 1)
-        )
+        self._block = shared_memory.SharedMemory(name=name, create=True, size=size)
         self.name = self._block.name
         self._seqs = np.ndarray((self.slots,), np.int64, self._block.buf, 0)
         self._seqs[:] = _WRITING
