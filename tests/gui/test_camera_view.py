@@ -118,6 +118,28 @@ def test_chooser_marks_names_in_use_and_one_name_one_poi(qtbot, view, fake_core)
     assert tracked.poi_index[tracked.names.index("Hips")] == b
 
 
+def test_a_chooser_opened_over_another_one_keeps_its_own_click(qtbot, view, fake_core):
+    """The first menu closes as the second opens; its close, which comes later (the
+    menu reports it after hiding), must not cancel the second one's click."""
+    snap = view.snapshot
+    a, b = (int(k) for k in snap.tracked.unlabelled[:2])
+    (xa, ya), (xb, yb) = snap.pois.xy[a], snap.pois.xy[b]
+    cancelled: list[tuple[float, float]] = []
+    view.labelCancelled.connect(lambda x, y: cancelled.append((x, y)))
+    first = view.open_chooser(a, float(xa), float(ya), view.mapToGlobal(QPoint(10, 10)))
+    second = view.open_chooser(b, float(xb), float(yb), view.mapToGlobal(QPoint(20, 20)))
+    assert view.chooser is second and first is not second
+    qtbot.waitUntil(lambda: not first.isVisible())
+    qtbot.wait(50)  # the first menu's deferred close has run
+    assert view.chooser is second
+    with qtbot.waitSignal(view.labelChosen) as blocker:
+        view.chooser_action("Head").trigger()
+    assert blocker.args[0] == "Head" and tuple(blocker.args[1:]) == pytest.approx((xb, yb))
+    tracked = fake_core.latest_camera("cam0").tracked
+    assert tracked.poi_index[tracked.names.index("Head")] == b
+    assert cancelled == [pytest.approx((xa, ya))]  # the first click was cancelled, once
+
+
 def test_save_frame_png(tmp_path, view):
     import cv2
 

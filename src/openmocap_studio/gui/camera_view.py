@@ -85,9 +85,9 @@ class NameChooser(QMenu):
     a 3D marker): a disabled title, the names (checkable, ``data()`` the name,
     ``notes[name]`` appended to its text), then *Other name…* to type one.
 
-    ``chosen(name)`` is called when a name is picked; ``closed()`` once the menu has
-    hidden (after ``chosen`` when a name was picked, so it is a cancel when none
-    was). The menu hides before it emits the picked action's signal, hence the
+    ``chosen(name)`` is called when a name is picked; ``closed(menu)`` once the menu
+    has hidden (after ``chosen`` when a name was picked, so it is a cancel when
+    none was). The menu hides before it emits the picked action's signal, hence the
     deferred call; while *Other name…*'s dialog is open, ``closed`` waits for it.
     """
 
@@ -98,7 +98,7 @@ class NameChooser(QMenu):
         names: Sequence[str],
         *,
         chosen: Callable[[str], None],
-        closed: Callable[[], None],
+        closed: Callable[[NameChooser], None],
         notes: Mapping[str, str] | None = None,
         checked: Collection[str] = (),
     ) -> None:
@@ -133,7 +133,7 @@ class NameChooser(QMenu):
         if self._asking:
             self._hidden_while_asking = True  # closed() once the dialog has answered
         else:
-            self._closed()
+            self._closed(self)
 
     def _ask_name(self) -> None:
         self._asking = True
@@ -145,7 +145,7 @@ class NameChooser(QMenu):
             self._chosen(name.strip())
         if self._hidden_while_asking:
             self._hidden_while_asking = False
-            self._closed()
+            self._closed(self)
 
 
 class NameChooserHost:
@@ -167,7 +167,11 @@ class NameChooserHost:
     ) -> NameChooser:
         """Offer the core's names under ``title``: the names ``placed`` now are
         checked and noted ("this marker" for those in ``here``, the clicked one)."""
-        self.close_chooser()
+        if self.chooser is not None:
+            # Another marker clicked while a menu is open: that click is cancelled
+            # now (its menu reports its close later, after this one has opened).
+            self._drop_pending_choice()
+            self.chooser.close()
         notes = {n: "this marker" if n in here else "on another marker: moves here" for n in placed}
         menu = NameChooser(
             self,  # type: ignore[arg-type]  # the host is a QWidget
@@ -202,11 +206,14 @@ class NameChooserHost:
     def _after_choice(self) -> None:
         """After a name was picked or the menu cancelled (nothing by default)."""
 
-    def _chooser_closed(self) -> None:
+    def _chooser_closed(self, menu: NameChooser) -> None:
+        if menu is not self.chooser:  # one replaced by a newer menu
+            menu.deleteLater()
+            return
         if self._drop_pending_choice():  # hidden without a choice: cancelled
             self._finish_choice()
-        if self.chooser is not None and not self.chooser.isVisible():
-            self.chooser.deleteLater()
+        if not menu.isVisible():
+            menu.deleteLater()
             self.chooser = None
 
     def _finish_choice(self) -> None:
