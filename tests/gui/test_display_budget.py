@@ -41,6 +41,26 @@ def test_catch_up_is_bounded_by_the_burst():
     assert budget.tokens <= 6.0
 
 
+def test_a_budget_of_one_makes_up_nothing():
+    """The 3D view's budget (burst 1): with the GUI thread blocked half the time it
+    draws on every other free tick, the panes' budget on each of them."""
+    ticks = [i / 60.0 for i in range(600)]
+    busy = {i for i in range(600) if i % 6 < 3}
+    panes, gl = DisplayBudget(30.0, 6.0), DisplayBudget(30.0, 1.0)
+    drawn_panes = drawn_gl = 0
+    for i, t in enumerate(ticks):
+        if i in busy or not panes.due(t):
+            continue
+        panes.spend()
+        drawn_panes += 1
+        if gl.due(t):
+            gl.spend()
+            drawn_gl += 1
+    assert drawn_panes == pytest.approx(300, abs=3)
+    assert drawn_gl == pytest.approx(200, abs=3)  # 2 of the 3 free ticks in 100 ms
+    assert gl.tokens <= 1.0
+
+
 def test_bad_rate_is_refused():
     with pytest.raises(ValueError, match="positive"):
         DisplayBudget(0.0, 1.0)

@@ -62,7 +62,8 @@ MAX_DISPLAY_HZ = 60.0
 DISPLAY_RATES = (15.0, 30.0, 60.0)
 DEFAULT_POLL_HZ = DEFAULT_DISPLAY_HZ  # the former name
 #: The 3D view draws at most this often (on llvmpipe a 3D frame costs as much as
-#: all camera panes); at the default display rate that is every tick.
+#: all camera panes); at the default display rate that is every drawn frame, but
+#: it makes up none after a stall (the panes do).
 GL_MAX_HZ = 30.0
 #: While the capture is overloaded, the panes and the 3D view are drawn this often, Hz.
 OVERLOADED_DISPLAY_HZ = 5.0
@@ -158,7 +159,7 @@ class MainWindow(QMainWindow):
         self.ticks = 0
         self.frames_drawn = 0
         self._drawn_times: deque[float] = deque()
-        self._last_refresh = {"gl": -1e9, "diagnostics": -1e9, "status": -1e9, "panes": -1e9}
+        self._last_refresh = {"diagnostics": -1e9, "status": -1e9, "panes": -1e9}
         self._display_hz = DEFAULT_DISPLAY_HZ
         self._shown_position: tuple[int | None, int] | None = None
         self._arranged = False
@@ -175,6 +176,7 @@ class MainWindow(QMainWindow):
         self._timer.timeout.connect(self._tick)
         self._timer.setInterval(math.floor(1000.0 / MAX_DISPLAY_HZ))
         self._budget = DisplayBudget(DEFAULT_DISPLAY_HZ, DEFAULT_DISPLAY_HZ * CATCH_UP_S)
+        self._gl_budget = DisplayBudget(min(GL_MAX_HZ, DEFAULT_DISPLAY_HZ), 1.0)
         if display_hz is None:
             display_hz = poll_hz
         if display_hz is None:
@@ -561,6 +563,7 @@ class MainWindow(QMainWindow):
         hz = min(max(float(hz), 1.0), MAX_DISPLAY_HZ)
         self._display_hz = hz
         self._budget = DisplayBudget(hz, hz * CATCH_UP_S)
+        self._gl_budget = DisplayBudget(min(GL_MAX_HZ, hz), 1.0)
         for rate, action in getattr(self, "display_rate_actions", {}).items():
             action.setChecked(rate == hz)
         if remember:
@@ -595,10 +598,13 @@ class MainWindow(QMainWindow):
                 if view.isVisible() and view.refresh():
                     drew = True
         gl = self.gl_view
-        # Half a tick of slack: at GL_MAX_HZ == display rate the 3D view draws every tick.
-        gl_due = now - self._last_refresh["gl"] >= 1.0 / GL_MAX_HZ - 0.5 / self._display_hz
+        # The 3D view has a budget of its own that makes up no frame: after a stall
+        # of the GUI thread the camera panes catch up, one new frame a tick, and
+        # the 3D view (on llvmpipe a frame of it costs as much as all the panes)
+        # draws every other one of those ticks.
+        gl_due = self._gl_budget.due(now)
         if not yielding and gl is not None and gl_due and gl.isVisible() and gl.refresh():
-            self._last_refresh["gl"] = now
+            self._gl_budget.spend()
             drew = True
         if now - self._last_refresh["diagnostics"] >= DIAGNOSTICS_PERIOD_S:
             self._last_refresh["diagnostics"] = now
