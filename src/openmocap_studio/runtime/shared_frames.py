@@ -71,6 +71,14 @@ def _attach(name: str) -> shared_memory.SharedMemory:
         return block
 
 
+def _layout(slots: int, image_bytes: int) -> tuple[int, int]:
+    """A ring's block: ``slots`` int64 sequence numbers, then the ``slots`` images
+    of ``image_bytes`` each. Returns (offset of the first image, block size),
+    bytes: what the engine creates and the window reads."""
+    header = 8 * slots
+    return header, header + slots * max(image_bytes, 1)
+
+
 #: Where POSIX shared memory lives on Linux (a tmpfs: 64 MB in a default Docker
 #: container).
 SHM_DIR = "/dev/shm"
@@ -112,8 +120,7 @@ class FrameRing:
         self.dtype = np.dtype(dtype)
         self.slots = max(2, int(slots))
         self.image_bytes = int(np.prod(self.shape)) * self.dtype.itemsize
-        header = 8 * self.slots
-        size = header + self.slots * max(self.image_bytes, 1)
+        header, size = _layout(self.slots, self.image_bytes)
         _check_room(size)
         name = f"omc{os.getpid()}_{next(_names)}"
         self._block = shared_memory.SharedMemory(name=name, create=True, size=size)
@@ -171,8 +178,8 @@ class FrameReader:
         dtype = np.dtype(ref.dtype)
         n_bytes = int(np.prod(ref.shape)) * dtype.itemsize
         slots = ref.slots
-        header = 8 * slots
-        if not 0 <= ref.slot < slots or block.size < header + slots * n_bytes:
+        header, size = _layout(slots, n_bytes)
+        if not 0 <= ref.slot < slots or block.size < size:
             return None
         seqs = np.ndarray((slots,), np.int64, block.buf, 0)
         if seqs[ref.slot] != ref.seq:

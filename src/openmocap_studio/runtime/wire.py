@@ -33,7 +33,8 @@ _SIZE = struct.Struct("<Q")
 
 def send_message(connection: Any, message: Any) -> None:
     """Pickle ``message`` and send it over ``connection`` (a
-    ``multiprocessing.connection.Connection``), its contiguous arrays out of band.
+    ``multiprocessing.connection.Connection``), its contiguous arrays of
+    :data:`OUT_OF_BAND_BYTES` or more out of band.
     Raises what pickling raises (nothing is sent then) and the connection's
     ``OSError`` / ``BrokenPipeError``."""
     views: list[memoryview] = []
