@@ -171,7 +171,7 @@ class NameChooserHost:
             # Another marker clicked while a menu is open: that click is cancelled
             # now (its menu reports its close later, after this one has opened).
             self._drop_pending_choice()
-            self.chooser.close()
+            self.close_chooser()
         notes = {n: "this marker" if n in here else "on another marker: moves here" for n in placed}
         menu = NameChooser(
             self,  # type: ignore[arg-type]  # the host is a QWidget

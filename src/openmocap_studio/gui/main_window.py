@@ -175,8 +175,6 @@ class MainWindow(QMainWindow):
         self._timer.setTimerType(Qt.TimerType.PreciseTimer)
         self._timer.timeout.connect(self._tick)
         self._timer.setInterval(math.floor(1000.0 / MAX_DISPLAY_HZ))
-        self._budget = DisplayBudget(DEFAULT_DISPLAY_HZ, DEFAULT_DISPLAY_HZ * CATCH_UP_S)
-        self._gl_budget = DisplayBudget(min(GL_MAX_HZ, DEFAULT_DISPLAY_HZ), 1.0)
         if display_hz is None:
             display_hz = poll_hz
         if display_hz is None:
