@@ -27,7 +27,6 @@ from numba import njit
 # Row segments whose maximum is taken first; long enough for LLVM's vector loop
 # (shorter trip counts run in its scalar remainder).
 _SEGMENT = 128
-_FAR = 1 << 20  # "no such pixel in the patch" for the chessboard distances
 
 # Columns of the run table.
 _Y, _X0, _X1, _MAX, _PARENT = 0, 1, 2, 3, 4
@@ -181,39 +180,64 @@ def _scan_runs(
 
 
 @njit(cache=True, nogil=True)
-def _chessboard_distance(targets: np.ndarray) -> np.ndarray:
-    """``(h, w)`` bool → int32 L∞ distance of every pixel to the nearest True pixel
-    (``_FAR`` when none): the exact two-pass chamfer with unit 3x3 weights."""
-    h, w = targets.shape
-    d = np.empty((h, w), np.int32)
-    for y in range(h):
-        for x in range(w):
-            d[y, x] = 0 if targets[y, x] else _FAR
-    for y in range(h):
-        for x in range(w):
-            v = d[y, x]
-            if x > 0:
-                v = min(v, d[y, x - 1] + 1)
-            if y > 0:
-                v = min(v, d[y - 1, x] + 1)
-                if x > 0:
-                    v = min(v, d[y - 1, x - 1] + 1)
-                if x < w - 1:
-                    v = min(v, d[y - 1, x + 1] + 1)
-            d[y, x] = v
-    for y in range(h - 1, -1, -1):
-        for x in range(w - 1, -1, -1):
-            v = d[y, x]
-            if x < w - 1:
-                v = min(v, d[y, x + 1] + 1)
-            if y < h - 1:
-                v = min(v, d[y + 1, x] + 1)
-                if x > 0:
-                    v = min(v, d[y + 1, x - 1] + 1)
-                if x < w - 1:
-                    v = min(v, d[y + 1, x + 1] + 1)
-            d[y, x] = v
-    return np.minimum(d, _FAR)
+def _neighbour_nearer(state: np.ndarray, py: int, px: int, pad: int) -> bool:
+    """True when, within L∞ distance ``pad`` of patch pixel ``(py, px)``, another
+    component's pixel (``state`` 2) is strictly nearer than any own pixel (1).
+
+    Searched ring by ring (radius 1..pad, clipped to the patch): the first ring that
+    holds a component pixel decides. Equal to comparing the two exact chessboard
+    distance transforms of the patch, at a fraction of the cost for the small pads
+    the detector uses (a blob's box has ~100 free pixels, two transforms ~4x that).
+    """
+    ph, pw = state.shape
+    for r in range(1, pad + 1):
+        own = False
+        other = False
+        top = py - r
+        bottom = py + r
+        left = px - r
+        right = px + r
+        for yy in range(max(top, 0), min(bottom, ph - 1) + 1):
+            whole_row = yy in (top, bottom)
+            step = 1 if whole_row else right - left
+            xx = left
+            while xx <= right:
+                if 0 <= xx < pw:
+                    s = state[yy, xx]
+                    if s == 1:
+                        own = True
+                    elif s == 2:
+                        other = True
+                xx += step
+        if own:
+            return False
+        if other:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _median_of_counts(counts: np.ndarray, lo: int, hi: int, n: int) -> float:
+    """Median of ``n`` uint8 levels given as ``counts[v]`` (``(256,)`` int64, zero
+    outside ``lo..hi``); the mean of the two middle ones when ``n`` is even (as
+    ``np.median``). Clears ``counts[lo:hi + 1]`` for the next blob."""
+    half = n // 2
+    want = half if n % 2 == 1 else half - 1  # rank of the (lower) middle value
+    cum = 0
+    lower = -1
+    upper = -1
+    for v in range(lo, hi + 1):
+        cum += counts[v]
+        if lower < 0 and cum > want:
+            lower = v
+        if cum > half:
+            upper = v
+            break
+    for v in range(lo, hi + 1):
+        counts[v] = 0
+    if n % 2 == 1:
+        return float(lower)
+    return (lower + upper) / 2.0
 
 
 @njit(cache=True, nogil=True)
@@ -228,6 +252,7 @@ def _blob_centroid(
     comp: int,
     bx: tuple[int, int, int, int],
     pad: int,
+    counts: np.ndarray,
 ) -> tuple[float, float]:
     """Intensity-weighted centroid ``(x, y)`` px of component ``comp``.
 
@@ -235,7 +260,7 @@ def _blob_centroid(
     padded by ``pad``: its own pixels and the unlabelled, unmasked ones (the soft
     edge below the threshold), minus those nearer (L∞, within ``pad``) to another
     component. The background is the median of those free pixels on the box's
-    outer ring.
+    outer ring. ``counts`` is ``(256,)`` int64 scratch, all zero (and left so).
     """
     h, w = image.shape
     x0 = max(bx[0] - pad, 0)
@@ -271,30 +296,30 @@ def _blob_centroid(
                 if mask[yy, xx] and state[yy - ey0, xx - ex0] == 0:
                     state[yy - ey0, xx - ex0] = 3
     if has_other:
-        d_own = _chessboard_distance(state == 1)
-        d_oth = _chessboard_distance(state == 2)
-        for py in range(ph):
-            for px in range(pw):
-                if state[py, px] == 0 and d_oth[py, px] <= pad and d_oth[py, px] < d_own[py, px]:
+        # Only the box's pixels are weighed, so only they need the test.
+        for yy in range(y0, y1 + 1):
+            for xx in range(x0, x1 + 1):
+                py = yy - ey0
+                px = xx - ex0
+                if state[py, px] == 0 and _neighbour_nearer(state, py, px, pad):
                     state[py, px] = 4  # the soft edge of a neighbour
-    # Background: median of the free pixels on the box's outer ring.
-    bh = y1 - y0 + 1
-    bw = x1 - x0 + 1
-    ring = np.empty(2 * (bh + bw), np.float64)
+    # Background: median of the free pixels on the box's outer ring (a histogram of
+    # their levels: sorting ~40 floats per blob cost more than the rest of it).
     n_ring = 0
+    lo = 255
+    hi = 0
     for yy in range(y0, y1 + 1):
         edge_row = yy in (y0, y1)
         for xx in range(x0, x1 + 1):
             if (edge_row or xx in (x0, x1)) and state[yy - ey0, xx - ex0] == 0:
-                ring[n_ring] = image[yy, xx]
+                v = image[yy, xx]
+                counts[v] += 1
+                lo = min(lo, v)
+                hi = max(hi, v)
                 n_ring += 1
     background = 0.0
     if n_ring > 0:
-        vals = ring[:n_ring]
-        vals.sort()
-        half = n_ring // 2
-        odd = n_ring % 2 == 1
-        background = vals[half] if odd else (vals[half - 1] + vals[half]) / 2.0
+        background = _median_of_counts(counts, lo, hi, n_ring)
     sw = 0.0
     sx = 0.0
     sy = 0.0
@@ -373,13 +398,14 @@ def detect_numba(
     xy = np.empty((n_keep, 2), np.float64)
     out_area = np.empty(n_keep, np.float64)
     out_peak = np.empty(n_keep, np.float64)
+    counts = np.zeros(256, np.int64)
     k = 0
     for c in range(n_comp):
         if not (min_area <= area[c] <= max_area):
             continue
         bx = (box[c, 0], box[c, 1], box[c, 2], box[c, 3])
         cx, cy = _blob_centroid(
-            image, mask, use_mask, runs, n_runs, row_start, comp_of_run, c, bx, pad
+            image, mask, use_mask, runs, n_runs, row_start, comp_of_run, c, bx, pad, counts
         )
         xy[k, 0] = cx
         xy[k, 1] = cy
