@@ -27,3 +27,30 @@ def test_the_demo_rig_labels_itself_within_10_frames_of_play(core: MocapCore, wa
     first = next(i for i, share in enumerate(placed) if share >= 0.9)
     assert history[first].index <= 10
     assert np.mean(placed[first:]) >= 0.95
+
+
+TORSO = ("Hips", "Chest", "Head", "LeftUpLeg", "RightUpLeg")  # rigid in the walking scene
+
+
+def test_a_rigid_body_made_while_capturing_is_posed_from_the_next_frame_sets(
+    lockstep_rig: MocapCore, wait_until
+) -> None:
+    core = lockstep_rig
+    core.start()
+    wait_until(lambda: (fs := core.latest_frame_set()) is not None and fs.index >= 20, 60)
+    core.create_rigid_body("torso", TORSO)
+    made_at = core.latest_frame_set().index
+    wait_until(lambda: core.latest_frame_set().index >= made_at + 30, 60)
+    history = [s for s in core.stage_history(60.0) if s.index > made_at + 5]
+    core.stop()
+    assert history
+    scene = core.camera(core.camera_ids[0]).scene
+    order = [scene.names.index(n) for n in TORSO]
+    errors = []
+    for snap in history:
+        poses = {p.body: p for p in snap.poses}
+        assert "torso" in poses, snap.index  # no restart needed
+        truth = scene.positions(snap.index)[order].mean(axis=0)  # the body frame's origin
+        errors.append(np.linalg.norm(np.asarray(poses["torso"].position_mm) - truth))
+    assert max(errors) < 1.0, max(errors)
+    assert core.marker_set is not None and any(s.rigid for s in core.marker_set.segments)

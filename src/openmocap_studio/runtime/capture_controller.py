@@ -378,7 +378,16 @@ class CaptureController:
         return shown
 
     def set_names(self, names: Sequence[str]) -> None:
-        self.stage.set_names(names)
+        """The session's names (a name clicked live joins them; the labeller's stay)."""
+        self.engine.set_names(names)
+
+    def set_marker_set(self, marker_set: Any) -> bool:
+        """On the capture thread (through :meth:`call`): the labeller fits this marker
+        set and the poses of its rigid bodies are solved, from the next frame set on.
+        False when the engine has no labeller."""
+        applied = self.engine.set_marker_set(marker_set)
+        self._pose_solver = _pose_solver(self.engine, self.engine.capture)
+        return applied
 
     # ------------------------------------------------------- capture thread
     def _error(self, message: str) -> None:

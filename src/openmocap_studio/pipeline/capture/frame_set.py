@@ -20,6 +20,7 @@ from openmocap_studio.pipeline.capture.stage import CaptureStage, Repairs
 from openmocap_studio.pipeline.tracking import AbstractTracker
 
 if TYPE_CHECKING:
+    from openmocap_studio.model.marker_set import MarkerSet
     from openmocap_studio.pipeline.labelling.labeller import AbstractLabeller, LabellingResult
     from openmocap_studio.pipeline.runner import CameraResult, CameraStage
 
@@ -74,6 +75,16 @@ class FrameSetEngine:
         self.capture.set_names(names)
         if self.labeller is not None:
             self.labeller.set_names(self.capture.names)
+
+    def set_marker_set(self, marker_set: MarkerSet | None) -> bool:
+        """The labeller fits ``marker_set`` from the next frame set on (None: what the
+        clicks teach); its names join the session's. False without a labeller
+        (clicks only: nothing fits a marker set)."""
+        if self.labeller is None:
+            return False
+        self.labeller.set_marker_set(marker_set)
+        self.set_names(self.capture.names)
+        return True
 
     def schedule_clicks(self, frame: int, clicks: Mapping[str, Clicks]) -> None:
         """Apply ``{camera_id: [(name, x, y)]}`` to each camera at its first frame

@@ -48,13 +48,23 @@ class LabellingMixin:
         return getattr(self, "_marker_set", None)
 
     def load_marker_set(self, path: str | PathLike[str] | None) -> None:
-        """Label with no clicks from this marker set (spec §7; None: none). Takes
-        effect when the cameras next start (InputError for a bad file)."""
+        """Label with no clicks from this marker set (spec §7; None: none), from the
+        next frame set on when the cameras run (InputError for a bad file)."""
         from openmocap_studio.io.markerset_file import read_marker_set
 
-        self._marker_set = read_marker_set(path) if path is not None else None
-        if self._marker_set is not None:
-            self._merge_names(self._marker_set.names)
+        self._use_marker_set(read_marker_set(path) if path is not None else None)
+
+    def _use_marker_set(self, marker_set: MarkerSet | None) -> None:
+        """Keep it for the next start, and hand it to the running capture: its
+        labeller fits it and its bodies' poses are solved from the next frame set."""
+        self._marker_set = marker_set
+        if marker_set is not None:
+            self._merge_names(marker_set.names)
+        capture = self._capture
+        if capture is not None:
+            # Waited for, so that what the caller sees next was made with it.
+            with contextlib.suppress(FutureTimeout, RuntimeError):
+                capture.call(lambda c: c.set_marker_set(marker_set)).result(CALL_TIMEOUT_S)
 
     def _clicks(self) -> tuple[int, dict[str, list[tuple[str, float, float]]]] | None:
         labels = self._initial_labels
@@ -110,7 +120,7 @@ class LabellingMixin:
         frame set (its body frame: their centroid, the world's axes), into the
         marker set in use (a new one if none). InputError: fewer than three markers
         placed, a name taken, or a body too like another (model/body_checks.py).
-        Labelling and poses use it from the next start."""
+        A running capture labels it and solves its pose from the next frame set."""
         from openmocap_studio.model.body_checks import check_rigid_bodies
         from openmocap_studio.model.marker_set import MarkerSet, Segment
 
@@ -154,8 +164,7 @@ class LabellingMixin:
             dict(old.extra) if old is not None else {},
         )
         check_rigid_bodies(marker_set, source="rigid body")
-        self._marker_set = marker_set
-        self._merge_names(marker_set.names)
+        self._use_marker_set(marker_set)
 
     def set_label_3d(self, name: str, xyz: Sequence[float]) -> bool:
         """Name the 3D marker at ``xyz`` (mm; a click in the 3D view): the POI it
