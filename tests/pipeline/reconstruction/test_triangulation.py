@@ -35,6 +35,15 @@ def test_noise_free_points_are_exact(n_cameras: int) -> None:
     assert np.max(np.abs(out - xyz)) < 1e-6  # mm
 
 
+def _dlt_rows(points_norm: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """The reference DLT system ``(M, 2C, 4)`` (numpy, written out here): rows
+    ``x P[2] - P[0]`` and ``y P[2] - P[1]`` divided by their rotation part's norm."""
+    xy = points_norm.transpose(1, 0, 2)  # (M, C, 2)
+    rows = xy[:, :, :, None] * P[None, :, 2:3, :] - P[None, :, 0:2, :]
+    rows /= np.linalg.norm(rows[..., :3], axis=-1, keepdims=True)
+    return rows.reshape(len(xy), -1, 4)
+
+
 def test_same_solution_as_svd_of_the_system() -> None:
     """The inverse-iteration solver returns the SVD null vector, both for consistent
     (noisy) systems and for badly inconsistent ones (the SVD fallback)."""
@@ -46,8 +55,7 @@ def test_same_solution_as_svd_of_the_system() -> None:
     px[:, 25:] += rng.normal(0.0, 60.0, (5, 25, 2))  # gross disagreement: fallback
     pts = normalize_points(cal, px)
     P, center, scale = tri._world_normalisation(poses_of(cal))
-    rows, _ = tri._dlt_system(pts, P, None)
-    A = rows.reshape(50, 10, 4)
+    A = _dlt_rows(pts, P)
     vh = np.linalg.svd(A)[2][:, -1, :]
     ref = vh[:, :3] / vh[:, 3:4] * scale + center
     out = triangulate_dlt(pts, poses_of(cal))

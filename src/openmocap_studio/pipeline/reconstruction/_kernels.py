@@ -1,6 +1,9 @@
-"""Compiled inner loop of the reprojection (:meth:`CameraArrays.project`): the lens
-model and the intrinsics, per camera-frame point, in one pass instead of some 30
-numpy operations on ``(C, M)`` temporaries.
+"""Compiled inner loops of :mod:`.triangulation`: the reprojection
+(:meth:`CameraArrays.project`: the lens model and the intrinsics, per camera-frame
+point, in one pass instead of some 30 numpy operations on ``(C, M)`` temporaries)
+and the linear-eigen triangulation (the DLT rows, their 4x4 normal matrix and its
+inverse iteration, per point, instead of some 25 batched numpy operations and a
+batched 4x4 inverse).
 
 Imported lazily (importing numba costs about half a second). ``cache=True``
 (compiled once per machine), not ``nogil`` (they keep the interpreter lock: they
@@ -9,9 +12,12 @@ camera thread take it for up to a switch interval (1 ms) per call); :func:`warm_
 runs it with the argument types of the hot path (pipeline/tracking/warm_up.py calls
 it).
 
-Every float is computed with the same IEEE operations in the same order as the
-numpy expressions this loop replaces (no fastmath, so no fused multiply-add): the
-pixels are the same bit for bit. The rotation (a matmul) stays in numpy."""
+The reprojection computes every float with the same IEEE operations in the same
+order as the numpy expressions it replaces (no fastmath, so no fused multiply-add):
+the pixels are the same bit for bit; the rotation (a matmul) stays in numpy. The
+triangulation solves each 4x4 system by LU instead of numpy's batched inverse: the
+same eigenvector to machine precision (the tests pin the points to 1e-9 mm), not
+the same bits."""
 
 from __future__ import annotations
 
@@ -54,10 +60,193 @@ def camera_to_px(
     return out
 
 
+@njit(cache=True, error_model="numpy")
+def _add_view(
+    rows: np.ndarray,
+    n_rows: int,
+    xy: np.ndarray,
+    P: np.ndarray,
+    weights: np.ndarray,
+    c: int,
+    m: int,
+) -> int:
+    """Append camera ``c``'s two DLT rows for point ``m`` to ``rows`` (``(R, 4)``),
+    each divided by the norm of its rotation part and multiplied by the view's
+    weight; returns the new row count (unchanged for a missing or zero-weight view)."""
+    x = xy[c, m, 0]
+    y = xy[c, m, 1]
+    w = weights[c, m]
+    if x != x or y != y or not w > 0.0:
+        return n_rows
+    for k in range(2):
+        coord = x if k == 0 else y
+        r0 = coord * P[c, 2, 0] - P[c, k, 0]
+        r1 = coord * P[c, 2, 1] - P[c, k, 1]
+        r2 = coord * P[c, 2, 2] - P[c, k, 2]
+        r3 = coord * P[c, 2, 3] - P[c, k, 3]
+        g = w / np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        rows[n_rows, 0] = r0 * g
+        rows[n_rows, 1] = r1 * g
+        rows[n_rows, 2] = r2 * g
+        rows[n_rows, 3] = r3 * g
+        n_rows += 1
+    return n_rows
+
+
+@njit(cache=True, error_model="numpy")
+def _lu_solve(lu: np.ndarray, piv: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``x`` with ``N x = b`` from the 4x4 LU factors of :func:`_lu_factor`."""
+    x = b.copy()
+    for i in range(4):
+        p = piv[i]
+        x[i], x[p] = x[p], x[i]
+    for i in range(4):
+        for j in range(i):
+            x[i] -= lu[i, j] * x[j]
+    for i in range(3, -1, -1):
+        for j in range(i + 1, 4):
+            x[i] -= lu[i, j] * x[j]
+        x[i] /= lu[i, i]
+    return x
+
+
+@njit(cache=True, error_model="numpy")
+def _lu_factor(N: np.ndarray, piv: np.ndarray) -> None:
+    """In place: ``N`` (4x4) → its LU factors with partial pivoting (row swaps in
+    ``piv``, applied in order)."""
+    for k in range(4):
+        p = k
+        for i in range(k + 1, 4):
+            if abs(N[i, k]) > abs(N[p, k]):
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(4):
+                N[k, j], N[p, j] = N[p, j], N[k, j]
+        for i in range(k + 1, 4):
+            N[i, k] /= N[k, k]
+            for j in range(k + 1, 4):
+                N[i, j] -= N[i, k] * N[k, j]
+
+
+@njit(cache=True, error_model="numpy")
+def _eigen_point(
+    rows: np.ndarray,
+    n_rows: int,
+    start: np.ndarray,
+    iterations: int,
+    tol: float,
+    min_w: float,
+    exact: bool,
+    out: np.ndarray,
+) -> None:
+    """The linear-eigen solution of ``rows[:n_rows]`` (normalised world) into ``out``
+    ``(3,)``, NaN for fewer than 2 views (4 rows) or a point at infinity: inverse
+    iteration on ``N = AᵀA``; the SVD when it is still moving (``exact``)."""
+    if n_rows < 4:
+        out[:] = np.nan
+        return
+    N = np.zeros((4, 4))
+    for r in range(n_rows):
+        for i in range(4):
+            for j in range(4):
+                N[i, j] += rows[r, i] * rows[r, j]
+    # The relative ridge and floor of triangulation._solve.
+    ridge = 1e-14 * (N[0, 0] + N[1, 1] + N[2, 2] + N[3, 3]) + 1e-30
+    for i in range(4):
+        N[i, i] += ridge
+    piv = np.empty(4, np.int64)
+    _lu_factor(N, piv)
+    v = _lu_solve(N, piv, start)
+    y = v
+    for _ in range(iterations - 1):
+        y = v
+        v = _lu_solve(N, piv, v)
+    ny = np.sqrt(np.sum(y * y))
+    nv = np.sqrt(np.sum(v * v))
+    y = y / ny
+    v = v / nv
+    if np.sum(v * y) < 0.0:
+        v = -v
+    moved = np.max(np.abs(v - y))
+    if v[3] < 0.0:
+        v = -v
+    if exact and moved > tol:
+        vh = np.linalg.svd(rows[:n_rows].copy())[2]
+        v = vh[3].copy()
+        if v[3] < 0.0:
+            v = -v
+    w = v[3]
+    if not w > min_w:
+        out[:] = np.nan
+        return
+    for i in range(3):
+        out[i] = v[i] / w
+
+
+@njit(cache=True, error_model="numpy")
+def triangulate_points(
+    xy: np.ndarray,
+    P: np.ndarray,
+    weights: np.ndarray,
+    start: np.ndarray,
+    iterations: int,
+    tol: float,
+    min_w: float,
+) -> np.ndarray:
+    """Every point from all its views: ``xy`` ``(C, M, 2)`` normalised coordinates
+    (NaN missing), ``P`` ``(C, 3, 4)`` normalised-world poses, ``weights`` ``(C, M)``
+    → ``(M, 3)`` in the normalised world (NaN: fewer than 2 views, or at infinity)."""
+    n_cams, n_points = xy.shape[0], xy.shape[1]
+    out = np.empty((n_points, 3))
+    rows = np.empty((max(2 * n_cams, 4), 4))
+    for m in range(n_points):
+        n_rows = 0
+        for c in range(n_cams):
+            n_rows = _add_view(rows, n_rows, xy, P, weights, c, m)
+        _eigen_point(rows, n_rows, start, iterations, tol, min_w, True, out[m])
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def triangulate_point_pairs(
+    xy: np.ndarray,
+    P: np.ndarray,
+    weights: np.ndarray,
+    pairs: np.ndarray,
+    start: np.ndarray,
+    iterations: int,
+    tol: float,
+    min_w: float,
+    exact: bool,
+) -> np.ndarray:
+    """Every point from each camera pair ``pairs`` ``(Q, 2)``: as
+    :func:`triangulate_points`, → ``(Q, M, 3)`` (NaN where either view is missing)."""
+    n_points = xy.shape[1]
+    out = np.empty((len(pairs), n_points, 3))
+    rows = np.empty((4, 4))
+    for q in range(len(pairs)):
+        a, b = pairs[q, 0], pairs[q, 1]
+        for m in range(n_points):
+            n_rows = _add_view(rows, 0, xy, P, weights, a, m)
+            n_rows = _add_view(rows, n_rows, xy, P, weights, b, m)
+            _eigen_point(rows, n_rows, start, iterations, tol, min_w, exact, out[q, m])
+    return out
+
+
 def warm_up() -> None:
-    """Run the kernel once with the argument types of :meth:`CameraArrays.project`."""
+    """Run the kernels once with the argument types of :mod:`.triangulation`."""
     pc = np.array([[[0.1, 0.2, 2.0], [0.0, 0.0, -1.0]]])
     intrinsics = np.array([[500.0, 0.0, 320.0, 500.0, 240.0]])
     dist = np.zeros((1, 5))
     camera_to_px(pc, dist, intrinsics, True)
     camera_to_px(pc, dist, intrinsics, False)
+    P = np.zeros((2, 3, 4))
+    P[:, 0, 0] = P[:, 1, 1] = P[:, 2, 2] = 1.0
+    P[1, 0, 3] = -1.0
+    xy = np.array([[[0.1, 0.2]], [[-0.4, 0.2]]])
+    w = np.ones((2, 1))
+    start = np.array([0.1, 0.2, 0.3, 1.0])
+    triangulate_points(xy, P, w, start, 3, 1e-9, 1e-12)
+    pairs = np.array([[0, 1]], np.intp)
+    triangulate_point_pairs(xy, P, w, pairs, start, 3, 1e-9, 1e-12, True)

@@ -43,13 +43,12 @@ def _kernels() -> ModuleType:
     return kernels
 
 
-# Inverse iteration for the smallest eigenvector (see _solve): a fixed number of
+# Inverse iteration for the smallest eigenvector (see _triangulate): a fixed number of
 # steps; a (unit) iterate that still moved more than _EIGEN_TOL in the last one is
 # recomputed by SVD. Each step multiplies the error by r = λ4/λ3, and the last move
 # is ~r² (error r³): the threshold passes only r < 3e-5, i.e. errors < 1e-13.
 _EIGEN_TOL = 1e-9
 _INVERSE_ITERATIONS = 3
-_DIAG = np.arange(4)
 _START = np.array([0.1, 0.2, 0.3, 1.0])
 
 
@@ -85,86 +84,20 @@ def _world_normalisation(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, flo
     return np.concatenate([R, t[:, :, None]], axis=2), center, scale
 
 
-def _dlt_system(
-    points_norm: np.ndarray, P: np.ndarray, weights: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of the DLT system ``(M, C, 2, 4)`` for normalised-world poses ``P``
-    (zero rows for missing / zero-weight views) and the ``(M, C)`` bool of
-    contributing views."""
-    xy = points_norm.transpose(1, 0, 2)  # (M, C, 2)
-    ok = ~np.isnan(xy).any(axis=2)  # (M, C); ±inf would be invalid input upstream
-    if weights is not None:
-        w = np.broadcast_to(np.asarray(weights, np.float64), points_norm.shape[:2]).T
-        ok &= w > 0
-    xy = np.where(ok[:, :, None], xy, 0.0)
-    # x * P[2] - P[0] and y * P[2] - P[1] for each marker and camera.
-    rows = xy[:, :, :, None] * P[None, :, 2:3, :] - P[None, :, 0:2, :]
-    # Divide by the rotation part's norm (sqrt(1 + x^2) for orthonormal R): each
-    # row then measures a point-to-plane distance in (normalised) world units.
-    r = rows[..., :3]
-    gain = 1.0 / np.sqrt(np.einsum("mcki,mcki->mck", r, r))
-    gain *= ok[:, :, None] if weights is None else np.where(ok, w, 0.0)[:, :, None]
-    rows *= gain[..., None]
-    return rows, ok
-
-
-def _solve(
-    A: np.ndarray, n_views: np.ndarray, center: np.ndarray, scale: float, exact: bool = True
-) -> np.ndarray:
-    """Linear-eigen solution of ``A`` ``(..., R, 4)`` → points ``(..., 3)`` in world units;
-    NaN where fewer than 2 views or the solution is at infinity.
-
-    The solution is the right singular vector of ``A`` of the smallest singular
-    value, i.e. the eigenvector of the smallest eigenvalue of ``N = AᵀA`` (4x4). A
-    batched ``np.linalg.svd`` pays LAPACK's per-matrix overhead (~130 µs for 40
-    markers of 8 views); inverse iteration with one batched 4x4 inverse of N reaches
-    the same vector to machine precision in 3 steps when the views agree (each
-    step shrinks the error by λ4/λ3, the squared ratio of 3D misfit to view
-    geometry, ~1e-6 for px noise), in a fraction of the time; markers whose views
-    disagree (slow convergence) fall back to the SVD of their own system
-    (``exact=False`` skips that, for hypotheses that are only scored).
-    """
-    batch = A.shape[:-2]
-    A = A.reshape(-1, *A.shape[-2:])
-    N = np.matmul(A.transpose(0, 2, 1), A)
-    good = n_views.reshape(-1) >= 2
-    # A relative ridge keeps an exactly consistent (noise-free) system regular; it
-    # shifts the eigenvalue by ~1e-14 of the largest, not the eigenvector. The floor
-    # keeps a view-less (all-zero) system regular (NaN anyway): N is O(1) per view.
-    # (The diagonal as a strided view: trace and update without fancy indexing.)
-    diag = N.reshape(len(N), 16)[:, ::5]
-    diag += (1e-14 * diag.sum(axis=1) + 1e-30)[:, None]
-    # Inverse iteration (|N⁻¹| <= 1e30, so three unnormalised steps cannot overflow)
-    # from near e4, the cameras' centroid, which is not far from any point they all
-    # see; tilted off e4 so no direction has a zero start component (parallel rays
-    # put the solution, a point at infinity, orthogonal to e4).
-    inv = np.linalg.inv(N)
-    v = inv @ _START
-    for _ in range(_INVERSE_ITERATIONS - 1):
-        y, v = v, np.einsum("nij,nj->ni", inv, v)
-    y = y / np.sqrt(np.einsum("ni,ni->n", y, y))[:, None]
-    v = v / np.sqrt(np.einsum("ni,ni->n", v, v))[:, None]
-    v *= np.where(np.einsum("ni,ni->n", v, y) < 0.0, -1.0, 1.0)[:, None]  # align signs
-    moved = np.max(np.abs(v - y), axis=1)
-    v *= np.where(v[:, 3:4] < 0.0, -1.0, 1.0)  # the sign is arbitrary: w >= 0
-    # Still moving after the last step: the gap is small (rays that nearly miss each
-    # other, i.e. outliers, or near-parallel rays): take the exact SVD for those.
-    slow = good & (moved > _EIGEN_TOL)
-    if exact and np.any(slow):
-        vh = np.linalg.svd(A[slow], full_matrices=False)[2][:, -1, :]
-        v[slow] = vh * np.where(vh[:, 3:4] < 0.0, -1.0, 1.0)
-    w = v[:, 3]
-    good &= w > _MIN_W
-    xyz = v[:, :3] / np.where(good, w, 1.0)[:, None] * scale + center
-    xyz[~good] = np.nan
-    return xyz.reshape((*batch, 3))
-
-
 def _check_points_poses(points_norm: np.ndarray, poses: np.ndarray) -> None:
     if points_norm.ndim != 3 or points_norm.shape[2] != 2:
         raise ValueError(f"points_norm must be (C, M, 2), got {points_norm.shape}")
     if poses.shape != (points_norm.shape[0], 3, 4):
         raise ValueError(f"poses must be ({points_norm.shape[0]}, 3, 4), got {poses.shape}")
+
+
+def _view_weights(weights: np.ndarray | None, n_cams: int, n_points: int) -> np.ndarray:
+    """``(C, M)`` float64 weights from None (all 1), a ``(C, M)`` or a broadcastable
+    array (e.g. ``(C, 1)``; bool: False leaves the view out)."""
+    if weights is None:
+        return np.ones((n_cams, n_points))
+    w = np.broadcast_to(np.asarray(weights, np.float64), (n_cams, n_points))
+    return np.ascontiguousarray(w)
 
 
 def _triangulate(
@@ -174,11 +107,26 @@ def _triangulate(
     scale: float,
     weights: np.ndarray | None,
 ) -> np.ndarray:
+    """Every point from all its views, in world units (see :func:`triangulate_dlt`).
+
+    The solution is the right singular vector of the point's DLT rows for the
+    smallest singular value, i.e. the eigenvector of the smallest eigenvalue of
+    ``N = AᵀA`` (4x4). The compiled kernel reaches it by inverse iteration from near
+    e4 (the cameras' centroid), three LU solves of N, which is exact to machine
+    precision when the views agree (each step shrinks the error by λ4/λ3, the
+    squared ratio of 3D misfit to view geometry, ~1e-6 for px noise); a point whose
+    iterate still moves (views that disagree, near-parallel rays) takes the SVD of
+    its own rows. A relative ridge (1e-14 of the trace) keeps an exactly consistent
+    system regular without moving the eigenvector.
+    """
     n_cams, n_points = points_norm.shape[:2]
     if n_cams == 0 or n_points == 0:
         return np.full((n_points, 3), np.nan)
-    rows, ok = _dlt_system(points_norm, P, weights)
-    return _solve(rows.reshape(n_points, 2 * n_cams, 4), ok.sum(axis=1), center, scale)
+    w = _view_weights(weights, n_cams, n_points)
+    xyz = _kernels().triangulate_points(
+        np.ascontiguousarray(points_norm), P, w, _START, _INVERSE_ITERATIONS, _EIGEN_TOL, _MIN_W
+    )
+    return xyz * scale + center
 
 
 def _triangulate_pairs(
@@ -190,13 +138,24 @@ def _triangulate_pairs(
     weights: np.ndarray | None,
     exact: bool = True,
 ) -> np.ndarray:
-    n_points = points_norm.shape[1]
+    """Every point from each camera pair: ``(P, M, 3)`` world units (as :func:`_triangulate`;
+    ``exact=False`` skips the SVD for pairs whose rays miss each other)."""
+    n_cams, n_points = points_norm.shape[:2]
     if len(pairs) == 0 or n_points == 0:
         return np.full((len(pairs), n_points, 3), np.nan)
-    rows, ok = _dlt_system(points_norm, P, weights)  # (M, C, 2, 4), (M, C)
-    A = rows[:, pairs].reshape(n_points, len(pairs), 4, 4).transpose(1, 0, 2, 3)
-    n_views = (ok[:, pairs[:, 0]].astype(np.intp) + ok[:, pairs[:, 1]]).T  # (P, M)
-    return _solve(A, n_views, center, scale, exact)
+    w = _view_weights(weights, n_cams, n_points)
+    xyz = _kernels().triangulate_point_pairs(
+        np.ascontiguousarray(points_norm),
+        P,
+        w,
+        np.ascontiguousarray(pairs, np.intp),
+        _START,
+        _INVERSE_ITERATIONS,
+        _EIGEN_TOL,
+        _MIN_W,
+        exact,
+    )
+    return xyz * scale + center
 
 
 def triangulate_dlt(
