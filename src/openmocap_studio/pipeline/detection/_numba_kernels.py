@@ -277,7 +277,8 @@ def _blob_centroid(
     pw = ex1 - ex0 + 1
     # 0 free, 1 own, 2 other component, 3 masked
     state = np.zeros((ph, pw), np.uint8)
-    has_other = False
+    # The other components' pixels in the patch: their bounding box (oy0 > oy1: none).
+    ox0, oy0, ox1, oy1 = pw, ph, -1, -1
     for yy in range(ey0, ey1 + 1):
         for r in range(row_start[yy], row_start[yy + 1]):
             rx0 = runs[r, _X0]
@@ -287,20 +288,24 @@ def _blob_centroid(
             if rx0 > ex1:
                 break
             code = 1 if comp_of_run[r] == comp else 2
+            c0 = max(rx0, ex0) - ex0  # the run's columns in the patch
+            c1 = min(rx1, ex1) - ex0
             if code == 2:
-                has_other = True
-            for xx in range(max(rx0, ex0), min(rx1, ex1) + 1):
-                state[yy - ey0, xx - ex0] = code
+                ox0 = min(ox0, c0)
+                ox1 = max(ox1, c1)
+                oy0 = min(oy0, yy - ey0)
+                oy1 = max(oy1, yy - ey0)
+            for px in range(c0, c1 + 1):
+                state[yy - ey0, px] = code
         if use_mask:
             for xx in range(ex0, ex1 + 1):
                 if mask[yy, xx] and state[yy - ey0, xx - ex0] == 0:
                     state[yy - ey0, xx - ex0] = 3
-    if has_other:
-        # Only the box's pixels are weighed, so only they need the test.
-        for yy in range(y0, y1 + 1):
-            for xx in range(x0, x1 + 1):
-                py = yy - ey0
-                px = xx - ex0
+    if oy1 >= 0:
+        # Only the box's pixels are weighed, so only they need the test, and only
+        # those within pad of the other pixels' bounding box can fail it.
+        for py in range(max(y0 - ey0, oy0 - pad), min(y1 - ey0, oy1 + pad) + 1):
+            for px in range(max(x0 - ex0, ox0 - pad), min(x1 - ex0, ox1 + pad) + 1):
                 if state[py, px] == 0 and _neighbour_nearer(state, py, px, pad):
                     state[py, px] = 4  # the soft edge of a neighbour
     # Background: median of the free pixels on the box's outer ring (a histogram of
