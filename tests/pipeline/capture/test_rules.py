@@ -27,6 +27,56 @@ def test_trust_lasts_trust_frames_or_longer_for_a_fresh_click() -> None:
     assert got.tolist() == [[True, True, False, True], [False, False, True, True]]
 
 
+def _isolated_after(
+    before: np.ndarray, xy: list[list[float]], areas: list[float], label_at: int = 0
+) -> bool:
+    """One camera, one marker held (not afresh) at POI ``label_at`` of ``xy``."""
+    held = np.ones((1, 1), bool)
+    points = np.array(xy, np.float64)[label_at].reshape(1, 1, 2)
+    area = np.array([[areas[label_at]]], np.float64)
+    out = rules.update_isolated(
+        before, held, held, held, points, area,
+        [np.array(xy, np.float64)], [np.array(areas, np.float64)], 1.3,
+    )  # fmt: skip
+    return bool(out[0, 0])
+
+
+def test_a_click_stays_isolated_while_its_blob_is_alone_and_normal_sized() -> None:
+    yes = np.ones((1, 1), bool)
+    alone = [[100.0, 100.0], [200.0, 100.0], [100.0, 300.0]]
+    assert _isolated_after(yes, alone, [40.0, 40.0, 40.0])
+    # A blob 1.5 times the camera's usual size holds two markers: no longer.
+    assert not _isolated_after(yes, alone, [60.0, 40.0, 40.0])
+    # Another POI within two diameters (radius 3.6 px: 14 px) could take the label.
+    near = [[100.0, 100.0], [110.0, 100.0], [100.0, 300.0]]
+    assert not _isolated_after(yes, near, [40.0, 40.0, 40.0])
+    # Once lost, it stays lost, however alone the blob is now.
+    assert not _isolated_after(np.zeros((1, 1), bool), alone, [40.0, 40.0, 40.0])
+
+
+def test_isolation_starts_at_a_fresh_label_and_ends_when_it_coasts() -> None:
+    held = np.array([[True, True]])
+    before = np.array([[False, True]])  # marker 0 just taken up, marker 1 held before
+    measured = np.array([[True, False]])  # marker 1 coasts
+    points = np.array([[[50.0, 50.0], [np.nan, np.nan]]])
+    xy = np.array([[50.0, 50.0], [300.0, 200.0]])
+    out = rules.update_isolated(
+        np.array([[False, True]]), held, before, measured, points,
+        np.array([[30.0, np.nan]]), [xy], [np.array([30.0, 30.0])], 1.3,
+    )  # fmt: skip
+    assert out.tolist() == [[True, False]]
+
+
+def test_an_isolated_click_of_a_never_placed_marker_stays_trusted() -> None:
+    unconfirmed = np.array([[50, 50]])  # long past trust_new_frames
+    isolated = np.array([[True, True]])
+    ever_valid = np.array([False, True])
+    trusted = rules.trusted_views(unconfirmed, ever_valid, 3, 10, isolated)
+    # Only for a marker never placed: a placed one has the 3D result to confirm it.
+    assert trusted.tolist() == [[True, False]]
+    assert rules.trusted_views(unconfirmed, ever_valid, 3, 10).tolist() == [[False, False]]
+
+
 def test_unconfirmed_counts_restart_on_a_new_label_and_never_after_a_coast() -> None:
     before = np.array([[5, 2, 7]])
     held_before = np.array([[True, False, True]])

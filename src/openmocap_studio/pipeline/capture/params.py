@@ -20,7 +20,8 @@ class CaptureParams:
             lost one back with fewer than three views) for this many frame sets
             after the 3D result last used it.
         trust_new_frames: a label of a marker never placed yet (a fresh click) is
-            trusted this long, while it has not coasted.
+            trusted this long, while it has not coasted (and after that for as
+            long as its blob stays alone and normal-sized: it cannot have swapped).
         jump_gate_px: a label this far (px) from its marker's predicted position has
             left the marker (its view is not used).
         unsure_hint_radius_px: the gate (px) round the prediction of a marker whose

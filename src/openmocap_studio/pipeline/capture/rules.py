@@ -6,6 +6,7 @@ Shapes: ``C`` cameras, ``M`` markers; px are distorted image px. The stage
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -32,15 +33,62 @@ def lost_markers(predicted: np.ndarray) -> np.ndarray:
 
 
 def trusted_views(
-    unconfirmed: np.ndarray, ever_valid: np.ndarray, trust_frames: int, trust_new_frames: int
+    unconfirmed: np.ndarray,
+    ever_valid: np.ndarray,
+    trust_frames: int,
+    trust_new_frames: int,
+    isolated: np.ndarray | None = None,
 ) -> np.ndarray:
     """``(C, M)`` bool: a view whose label can be believed without other views — the
     3D result used it within ``trust_frames`` frame sets, or (a marker never
     placed yet) it was taken up (the click) within ``trust_new_frames`` and has not
-    coasted since. ``unconfirmed``: ``(C, M)`` frame sets since the 3D result last
-    used each label (:data:`NEVER` once it coasted); ``ever_valid``: ``(M,)``."""
+    coasted since, or has stayed on a lone blob since (``isolated``, from
+    :func:`update_isolated`). ``unconfirmed``: ``(C, M)`` frame sets since the 3D
+    result last used each label (:data:`NEVER` once it coasted); ``ever_valid``:
+    ``(M,)``."""
     recent = unconfirmed <= trust_frames
-    return recent | (~ever_valid[None, :] & (unconfirmed <= trust_new_frames))
+    new = unconfirmed <= trust_new_frames
+    if isolated is not None:
+        new = new | isolated
+    return recent | (~ever_valid[None, :] & new)
+
+
+def update_isolated(
+    isolated: np.ndarray,
+    held: np.ndarray,
+    held_before: np.ndarray,
+    measured: np.ndarray,
+    points: np.ndarray,
+    area: np.ndarray,
+    poi_xy: Sequence[np.ndarray],
+    poi_area: Sequence[np.ndarray],
+    merge_area_ratio: float,
+) -> np.ndarray:
+    """The next ``(C, M)`` bool: the label has stayed on a lone blob since it was
+    taken up. A label taken up afresh starts isolated; it stops being so, until
+    taken up again, at the first frame it coasts, sits on a blob larger than
+    ``merge_area_ratio`` times the camera's median POI area (two markers merged), or
+    has another POI within two blob diameters (where a tracker can swap labels).
+
+    ``points`` ``(C, M, 2)`` px and ``area`` ``(C, M)`` of each held label's POI;
+    ``poi_xy[c]`` ``(N_c, 2)`` px and ``poi_area[c]`` ``(N_c,)`` every POI of camera c."""
+    out = isolated | (held & ~held_before)
+    out &= measured
+    for c in range(len(poi_xy)):
+        labels = np.flatnonzero(out[c])
+        if not len(labels):
+            continue
+        xy, blob = poi_xy[c], poi_area[c]
+        if len(xy) < 2:
+            continue
+        median_area = float(np.median(blob))
+        near_px = 4.0 * np.sqrt(max(median_area, 1.0) / np.pi)  # two diameters
+        d = pixel_distances(points[c, labels][:, None, :], xy[None, :, :])  # (L, N)
+        nearest_other = np.partition(d, 1, axis=1)[:, 1]  # its own POI is at 0
+        with np.errstate(invalid="ignore"):
+            bad = (area[c, labels] > merge_area_ratio * median_area) | (nearest_other < near_px)
+        out[c, labels[bad]] = False
+    return out
 
 
 def update_unconfirmed(

@@ -126,6 +126,9 @@ class CaptureStage(Stage):
         # untrusted single view spreads no name, a lost marker needs 3 of them.
         self._unconfirmed = unconfirmed
         self._held = np.zeros((n_cams, n_markers), bool)
+        # Per view: the label has stayed on a lone blob since it was taken up
+        # (rules.update_isolated): a click that cannot have swapped stays trusted.
+        self._isolated = np.zeros((n_cams, n_markers), bool)
         self._prediction: tuple[int | None, np.ndarray, np.ndarray] | None = None
         self._frame_index: int | None = None
         self._leaning = np.zeros(n_markers, np.int64)
@@ -208,6 +211,17 @@ class CaptureStage(Stage):
             free_area.append(pois.area[unlabelled])
         measured = rules.finite_px(points)
         self._unconfirmed = rules.update_unconfirmed(self._unconfirmed, held, self._held, measured)
+        self._isolated = rules.update_isolated(
+            self._isolated,
+            held,
+            self._held,
+            measured,
+            points,
+            area,
+            poi_xy,
+            poi_area,
+            self.params.merge_area_ratio,
+        )
         self._held = held
         repairs: dict[str, Repairs] = {}
         with self.timings.measure("reconstruct"):
@@ -410,7 +424,7 @@ class CaptureStage(Stage):
         """``(C, M)`` bool: :func:`rules.trusted_views` of the current counts."""
         p = self.params
         return rules.trusted_views(
-            self._unconfirmed, self._ever_valid, p.trust_frames, p.trust_new_frames
+            self._unconfirmed, self._ever_valid, p.trust_frames, p.trust_new_frames, self._isolated
         )
 
     def _tolerance_px(self) -> float:
