@@ -311,14 +311,13 @@ def test_real_walk_labelled_mid_take_tracks_backwards_as_well_as_forwards(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (4 cameras, rig seed 0): coverage 91.2 % of the marker-frames seen by "
+    reason="measured (4 cameras, rig seed 0): coverage 95.0 % of the marker-frames seen by "
     ">= 2 cameras, 3 marker-frames > 30 mm (L.Toe.Med at frames 31, 32, 36). Frame 50's "
     "clicks name L.Toe.Med and L.Toe.Tip, which touch or merge in every camera over frames "
-    "26-39 (frame 0's do not name them: merged there); 4 markers are clicked in one camera "
-    "only. A lone click stays trusted, so L.Thigh.Front is spread once a third camera sees "
-    "it clear (83 of 100 frames); R.Wrist.Med, R.Toe.Med (all the take) and R.Wrist.Lat "
-    "(half of it) are seen clear by two cameras only, and two views agree with any point "
-    "of an epipolar line, so they are not spread. Labelled at frame 0: 94.7 %, 0 gross.",
+    "26-39 (frame 0's do not name them: merged there). R.Toe.Med is clicked in one camera "
+    "only and seen as a lone blob by one other camera at a time, and two views agree with "
+    "any point of an epipolar line, so it is never spread. Labelled at frame 0: 94.9 %, "
+    "0 gross.",
 )
 def test_real_walk_labelled_mid_take_meets_the_target(
     real_walk: tuple[Take, Run, Run],

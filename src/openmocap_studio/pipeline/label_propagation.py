@@ -15,13 +15,18 @@ one costs a swap.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
+
+#: ``lone(c, k, xyz)``: ``(K,)`` bool, free POIs ``k`` ``(K,)`` of camera ``c`` are each
+#: one marker's blob for a marker at ``xyz`` ``(K, 3)`` (not two merged): only such
+#: a POI may stand for a view of the spread point.
+LoneBlobs = Callable[[int, np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,7 @@ def propagate_single_view_labels(
     free_px: Sequence[np.ndarray],
     markers: Sequence[int],
     tolerance_px: float,
+    lone: LoneBlobs | None = None,
 ) -> list[PropagatedLabel]:
     """Place ``markers`` that have a 2D point in exactly one camera.
 
@@ -51,6 +57,7 @@ def propagate_single_view_labels(
         free_px: per camera, ``(K_c, 2)`` px of the POIs no label holds.
         markers: indices m to try (each must have exactly one finite view).
         tolerance_px: reprojection residual allowed in every view.
+        lone: :data:`LoneBlobs`; None: every free POI may be a view.
     Returns the markers that could be placed without ambiguity; a POI is given to
     at most one marker.
     """
@@ -65,7 +72,7 @@ def propagate_single_view_labels(
             continue
         source = int(seen[0])
         best = find_point_through(
-            arrays, points_px[source, m], source, free_px, taken, tolerance_px, free_norm
+            arrays, points_px[source, m], source, free_px, taken, tolerance_px, free_norm, lone
         )
         if best is None:
             continue
@@ -111,12 +118,15 @@ def find_point_through(
     taken: Sequence[set[int]],
     tolerance_px: float,
     free_norm: Sequence[np.ndarray] | None = None,
+    lone: LoneBlobs | None = None,
 ) -> tuple[np.ndarray, dict[int, int]] | None:
     """The unique best-supported 3D point through ``source_px`` (2,) of camera
     ``source``, made of free POIs (``free_px[c]`` ``(N_c, 2)``, minus the indices in
     ``taken[c]``) of the other cameras: ``(xyz (3,), {camera: POI index})`` with -1
     for the source view, or None when there is none or two points tie.
-    ``free_norm``: :func:`normalize_free` of ``free_px``, when the caller has it."""
+    ``free_norm``: :func:`normalize_free` of ``free_px``, when the caller has it;
+    ``lone``: :data:`LoneBlobs` (a merged blob sits near the rays of both its
+    markers, so it would confirm either; None: every free POI may be a view)."""
     n_cams = len(arrays)
     if free_norm is None:
         free_norm = normalize_free(arrays, free_px)
@@ -138,6 +148,8 @@ def find_point_through(
         err_c2 = pixel_distances(projected[c2], free)
         with np.errstate(invalid="ignore"):
             ok = np.flatnonzero((err_source < tolerance_px) & (err_c2 < tolerance_px))
+        if lone is not None and len(ok):
+            ok = ok[lone(c2, ok, xyz[ok])]
         if not len(ok):
             continue
         # Each candidate's nearest free POI in every other camera, all at once.
@@ -147,7 +159,10 @@ def find_point_through(
                 continue
             d = pixel_distances(free_px[c3][None, :, :], projected[c3, ok][:, None, :])
             j = np.argmin(d, axis=1)  # (K,)
-            nearest[c3] = (j, d[np.arange(len(ok)), j])
+            dj = d[np.arange(len(ok)), j]
+            if lone is not None:
+                dj = np.where(lone(c3, j, xyz[ok]), dj, np.inf)
+            nearest[c3] = (j, dj)
         for i, k in enumerate(ok.tolist()):
             if k in taken[c2]:
                 continue

@@ -363,8 +363,21 @@ class CaptureStage(Stage):
         candidates = np.flatnonzero(single)
         if not len(candidates) or not any(len(f) for f in free):
             return rec
+        ratio = self.params.merge_area_ratio
+
+        def lone(c: int, k: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+            expected = self._expected_area(xyz)[c]  # NaN while the size is unknown
+            with np.errstate(invalid="ignore"):
+                return ~(free_area[c][k] > ratio * expected)
+
         placed = propagate_single_view_labels(
-            self.calibration, self._arrays, points, free, candidates, self._tolerance_px()
+            self.calibration,
+            self._arrays,
+            points,
+            free,
+            candidates,
+            self._tolerance_px(),
+            lone=lone,
         )
         if not placed:
             return rec
