@@ -42,6 +42,7 @@ import functools
 import queue
 import sys
 import threading
+import time
 import traceback
 from typing import Any
 
@@ -54,6 +55,11 @@ from openmocap_studio.runtime.wire import send_message
 #: How often the engine publishes a bundle to the window, Hz (the display draws
 #: at most 60 fps, 30 by default).
 PUBLISH_HZ = 60.0
+#: With nothing to send for this long (s), the publisher looks only IDLE_PUBLISH_HZ
+#: times a second: an idle studio costs next to no CPU. A request from the window,
+#: or a bundle sent, brings it back to PUBLISH_HZ at once.
+IDLE_AFTER_S = 0.5
+IDLE_PUBLISH_HZ = 5.0
 
 #: Properties of the core the window reads from the latest bundle (no round trip:
 #: widgets read them every display tick).
@@ -228,6 +234,8 @@ class Publisher:
         self._rings: dict[str, FrameRing] | None = {}
         self._closed = False
         self._stop = threading.Event()
+        self._wake_up = threading.Event()
+        self._active_at = time.monotonic()  # the last bundle sent or request served
         self._thread = threading.Thread(target=self._run, name="EnginePublisher", daemon=True)
 
     def start(self) -> None:
@@ -236,6 +244,7 @@ class Publisher:
     def stop(self) -> None:
         """Stop the thread and remove the shared images (nothing is published after)."""
         self._stop.set()
+        self._wake_up.set()
         if self._thread.is_alive():
             self._thread.join()
         with self._lock:
@@ -244,8 +253,25 @@ class Publisher:
                 ring.close()
             self._rings = None
 
+    def wake(self) -> None:
+        """Something may change soon (the window asked for something): look at
+        PUBLISH_HZ again, from now on."""
+        self._active_at = time.monotonic()
+        self._wake_up.set()
+
+    def current_period_s(self) -> float:
+        """Seconds between looks now: 1 / PUBLISH_HZ, or 1 / IDLE_PUBLISH_HZ after
+        IDLE_AFTER_S with nothing sent and no request that changed anything."""
+        if time.monotonic() - self._active_at < IDLE_AFTER_S:
+            return self.period_s
+        return max(self.period_s, 1.0 / IDLE_PUBLISH_HZ)
+
     def _run(self) -> None:
-        while not self._stop.wait(self.period_s):
+        while True:
+            self._wake_up.wait(self.current_period_s())
+            self._wake_up.clear()
+            if self._stop.is_set():
+                return
             if self.outbox.bundles_pending:
                 continue  # the window is behind: the next bundle carries it all
             try:
@@ -253,12 +279,13 @@ class Publisher:
             except (BrokenPipeError, EOFError, OSError):
                 return  # the window is gone: serve() sees it too
 
-    def publish(self) -> None:
+    def publish(self) -> bool:
         """Send what changed since the last bundle (nothing when nothing did: an
-        idle studio costs no traffic; the window's first bundle is always sent)."""
+        idle studio costs no traffic; the window's first bundle is always sent).
+        True when a bundle was sent."""
         with self._lock:
             if self._closed:
-                return
+                return False
             bundle = self._bundle()
             idle = (
                 not bundle.cameras
@@ -268,10 +295,12 @@ class Publisher:
                 and bundle.resolutions == self._sent_resolutions
             )
             if idle and self._sent_any:
-                return
+                return False
             self._sent_status, self._sent_resolutions = bundle.status, bundle.resolutions
             self._sent_any = True
+            self._active_at = time.monotonic()
             self.outbox.send(("bundle", bundle))
+            return True
 
     def _bundle(self) -> Bundle:
         core = self.core
@@ -439,5 +468,8 @@ def _serve_requests(core: Any, host: HostOps, requests: Any, send: Any, publishe
             if not isinstance(exc, InputError):
                 traceback.print_exc(file=sys.stderr)
             ok, value = False, RemoteError.of(exc)
-        publisher.publish()  # before the reply: the window has the state it changed
+        # Before the reply: the window has the state it changed; and what changed it
+        # (play, seek, a new source) may go on changing it.
+        if publisher.publish():
+            publisher.wake()
         send(("reply", call_id, ok, value))
