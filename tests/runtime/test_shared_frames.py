@@ -45,6 +45,24 @@ def test_a_slot_being_written_is_not_read() -> None:
         ring.close()
 
 
+def test_a_camera_whose_ring_is_made_anew_lets_go_of_the_old_block() -> None:
+    """A change of resolution makes a camera a new ring: the window's reader closes
+    the old block (its memory is freed once the engine unlinked it), not the other
+    cameras' blocks."""
+    old, other, new = FrameRing((4, 5)), FrameRing((4, 5)), FrameRing((8, 10))
+    reader = FrameReader()
+    try:
+        assert reader.read(old.write(np.ones((4, 5), np.uint8)), "cam0") is not None
+        assert reader.read(other.write(np.ones((4, 5), np.uint8)), "cam1") is not None
+        assert reader.attached == {old.name, other.name}
+        assert reader.read(new.write(np.ones((8, 10), np.uint8)), "cam0") is not None
+        assert reader.attached == {new.name, other.name}
+    finally:
+        reader.close()
+        for ring in (old, other, new):
+            ring.close()
+
+
 def test_a_gone_or_inconsistent_block_reads_none() -> None:
     ring, reader = FrameRing((4, 5)), FrameReader()
     ref = ring.write(np.ones((4, 5), np.uint8))

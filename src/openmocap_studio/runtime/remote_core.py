@@ -91,7 +91,6 @@ class RemoteCore:
         )
         self._data_lock = threading.Lock()
         self._frames = FrameReader()
-        self._ring_of: dict[str, str] = {}  # camera id → its images' shared block
         self._first_bundle = threading.Event()
         self._gone: str | None = None
         self._closing = False
@@ -172,15 +171,11 @@ class RemoteCore:
             return bundle.cameras
         cameras = dict(bundle.cameras)
         for cid, ref in bundle.images.items():
-            image = self._frames.read(ref)
+            image = self._frames.read(ref, cid)
             if image is None:
                 del cameras[cid]
             else:
                 cameras[cid] = dataclasses.replace(cameras[cid], image=image)
-        before = set(self._ring_of.values())
-        self._ring_of.update({cid: ref.block for cid, ref in bundle.images.items()})
-        if set(self._ring_of.values()) != before:  # a camera's ring made anew
-            self._frames.forget(set(self._ring_of.values()))
         return cameras
 
     def _request(self, op: str, name: str, args: tuple = (), kwargs: dict | None = None) -> Any:

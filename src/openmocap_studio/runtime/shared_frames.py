@@ -159,15 +159,20 @@ class FrameRing:
 
 class FrameReader:
     """The window's side: copies images out of the engine's rings by
-    :class:`FrameRef`, attaching to each block once."""
+    :class:`FrameRef`, attaching to each block once, and letting go of a source's
+    block when that source's images move to another (a ring made anew)."""
 
     def __init__(self) -> None:
         self._blocks: dict[str, shared_memory.SharedMemory] = {}
+        self._block_of: dict[str, str] = {}  # source (camera id) → its block
 
-    def read(self, ref: FrameRef) -> np.ndarray | None:
+    def read(self, ref: FrameRef, source: str | None = None) -> np.ndarray | None:
         """A copy of the image ``ref`` names, or None when it was overwritten
         already (the engine has published ``slots`` newer ones) or its block is
-        gone."""
+        gone. ``source`` (a camera id): whose image it is; the block that source
+        read from before is closed when no source reads from it any more."""
+        if source is not None:
+            self._move(source, ref.block)
         block = self._blocks.get(ref.block)
         if block is None:
             try:
@@ -190,11 +195,18 @@ class FrameReader:
         del seqs, src
         return image if ok else None
 
-    def forget(self, keep: set[str]) -> None:
-        """Close the blocks not in ``keep`` (a camera's ring replaced)."""
-        for name in list(self._blocks):
-            if name not in keep:
-                self._close(name)
+    @property
+    def attached(self) -> set[str]:
+        """The names of the blocks this reader holds open."""
+        return set(self._blocks)
+
+    def _move(self, source: str, block: str) -> None:
+        old = self._block_of.get(source)
+        if old == block:
+            return
+        self._block_of[source] = block
+        if old in self._blocks and old not in self._block_of.values():
+            self._close(old)
 
     def close(self) -> None:
         """Close every block this reader attached. Idempotent."""
