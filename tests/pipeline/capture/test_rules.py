@@ -36,7 +36,7 @@ def _isolated_after(
     area = np.array([[areas[label_at]]], np.float64)
     out = rules.update_isolated(
         before, held, held, held, points, area,
-        [np.array(xy, np.float64)], [np.array(areas, np.float64)], 1.3,
+        [np.array(xy, np.float64)], [np.array(areas, np.float64)], 1.3, np.ones(1, bool),
     )  # fmt: skip
     return bool(out[0, 0])
 
@@ -62,9 +62,15 @@ def test_isolation_starts_at_a_fresh_label_and_ends_when_it_coasts() -> None:
     xy = np.array([[50.0, 50.0], [300.0, 200.0]])
     out = rules.update_isolated(
         np.array([[False, True]]), held, before, measured, points,
-        np.array([[30.0, np.nan]]), [xy], [np.array([30.0, 30.0])], 1.3,
+        np.array([[30.0, np.nan]]), [xy], [np.array([30.0, 30.0])], 1.3, np.ones(2, bool),
     )  # fmt: skip
     assert out.tolist() == [[True, False]]
+    # A marker not watched (placed already) is never isolated: nothing to compute.
+    out = rules.update_isolated(
+        np.array([[False, True]]), held, before, measured, points,
+        np.array([[30.0, np.nan]]), [xy], [np.array([30.0, 30.0])], 1.3, np.zeros(2, bool),
+    )  # fmt: skip
+    assert out.tolist() == [[False, False]]
 
 
 def test_an_isolated_click_of_a_never_placed_marker_stays_trusted() -> None:

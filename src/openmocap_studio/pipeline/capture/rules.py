@@ -63,6 +63,7 @@ def update_isolated(
     poi_xy: Sequence[np.ndarray],
     poi_area: Sequence[np.ndarray],
     merge_area_ratio: float,
+    watched: np.ndarray,
 ) -> np.ndarray:
     """The next ``(C, M)`` bool: the label has stayed on a lone blob since it was
     taken up. A label taken up afresh starts isolated; it stops being so, until
@@ -71,9 +72,11 @@ def update_isolated(
     has another POI within two blob diameters (where a tracker can swap labels).
 
     ``points`` ``(C, M, 2)`` px and ``area`` ``(C, M)`` of each held label's POI;
-    ``poi_xy[c]`` ``(N_c, 2)`` px and ``poi_area[c]`` ``(N_c,)`` every POI of camera c."""
+    ``poi_xy[c]`` ``(N_c, 2)`` px and ``poi_area[c]`` ``(N_c,)`` every POI of camera c;
+    ``watched`` ``(M,)`` bool the markers to follow (the others are False: once every
+    marker is placed this costs nothing)."""
     out = isolated | (held & ~held_before)
-    out &= measured
+    out &= measured & watched[None, :]
     for c in range(len(poi_xy)):
         labels = np.flatnonzero(out[c])
         if not len(labels):

@@ -221,6 +221,7 @@ class CaptureStage(Stage):
             poi_xy,
             poi_area,
             self.params.merge_area_ratio,
+            ~self._ever_valid,  # trusted_views uses it for markers never placed only
         )
         self._held = held
         repairs: dict[str, Repairs] = {}
