@@ -55,3 +55,46 @@ def test_project_is_the_numpy_lens_model(seed: int) -> None:
     xyz = rng.normal(0, 2500, (int(rng.integers(0, 60)), 3))  # some behind cameras
     xyz[rng.random(len(xyz)) < 0.1] = np.nan
     assert np.array_equal(arrays.project(xyz), _project_numpy(arrays, xyz), equal_nan=True)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_normalize_is_opencvs_iterative_undistortion(seed: int) -> None:
+    """The compiled undistortion against cv2.undistortPoints (the criteria of
+    CameraModel.normalize): strong and weak lenses, tangential terms, the image's
+    corners (where OpenCV's damping steps in), a camera with no distortion and skew,
+    NaN points. The same bits with OpenCV 5.1; 1e-12 allows another version."""
+    import cv2
+
+    from openmocap_studio.model.camera_model import UNDISTORT_CRITERIA
+
+    rng = np.random.default_rng(seed)
+    cams = []
+    for c in range(5):
+        dist = np.array(
+            [
+                rng.uniform(-0.4, 0.2),
+                rng.uniform(-0.2, 0.2),
+                *rng.uniform(-0.01, 0.01, 2),
+                rng.uniform(-0.1, 0.1),
+            ]
+        )
+        cam = CameraModel.look_at(
+            f"cam{c}", np.array([3000.0 * np.cos(c), 3000.0 * np.sin(c), 2000.0]), np.zeros(3),
+            focal_px=rng.uniform(400.0, 1200.0), width=1280, height=1024,
+            dist=np.zeros(5) if c == 4 else dist,
+        )  # fmt: skip
+        cams.append(cam)
+    arrays = CameraArrays(cams)
+    px = rng.uniform([-50.0, -50.0], [1330.0, 1074.0], (5, 300, 2))
+    px[rng.random((5, 300)) < 0.05] = np.nan
+    got = arrays.normalize(px)
+    for c, cam in enumerate(cams):
+        ok = np.isfinite(px[c, :, 0])
+        assert np.all(np.isnan(got[c, ~ok]))
+        if cam.has_distortion:
+            want = cv2.undistortPoints(
+                px[c, ok].reshape(-1, 1, 2), cam.K, cam.dist, criteria=UNDISTORT_CRITERIA
+            ).reshape(-1, 2)
+        else:
+            want = cam.normalize(px[c, ok])
+        np.testing.assert_allclose(got[c, ok], want, rtol=0, atol=1e-12)

@@ -1,4 +1,5 @@
-"""Compiled inner loops of :mod:`.triangulation`: the reprojection
+"""Compiled inner loops of :mod:`.triangulation`: the undistortion of a rig's
+pixels (:meth:`CameraArrays.normalize`), the reprojection
 (:meth:`CameraArrays.project`: the lens model and the intrinsics, per camera-frame
 point, in one pass instead of some 30 numpy operations on ``(C, M)`` temporaries)
 and the linear-eigen triangulation (the DLT rows, their 4x4 normal matrix and its
@@ -234,6 +235,91 @@ def triangulate_point_pairs(
     return out
 
 
+@njit(cache=True, error_model="numpy")
+def normalize_px(
+    px: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    distorted: np.ndarray,
+    max_count: int,
+    eps: float,
+) -> np.ndarray:
+    """Distorted pixels ``px`` ``(C, M, 2)`` → undistorted normalised coordinates
+    ``(C, M, 2)`` of each camera (``K`` ``(C, 3, 3)``, ``dist`` ``(C, 5)`` OpenCV
+    ``[k1, k2, p1, p2, k3]``); NaN stays NaN.
+
+    A camera with distortion (``distorted[c]``) goes through OpenCV's iterative
+    undistortion (``cv2.undistortPoints`` with the criteria ``max_count`` / ``eps``,
+    its damped fixed-point iteration and its stopping tests, operation for
+    operation: the same bits as OpenCV 5.1); one without, through the inverse of K
+    (skew included) as :meth:`CameraModel.normalize`. One call for the whole rig
+    instead of a cv2 call and a few numpy ones per camera."""
+    n_cams, n_points = px.shape[0], px.shape[1]
+    out = np.empty((n_cams, n_points, 2))
+    big = np.finfo(np.float64).max
+    for c in range(n_cams):
+        fx, fy, cx, cy = K[c, 0, 0], K[c, 1, 1], K[c, 0, 2], K[c, 1, 2]
+        skew = K[c, 0, 1]
+        ifx = 1.0 / fx
+        ify = 1.0 / fy
+        k0, k1, k2, k3, k4 = dist[c, 0], dist[c, 1], dist[c, 2], dist[c, 3], dist[c, 4]
+        for m in range(n_points):
+            u = px[c, m, 0]
+            v = px[c, m, 1]
+            if not (np.isfinite(u) and np.isfinite(v)):
+                out[c, m, 0] = np.nan
+                out[c, m, 1] = np.nan
+                continue
+            if not distorted[c]:
+                y = (v - cy) / fy
+                out[c, m, 0] = (u - cx - skew * y) / fx
+                out[c, m, 1] = y
+                continue
+            x = (u - cx) * ifx
+            y = (v - cy) * ify
+            x0 = x
+            y0 = y
+            error = big
+            prev_error = big
+            alpha = 1.0
+            j = 0
+            while j < max_count and not error < eps:
+                r2 = x * x + y * y
+                # OpenCV's rational model with k4..k6 = 0: numerator 1.
+                icdist = 1.0 / (1.0 + ((k4 * r2 + k1) * r2 + k0) * r2)
+                if icdist < 0:
+                    x = (u - cx) * ifx
+                    y = (v - cy) * ify
+                    break
+                delta_x = 2 * k2 * x * y + k3 * (r2 + 2 * x * x)
+                delta_y = k2 * (r2 + 2 * y * y) + 2 * k3 * x * y
+                new_x = (1.0 - alpha) * x + alpha * (x0 - delta_x) * icdist
+                new_y = (1.0 - alpha) * y + alpha * (y0 - delta_y) * icdist
+                # The error: the candidate distorted again, in px.
+                r2 = new_x * new_x + new_y * new_y
+                r4 = r2 * r2
+                r6 = r4 * r2
+                a1 = 2 * new_x * new_y
+                a2 = r2 + 2 * new_x * new_x
+                a3 = r2 + 2 * new_y * new_y
+                cdist = 1 + k0 * r2 + k1 * r4 + k4 * r6
+                xd = new_x * cdist + k2 * a1 + k3 * a2
+                yd = new_y * cdist + k2 * a3 + k3 * a1
+                ex = xd * fx + cx - u
+                ey = yd * fy + cy - v
+                error = np.sqrt(ex * ex + ey * ey)
+                if error > prev_error:
+                    alpha *= 0.5
+                else:
+                    x = new_x
+                    y = new_y
+                prev_error = error
+                j += 1
+            out[c, m, 0] = x
+            out[c, m, 1] = y
+    return out
+
+
 def warm_up() -> None:
     """Run the kernels once with the argument types of :mod:`.triangulation`."""
     pc = np.array([[[0.1, 0.2, 2.0], [0.0, 0.0, -1.0]]])
@@ -250,3 +336,6 @@ def warm_up() -> None:
     triangulate_points(xy, P, w, start, 3, 1e-9, 1e-12)
     pairs = np.array([[0, 1]], np.intp)
     triangulate_point_pairs(xy, P, w, pairs, start, 3, 1e-9, 1e-12, True)
+    K = np.array([[[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]]] * 2)
+    dist = np.array([[-0.1, 0.0, 0.0, 0.0, 0.0], [0.0] * 5])
+    normalize_px(np.full((2, 1, 2), 100.0), K, dist, np.array([True, False]), 40, 1e-12)

@@ -25,7 +25,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 from types import ModuleType
 
-import cv2
 import numpy as np
 
 from openmocap_studio.model.camera_model import UNDISTORT_CRITERIA, CameraModel
@@ -243,7 +242,7 @@ class CameraArrays:
         self.height_px = np.array([c.height for c in self.cameras], np.float64)[:, None]
         self.pairs = camera_pairs(C)
         self._has_distortion = bool(np.any(self.dist != 0.0))
-        self._distorted = [bool(np.any(c.dist != 0.0)) for c in self.cameras]
+        self._distorted = np.array([c.has_distortion for c in self.cameras], bool)
         # Per-frame constants of project(): the rotation as matmul takes it, the
         # translation, [fx, skew, cx, fy, cy] per camera (C, 5).
         self._R_T = self.poses[:, :, :3].transpose(0, 2, 1)
@@ -265,27 +264,13 @@ class CameraArrays:
 
     def normalize(self, points_px: np.ndarray) -> np.ndarray:
         """Distorted pixels ``(C, M, 2)`` → undistorted normalized ``(C, M, 2)`` (NaN rows
-        stay NaN): :meth:`CameraModel.normalize` of each camera, the same numbers,
-        without its per-call checks."""
+        stay NaN): :meth:`CameraModel.normalize` of each camera (the same iterative
+        undistortion as its ``cv2.undistortPoints``, in one compiled pass)."""
         points_px = self._check(points_px, "points_px")
-        out = np.full(points_px.shape, np.nan)
-        ok = np.isfinite(points_px[:, :, 0]) & np.isfinite(points_px[:, :, 1])  # (C, M)
-        for c, cam in enumerate(self.cameras):
-            keep = ok[c]
-            if not keep.any():
-                continue
-            px = points_px[c, keep]
-            if self._distorted[c]:
-                und = cv2.undistortPoints(
-                    px.reshape(-1, 1, 2), cam.K, cam.dist, criteria=UNDISTORT_CRITERIA
-                )
-                out[c, keep] = und.reshape(-1, 2)
-            else:
-                K = cam.K
-                y = (px[:, 1] - K[1, 2]) / K[1, 1]
-                out[c, keep, 0] = (px[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
-                out[c, keep, 1] = y
-        return out
+        count, eps = UNDISTORT_CRITERIA[1], UNDISTORT_CRITERIA[2]
+        return _kernels().normalize_px(
+            np.ascontiguousarray(points_px), self.K, self.dist, self._distorted, count, eps
+        )
 
     def triangulate(self, points_norm: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
         """:func:`triangulate_dlt` with these cameras' poses: ``(C, M, 2)`` → ``(M, 3)``."""
