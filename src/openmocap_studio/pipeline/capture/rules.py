@@ -77,6 +77,8 @@ def update_isolated(
     marker is placed this costs nothing)."""
     out = isolated | (held & ~held_before)
     out &= measured & watched[None, :]
+    if not out.any():
+        return out  # every marker placed (the usual frame set): no camera to look at
     for c in range(len(poi_xy)):
         labels = np.flatnonzero(out[c])
         if not len(labels):
