@@ -10,8 +10,9 @@ VideoControllers put their detected :class:`CameraReport` s on.
 - Free-running: reports are grouped by :class:`FrameSetAssembler` (by index,
   or by timestamp), a frame set goes out when complete or after the latency
   budget. An engine slower than the cameras never lets a queue grow: paced
-  (live) cameras go on, and when more than MAX_BACKLOG frame sets are ready at
-  once the oldest are left out *whole* (every camera's frame of that index,
+  (live) cameras go on, and when the backlog of ready frame sets has not shrunk
+  for a while (runtime/backlog.py: a moment's slowness is worked off, not cut) the
+  oldest are left out down to MAX_BACKLOG, *whole* (every camera's frame of that index,
   counted as dropped; the status says "overloaded") — a frame set with all its
   views costs labels far less than several with views missing; a source that can
   wait (a replayed take read free-running) is read no faster than it is
@@ -41,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from openmocap_studio.pipeline.capture import CaptureStage, FrameSetEngine
+from openmocap_studio.runtime.backlog import MAX_BACKLOG, LagWatch, lag_limit_s
 from openmocap_studio.runtime.frame_sets import CameraReport, FrameSet, FrameSetAssembler
 from openmocap_studio.runtime.snapshots import FrameSetSnapshot
 from openmocap_studio.runtime.video_controller import POLL_S, VideoController
@@ -86,22 +88,13 @@ class _Call:
 
 _STOP = object()
 
-#: Free-running, paced cameras: frame sets ready at once beyond which the oldest are
-#: left out (the capture fell that many frame periods behind).
-MAX_BACKLOG = 3
 #: "Overloaded" is shown for this long after frames were lost to it, s.
 OVERLOAD_HOLD_S = 2.0
 #: The start of a run counts as catching up for this long at most, s.
 START_GRACE_S = 0.2
-#: Decisions in a row without the backlog shrinking that mean the engine is behind.
-LAG_EVIDENCE = 4
 #: After frame sets went out late (a camera stalled), nothing is left out until the
 #: backlog is worked off, or for this long at most, s.
 CATCH_UP_S = 1.0
-#: Ready frame sets older than this many frame periods (at least MIN_LAG_S) mean the
-#: engine is behind.
-LAG_PERIODS = 5.0
-MIN_LAG_S = 0.03
 
 
 @dataclasses.dataclass
@@ -201,8 +194,8 @@ class CaptureController:
         self.left_out = 0
         self._left_out_at = -float("inf")
         self._catch_up_until = -float("inf")
-        # A frame set this late (its first frame's age when it is ready) means behind.
-        self._lag_limit_s = max(LAG_PERIODS * (period_s or 0.0), MIN_LAG_S)
+        # A frame set this late (its first frame's age when it is ready) may mean behind.
+        self._lag_limit_s = lag_limit_s(period_s)
         # Lockstep playback (this thread's state; the core asks through commands).
         self.playing = playing
         self.loop = False
@@ -444,8 +437,8 @@ class CaptureController:
     # ----------------------------------------------------------- free-running
     def _run_free(self) -> None:
         ready: collections.deque[FrameSet] = collections.deque()
-        # The oldest ready frame set's age at the last decisions with a backlog.
-        lags: collections.deque[float] = collections.deque(maxlen=LAG_EVIDENCE)
+        # The oldest ready frame set's age at the decisions with a backlog.
+        lags = LagWatch(self._lag_limit_s)
         # The first frame sets of a run are slow (every thread starts at once): nothing
         # is left out for START_GRACE_S.
         grace_until = time.perf_counter() + START_GRACE_S
@@ -477,8 +470,8 @@ class CaptureController:
             ready.extend(new)
             if len(ready) <= MAX_BACKLOG:
                 self._catch_up_until = min(self._catch_up_until, now)
-                lags.clear()
-            elif self._falling_behind(now - ready[0].first_arrival, lags) and (
+                lags.reset()
+            elif lags.behind(now, now - ready[0].first_arrival) and (
                 self.leave_out_when_behind and now >= max(self._catch_up_until, grace_until)
             ):
                 # Behind: keep the newest few. Decided before every frame set, so a
@@ -518,14 +511,6 @@ class CaptureController:
     def overloaded(self) -> bool:
         """Frame sets were left out lately because the capture fell behind."""
         return time.perf_counter() - self._left_out_at < OVERLOAD_HOLD_S
-
-    def _falling_behind(self, lag: float, lags: collections.deque[float]) -> bool:
-        """The oldest ready frame set is older than the lag limit and the backlog has
-        not shrunk over the last LAG_EVIDENCE decisions: the engine is slower than
-        the cameras. A backlog that is being worked off (the first frame sets of a
-        run, a burst of work) is processed, all of it."""
-        lags.append(lag)
-        return lag > self._lag_limit_s and len(lags) == lags.maxlen and lag >= lags[0]
 
     # --------------------------------------------------------------- lockstep
     def _next_index(self) -> int | None:
