@@ -121,19 +121,60 @@ def render_markers(
         )
     if not noise_sigma >= 0:
         raise InputError(f"noise_sigma must be >= 0, got {noise_sigma}", "render_markers")
-    if out is None:
-        out = np.empty((height, width), np.uint8)
+    pick = None
     if noise_sigma > 0:
         rng = np.random.default_rng() if rng is None else rng
         dx, dy, k = (int(v) for v in rng.integers(0, [_NOISE_PAD, _NOISE_PAD, _NOISE_BANK]))
-        bank = _noise_bank(width, height, float(background), float(noise_sigma))
+        pick = (dx, dy, k)
+    return _render_checked(
+        centers, radii, width, height, float(noise_sigma), float(background), pick, out,
+        float(edge_sigma_px), float(peak),
+    )  # fmt: skip
+
+
+def _render_checked(
+    centers: np.ndarray,
+    radii: np.ndarray,
+    width: int,
+    height: int,
+    noise_sigma: float,
+    background: float,
+    pick: tuple[int, int, int] | None,
+    out: np.ndarray | None,
+    edge_sigma_px: float,
+    peak: float,
+) -> np.ndarray:
+    """:func:`render_markers` once its arguments are checked: ``pick`` = ``(dx, dy,
+    k)`` is the noise window (offsets px within _NOISE_PAD, bank frame), None for a
+    noise-free image; ``centers`` ``(N, 2)`` and ``radii`` ``(N,)`` float64."""
+    if out is None:
+        out = np.empty((height, width), np.uint8)
+    if pick is not None:
+        dx, dy, k = pick
+        bank = _noise_bank(width, height, background, noise_sigma)
         np.copyto(out, bank[k, dy : dy + height, dx : dx + width])
     else:
         out.fill(round(background))
-    amplitude = float(peak) - background
+    amplitude = peak - background
     scale = 1.0 / (edge_sigma_px * math.sqrt(2.0))
-    _draw_disks(out, centers, radii, float(amplitude), scale, 4.0 * edge_sigma_px + 1.0)
+    _draw_disks(out, centers, radii, amplitude, scale, 4.0 * edge_sigma_px + 1.0)
     return out
+
+
+_MASK64 = (1 << 64) - 1
+
+
+def _noise_pick(seed: int, key: int, index: int) -> tuple[int, int, int]:
+    """The noise window of a camera's frame ``index``: ``(dx, dy, k)``, a fixed
+    function of the camera's seed and key and the index (a splitmix64 hash: a live
+    camera renders 100 frames a second, and a seeded numpy generator per frame cost
+    ~25 µs of Python under the interpreter lock)."""
+    z = (seed * 0x9E3779B97F4A7C15 + key * 0xBF58476D1CE4E5B9 + index + 1) & _MASK64
+    for _ in range(2):
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
+        z ^= z >> 31
+    return z % _NOISE_PAD, (z >> 16) % _NOISE_PAD, (z >> 32) % _NOISE_BANK
 
 
 def _draw_disks_numpy(
@@ -711,18 +752,19 @@ class SyntheticCamera(AbstractCamera):
     def render(self, index: int, out: np.ndarray | None = None) -> np.ndarray:
         """The ``(H, W)`` uint8 image of frame ``index`` (no pacing, no state change)."""
         centers, radii, visible = self.project(index)
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._key, 0, index]))
-        image = render_markers(
-            centers[visible],
-            radii[visible],
-            self.model.width,
-            self.model.height,
-            noise_sigma=self.noise_sigma,
-            background=self.background,
-            rng=rng,
-            out=out,
-            peak=self.marker_peak,
-        )
+        # The camera's settings were checked when it was made: no second check a frame.
+        shape = (self.model.height, self.model.width)
+        if out is not None and (out.shape != shape or out.dtype != np.uint8):
+            raise InputError(
+                f"out must be a {shape} uint8 array, got {out.shape} {out.dtype}",
+                f"synthetic camera {self.camera_id!r}",
+            )
+        pick = _noise_pick(self.seed, self._key, index) if self.noise_sigma > 0 else None
+        image = _render_checked(
+            centers[visible], radii[visible], self.model.width, self.model.height,
+            float(self.noise_sigma), float(self.background), pick, out,
+            EDGE_SIGMA_PX, self.marker_peak,
+        )  # fmt: skip
         if self._static is not None:
             np.maximum(image, self._static, out=image)
         return image
