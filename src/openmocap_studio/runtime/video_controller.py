@@ -53,6 +53,10 @@ POLL_S = 0.05
 RECONNECT_S = 0.5
 #: A camera waiting for the capture thread to catch up looks again this often, s.
 BUSY_WAIT_S = 0.001
+#: A paced camera this many frames behind its clock still delivers every frame, late;
+#: further behind, it drops the frames it missed. A camera's driver queues a few
+#: frames for a reader that is late (OpenCV's V4L2 capture queues 4 buffers).
+DRIVER_QUEUE_FRAMES = 4
 
 
 @dataclasses.dataclass
@@ -421,14 +425,15 @@ class VideoController:
         return None
 
     def _skip_ahead(self, index: int, now: float) -> None:
-        """A paced camera that fell behind real time (the CPU was busy) drops the
-        frames it missed, as a real camera's driver would: the next read is the
-        frame due now. The gap is counted as dropped."""
+        """A paced camera that fell more than DRIVER_QUEUE_FRAMES behind real time
+        (the CPU was busy) drops the frames it missed, as a real camera's driver
+        would once its queue is full: the next read is the frame due now. The gap is
+        counted as dropped."""
         if self._clock is None:
             self._clock = (now, index)
             return
         due = self._clock[1] + int((now - self._clock[0]) * self.camera.fps)
-        if due > index + 1:
+        if due > index + DRIVER_QUEUE_FRAMES:
             try:
                 self.camera.seek(due)
             except (NotImplementedError, ValueError, IndexError):
