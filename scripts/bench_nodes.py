@@ -33,6 +33,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import TimeoutError as FutureTimeout
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,19 @@ def free_address() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+def start_capture(capture: ScriptedCapture) -> None:
+    """Arm the recording. A hub so busy that its capture thread does not take the
+    command in time (every node process starting at once on 2 cores) ends the
+    bench saying so, not with a traceback."""
+    try:
+        capture.start()
+    except FutureTimeout:
+        raise SystemExit(
+            "bench: the hub's capture thread did not take start_recording in time "
+            "(the machine is overloaded); no numbers"
+        ) from None
 
 
 def _burn(stop) -> None:  # pragma: no cover - a busy loop in another process
@@ -107,7 +121,7 @@ def run_take(frames: int, work: Path, image_format: str = "png") -> None:
         core.use_hub(address, calibration, labels=read_labels(take / "labels.json"))
         out = work / "hub.trc"
         capture = ScriptedCapture(core, output=out)
-        capture.start()
+        start_capture(capture)
         core.start()
         nodes = [start_node(address, "--take", str(take), "--id", c) for c in calibration.ids]
         while not capture.poll(progress=open("/dev/null", "w")):  # noqa: SIM115
@@ -184,7 +198,7 @@ def run_synthetic(n: int, fps: float, seconds: float, work: Path) -> None:
         nodes = [synthetic_node(address, n, fps, c) for c in calibration.ids]
         core.start()
         wait_for_frames(core)  # record from the moment every node delivers
-        capture.start()
+        start_capture(capture)
         t0 = time.monotonic()
         while not capture.poll(progress=open("/dev/null", "w")):  # noqa: SIM115
             time.sleep(0.05)
