@@ -114,11 +114,7 @@ def render_markers(
     radii = np.asarray(radii, np.float64).reshape(-1)
     if len(radii) != len(centers):
         raise InputError(f"{len(centers)} centres but {len(radii)} radii", "render_markers")
-    if out is not None and (out.shape != (height, width) or out.dtype != np.uint8):
-        raise InputError(
-            f"out must be a ({height}, {width}) uint8 array, got {out.shape} {out.dtype}",
-            "render_markers",
-        )
+    _check_out(out, width, height, "render_markers")
     if not noise_sigma >= 0:
         raise InputError(f"noise_sigma must be >= 0, got {noise_sigma}", "render_markers")
     pick = None
@@ -130,6 +126,15 @@ def render_markers(
         centers, radii, width, height, float(noise_sigma), float(background), pick, out,
         float(edge_sigma_px), float(peak),
     )  # fmt: skip
+
+
+def _check_out(out: np.ndarray | None, width: int, height: int, source: str) -> None:
+    """An ``out`` array to render into must be ``(height, width)`` uint8 (or None)."""
+    if out is not None and (out.shape != (height, width) or out.dtype != np.uint8):
+        raise InputError(
+            f"out must be a ({height}, {width}) uint8 array, got {out.shape} {out.dtype}",
+            source,
+        )
 
 
 def _render_checked(
@@ -753,12 +758,7 @@ class SyntheticCamera(AbstractCamera):
         """The ``(H, W)`` uint8 image of frame ``index`` (no pacing, no state change)."""
         centers, radii, visible = self.project(index)
         # The camera's settings were checked when it was made: no second check a frame.
-        shape = (self.model.height, self.model.width)
-        if out is not None and (out.shape != shape or out.dtype != np.uint8):
-            raise InputError(
-                f"out must be a {shape} uint8 array, got {out.shape} {out.dtype}",
-                f"synthetic camera {self.camera_id!r}",
-            )
+        _check_out(out, self.model.width, self.model.height, f"synthetic camera {self.camera_id!r}")
         pick = _noise_pick(self.seed, self._key, index) if self.noise_sigma > 0 else None
         image = _render_checked(
             centers[visible], radii[visible], self.model.width, self.model.height,
