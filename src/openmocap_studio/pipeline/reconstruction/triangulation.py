@@ -241,8 +241,8 @@ class CameraArrays:
         self.width_px = np.array([c.width for c in self.cameras], np.float64)[:, None]
         self.height_px = np.array([c.height for c in self.cameras], np.float64)[:, None]
         self.pairs = camera_pairs(C)
-        self._has_distortion = bool(np.any(self.dist != 0.0))
         self._distorted = np.array([c.has_distortion for c in self.cameras], bool)
+        self._has_distortion = bool(self._distorted.any())
         # Per-frame constants of project(): the rotation as matmul takes it, the
         # translation, [fx, skew, cx, fy, cy] per camera (C, 5).
         self._R_T = self.poses[:, :, :3].transpose(0, 2, 1)
