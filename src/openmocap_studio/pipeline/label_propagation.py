@@ -7,10 +7,14 @@ single 2D point is paired with every *unlabelled* POI of each other camera: a
 pair whose triangulation reprojects within tolerance in both views is a
 candidate, and a candidate counts the other cameras where an unlabelled POI sits
 at its reprojection. The candidate seen by the most views wins when it is unique
-and confirmed by a third view (two views agree with any point of an epipolar
-line, so a two-camera rig never spreads names: click them in both). Anything
-ambiguous is left alone: a label that is not spread costs a few frames, a wrong
-one costs a swap.
+and confirmed by a third view. Two views agree with any point of an epipolar
+line, so a pair alone is not evidence; it is taken only when it is the one
+point the source ray meets in every other camera, and every further camera that
+should see it shows a blob there (a merged or labelled one: a marker inside a
+cluster is a lone blob in two views only, and a wrong pairing, a "ghost",
+lands on empty background elsewhere) and at least one does. So a two-camera rig
+never spreads names: click them in both. Anything ambiguous is left alone: a
+label that is not spread costs a few frames, a wrong one costs a swap.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ def propagate_single_view_labels(
     markers: Sequence[int],
     tolerance_px: float,
     lone: LoneBlobs | None = None,
+    blobs: Sequence[Blobs] | None = None,
 ) -> list[PropagatedLabel]:
     """Place ``markers`` that have a 2D point in exactly one camera.
 
@@ -58,6 +63,9 @@ def propagate_single_view_labels(
         markers: indices m to try (each must have exactly one finite view).
         tolerance_px: reprojection residual allowed in every view.
         lone: :data:`LoneBlobs`; None: every free POI may be a view.
+        blobs: per camera, every POI (labelled ones too): with it, a point of two
+            views is placed when the other cameras bear it out
+            (:func:`borne_out`); None: three views are needed.
     Returns the markers that could be placed without ambiguity; a POI is given to
     at most one marker.
     """
@@ -77,8 +85,12 @@ def propagate_single_view_labels(
         if best is None:
             continue
         xyz, views = best
-        if len(views) < 3:
-            continue  # two views agree along a whole epipolar line: not evidence
+        if len(views) < 2:
+            continue
+        if len(views) == 2 and (
+            blobs is None or not borne_out(calibration, arrays, xyz, views, blobs, tolerance_px)
+        ):
+            continue  # two views agree along a whole epipolar line: not evidence alone
         for c, k in views.items():
             if c != source:
                 taken[c].add(k)
@@ -96,6 +108,117 @@ def propagate_single_view_labels(
             )
         )
     return placed
+
+
+def confirm_two_view_labels(
+    arrays: CameraArrays,
+    points_px: np.ndarray,
+    free_px: Sequence[np.ndarray],
+    markers: Sequence[int],
+    tolerance_px: float,
+    lone: LoneBlobs | None = None,
+) -> list[PropagatedLabel]:
+    """Give ``markers`` held in exactly two cameras a third view, or more.
+
+    A marker that was lost comes back only where three views agree; one that two
+    trackers found again, with no third camera naming it, would stay lost
+    forever. Its two views are triangulated; where they agree (within
+    ``tolerance_px`` in both), each other camera's free POIs (``free_px[c]``
+    ``(K_c, 2)`` px) are searched at its reprojection: a camera with exactly one
+    free lone POI there (:data:`LoneBlobs`) gives it that view, a camera with two
+    is left out (ambiguous). ``points_px``: ``(C, M, 2)`` distorted px, NaN where
+    camera c has no point for m. Returns the markers given at least one new view
+    (their ``views`` hold the two held ones with ``poi_index`` -1); a POI is
+    given to at most one marker.
+    """
+    n_cams = len(arrays)
+    taken: list[set[int]] = [set() for _ in range(n_cams)]
+    placed: list[PropagatedLabel] = []
+    for m in markers:
+        held = np.flatnonzero(np.isfinite(points_px[:, m]).all(axis=1))
+        if len(held) != 2:
+            continue
+        probe = np.full((n_cams, 1, 2), np.nan)
+        probe[held, 0] = points_px[held, m]
+        xyz = arrays.triangulate(arrays.normalize(probe))[0]
+        projected = arrays.project(xyz[None])[:, 0]  # (C, 2)
+        if not np.all(pixel_distances(projected[held], points_px[held, m]) < tolerance_px):
+            continue  # the two views are not one marker
+        views: dict[int, int] = {int(c): -1 for c in held}
+        for c in range(n_cams):
+            if c in views or not len(free_px[c]) or not np.isfinite(projected[c]).all():
+                continue
+            near = np.flatnonzero(pixel_distances(free_px[c], projected[c]) < tolerance_px)
+            if lone is not None and len(near):
+                near = near[lone(c, near, np.repeat(xyz[None], len(near), axis=0))]
+            near = np.array([k for k in near.tolist() if k not in taken[c]], np.int64)
+            if len(near) == 1:
+                views[c] = int(near[0])
+        if len(views) < 3:
+            continue
+        norm = np.full((n_cams, 1, 2), np.nan)
+        for c, k in views.items():
+            norm[c, 0] = points_px[c, m] if k < 0 else free_px[c][k]
+        refined = arrays.triangulate(arrays.normalize(norm))[0]
+        if np.isfinite(refined).all():
+            xyz = refined
+        for c, k in views.items():
+            if k >= 0:
+                taken[c].add(k)
+        placed.append(
+            PropagatedLabel(
+                m,
+                xyz,
+                {
+                    c: (float(points_px[c, m, 0]), float(points_px[c, m, 1]))
+                    if k < 0
+                    else (float(free_px[c][k, 0]), float(free_px[c][k, 1]))
+                    for c, k in views.items()
+                },
+                dict(views),
+            )
+        )
+    return placed
+
+
+@dataclass(frozen=True)
+class Blobs:
+    """One camera's POIs: ``xy`` ``(N, 2)`` px and ``area`` ``(N,)`` px²."""
+
+    xy: np.ndarray
+    area: np.ndarray
+
+
+def borne_out(
+    calibration: Calibration,
+    arrays: CameraArrays,
+    xyz: np.ndarray,
+    views: dict[int, int],
+    blobs: Sequence[Blobs],
+    tolerance_px: float,
+) -> bool:
+    """Whether the point ``xyz`` (3,) made of ``views`` is borne out by the cameras
+    that are not among them: wherever it lands inside an image (in front of the
+    camera), some blob covers it (within its radius, sqrt(area / pi), plus the
+    tolerance: a merged blob's centroid sits between its markers), and that is so
+    in at least one camera. A wrong pair of rays meets where, from a third camera,
+    there is nothing."""
+    projected = arrays.project(xyz[None])[:, 0]  # (C, 2)
+    covered = 0
+    for c, cam in enumerate(calibration.cameras):
+        if c in views:
+            continue
+        x, y = projected[c]
+        if not (np.isfinite(x) and 0.0 <= x < cam.width and 0.0 <= y < cam.height):
+            continue  # behind the camera or outside its image: says nothing
+        here = blobs[c]
+        if not len(here.xy):
+            return False
+        reach = np.sqrt(np.maximum(here.area, 0.0) / np.pi) + tolerance_px
+        if not np.any(pixel_distances(here.xy, projected[c]) < reach):
+            return False
+        covered += 1
+    return covered > 0
 
 
 def normalize_free(arrays: CameraArrays, free_px: Sequence[np.ndarray]) -> list[np.ndarray]:

@@ -21,7 +21,11 @@ from openmocap_studio.pipeline.feedback import (
     project_markers,
     repairs_by_camera,
 )
-from openmocap_studio.pipeline.label_propagation import propagate_single_view_labels
+from openmocap_studio.pipeline.label_propagation import (
+    Blobs,
+    confirm_two_view_labels,
+    propagate_single_view_labels,
+)
 from openmocap_studio.pipeline.merged_blobs import (
     coincident_markers,
     merged_views,
@@ -245,7 +249,10 @@ class CaptureStage(Stage):
                 rec = self._resolve_duplicates(rec, predicted, repairs)
                 # The markers' size first: it tells a spread through a merged blob.
                 self._learn_areas(area, points, observed, rec)
-                rec = self._propagate(rec, observed, free, free_area, area, repairs, lost, trusted)
+                blobs = [Blobs(xy, a) for xy, a in zip(poi_xy, poi_area, strict=True)]
+                rec = self._propagate(
+                    rec, observed, points, free, free_area, area, blobs, repairs, lost, trusted
+                )
         self._predictor.observe(rec.xyz, index)
         self._prediction = None
         self._ever_valid |= rec.valid
@@ -348,21 +355,33 @@ class CaptureStage(Stage):
         self,
         rec: Reconstruction,
         points: np.ndarray,
+        held: np.ndarray,
         free: list[np.ndarray],
         free_area: list[np.ndarray],
         area: np.ndarray,
+        blobs: list[Blobs],
         repairs: dict[str, Repairs],
         lost: np.ndarray,
         trusted: np.ndarray,
     ) -> Reconstruction:
         """Step 4: place markers named in one (trusted) view only, never through a
         blob that holds two markers (it would place the point off by a few px).
+        Also give a lost marker two trackers hold (``held``: every label's point,
+        trusted or not, ``(C, M, 2)`` px) the third view it needs.
+        ``points``: the views offered to the reconstructor (``(C, M, 2)`` px);
+        ``blobs``: every camera's POIs (what bears out a point of two views);
         ``lost``: the markers with no prediction; ``trusted``: :meth:`_trusted`."""
         seen = rules.finite_px(points)  # (C, M)
-        single = ~rec.valid & (seen.sum(axis=0) == 1) & lost
-        single &= ~(seen & ~trusted).any(axis=0)
-        candidates = np.flatnonzero(single)
-        if not len(candidates) or not any(len(f) for f in free):
+        missing = ~rec.valid & lost
+        candidates = np.flatnonzero(
+            missing & (seen.sum(axis=0) == 1) & ~(seen & ~trusted).any(axis=0)
+        )
+        # Found again by two trackers, refused for want of a third view (their
+        # labels are not trusted: it is the third view that bears them out).
+        pairs = np.flatnonzero(
+            missing & (rules.finite_px(held).sum(axis=0) == 2) & self._ever_valid
+        )
+        if not (len(candidates) or len(pairs)) or not any(len(f) for f in free):
             return rec
         ratio = self.params.merge_area_ratio
 
@@ -379,6 +398,10 @@ class CaptureStage(Stage):
             candidates,
             self._tolerance_px(),
             lone=lone,
+            blobs=blobs,
+        )
+        placed += confirm_two_view_labels(
+            self._arrays, held, free, pairs, self._tolerance_px(), lone=lone
         )
         if not placed:
             return rec
