@@ -138,6 +138,7 @@ def test_a_marker_two_trackers_found_again_gets_its_third_view() -> None:
     assert placed.poi_index == {0: -1, 1: -1, 2: 1}
     assert placed.views[2] == tuple(free[2][1])
     np.testing.assert_allclose(placed.xyz, MARKER[0], atol=2.0)  # 0.3 px off at 3 m
+
     # A merged blob is no view; nothing else there: the marker stays lost.
     def merged_in_cam2(c: int, k: np.ndarray, xyz: np.ndarray) -> np.ndarray:
         return np.full(len(k), c != 2)

@@ -38,13 +38,13 @@ def process(take: SynthTakeResult, out, settings: PipelineSettings | None = None
 def test_walk_4_cameras_accuracy(walk4_take: SynthTakeResult, tmp_path) -> None:
     summary, report = process(walk4_take, tmp_path / "out.trc")
     assert summary.frames == 151
-    # Measured: RMS 0.22 mm, max 5.3 mm, 0 gross, 94.5 % coverage. The issue asks 99 %:
-    # the two markers clicked in one camera only that could not be spread to a second
-    # one in the first frames stay unplaced (a wrong spread would be a swap).
+    # Measured: RMS 0.34 mm, max 7.1 mm, 0 gross, 99.9 % coverage. (94.8 % while a name
+    # clicked in one camera spread only where three views agreed: the two markers
+    # seen alone by just one other camera stayed unplaced.)
     assert report.rms_mm <= 1.0, report.summary()
     assert report.gross == 0, report.summary()
     assert report.swapped == 0, report.summary()
-    assert report.coverage >= 0.94, report.summary()
+    assert report.coverage >= 0.99, report.summary()
 
 
 def test_feedback_is_what_prevents_swaps(walk4_take: SynthTakeResult, tmp_path) -> None:

@@ -296,8 +296,8 @@ def test_real_walk_labelled_mid_take_tracks_backwards_as_well_as_forwards(
     before = accuracy(middle, take, common, slice(0, 50))
     after = accuracy(middle, take, common, slice(50, None))
     forward_only = accuracy(start, take, common)
-    # Measured: RMS 0.26 mm, 0 gross; coverage 91.8 % before frame 50, 91.5 % from it;
-    # labelled at frame 0: 94.6 %, 0 gross.
+    # Measured: RMS 0.28 mm, 0 gross; coverage 100 % before frame 50, 99.9 % from it;
+    # labelled at frame 0: 99.8 %, 0 gross.
     assert whole.gross == 0, whole.summary()
     assert whole.rms_mm <= 1.0, whole.summary()
     assert before.coverage >= 0.99 * after.coverage, (before.summary(), after.summary())
@@ -311,13 +311,12 @@ def test_real_walk_labelled_mid_take_tracks_backwards_as_well_as_forwards(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (4 cameras, rig seed 0): coverage 95.0 % of the marker-frames seen by "
-    ">= 2 cameras, 3 marker-frames > 30 mm (L.Toe.Med at frames 31, 32, 36). Frame 50's "
-    "clicks name L.Toe.Med and L.Toe.Tip, which touch or merge in every camera over frames "
-    "26-39 (frame 0's do not name them: merged there). R.Toe.Med is clicked in one camera "
-    "only and seen as a lone blob by one other camera at a time, and two views agree with "
-    "any point of an epipolar line, so it is never spread. Labelled at frame 0: 94.9 %, "
-    "0 gross.",
+    reason="measured (4 cameras, rig seed 0): coverage 98.7 % of the marker-frames seen by "
+    ">= 2 cameras, 1 marker-frame > 30 mm (L.Toe.Med at frame 36). Frame 50's clicks name "
+    "L.Toe.Med and L.Toe.Tip, which touch or merge in every camera over frames 26-49 "
+    "(frame 0's do not name them: merged there): tracked backwards through the merge, "
+    "L.Toe.Med is placed once between the two toes and not found again before it "
+    "(frames 0-34, 37 marker-frames). Labelled at frame 0: 99.85 %, 0 gross.",
 )
 def test_real_walk_labelled_mid_take_meets_the_target(
     real_walk: tuple[Take, Run, Run],

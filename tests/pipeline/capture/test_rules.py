@@ -196,3 +196,55 @@ def test_the_jump_gate_widens_with_the_frames_a_prediction_reaches_over() -> Non
     assert got.tolist() == [[True, False, True]]
     same = rules.jumped_views(points, predicted, known, 6.0, 12.0, np.ones(3, int))
     assert same.tolist() == rules.jumped_views(points, predicted, known, 6.0, 12.0).tolist()
+
+
+def _ring(n: int = 4):
+    """``n`` 1280x1024 cameras on a 3 m ring looking at (0, 0, 1 m), and their arrays."""
+    from openmocap_studio.model.calibration import Calibration
+    from openmocap_studio.model.camera_model import CameraModel
+    from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+
+    cams = []
+    for c in range(n):
+        a = 2.0 * np.pi * c / n + 0.3
+        eye = np.array([3000.0 * np.cos(a), 3000.0 * np.sin(a), 2000.0])
+        target = np.array([0.0, 0.0, 1000.0])
+        cams.append(
+            CameraModel.look_at(f"cam{c}", eye, target, focal_px=600.0, width=1280, height=1024)
+        )
+    cal = Calibration(tuple(cams))
+    return cal, CameraArrays(cal.cameras)
+
+
+def test_a_pair_leaning_on_a_split_blob_stands_only_where_the_others_bear_it_out() -> None:
+    from openmocap_studio.pipeline.label_propagation import Blobs
+
+    cal, arrays = _ring()
+    xyz = np.array([[100.0, -50.0, 1100.0], [-200.0, 80.0, 900.0]])  # two markers, mm
+    px = arrays.project(xyz)  # (4, 2, 2)
+    used = np.array([[True, True, False, False], [True, True, True, False]])
+    rec = Reconstruction(
+        0, 0.0, ("A", "B"), xyz.copy(), np.array([0.3, 0.3]), cal.ids, used, np.zeros_like(used)
+    )
+    leaned = np.zeros((4, 2), bool)
+    leaned[1, :] = True  # cam1's views of both are split blobs
+
+    def blobs(offset_cam3: float) -> list[Blobs]:
+        out = []
+        for c in range(4):
+            xy = px[c].copy()
+            if c == 3:
+                xy[0, 0] += offset_cam3
+            out.append(Blobs(xy, np.full(2, 40.0)))  # radius 3.6 px
+        return out
+
+    # A blob where A lands in cam2 and cam3: it stands.
+    kept = rules.drop_unborne_pairs(rec, leaned, cal, arrays, blobs(2.0), 1.0)
+    assert kept.valid.tolist() == [True, True]
+    # Nothing within reach in cam3 (20 px off): A was a ghost; B has three views.
+    out = rules.drop_unborne_pairs(rec, leaned, cal, arrays, blobs(20.0), 1.0)
+    assert out.valid.tolist() == [False, True]
+    assert not out.used[0].any() and np.isnan(out.residual_px[0])
+    # No split view: the pair is the reconstructor's to judge.
+    same = rules.drop_unborne_pairs(rec, np.zeros((4, 2), bool), cal, arrays, blobs(20.0), 1.0)
+    assert same is rec

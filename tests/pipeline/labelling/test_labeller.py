@@ -73,8 +73,9 @@ def test_a_learned_marker_set_labels_another_stretch_with_no_clicks(
             50,
             False,
             marks=pytest.mark.xfail(
-                reason="clicks only, 50-frame stall: ~100 marker-frames > 30 mm (what the "
-                "clicks taught in 75 frames does not place every marker afresh)",
+                reason="clicks only, 50-frame stall: 0 gross, 97.4 % found again within 5 "
+                "frames (bench_labelling --quick), at the edge of the 97 % asked (96.98 % "
+                "before a second lone view could spread a name)",
                 strict=False,
             ),
         ),

@@ -11,8 +11,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.reconstruction import Reconstruction
-from openmocap_studio.pipeline.reconstruction.triangulation import pixel_distances
+from openmocap_studio.pipeline.label_propagation import Blobs, borne_out
+from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
 
 #: "Never confirmed": the frame-set count of a label that coasted off its marker.
 NEVER = np.iinfo(np.int64).max // 4
@@ -172,6 +174,37 @@ def require_views_when_lost(
     if not np.any(weak):
         return rec
     keep = ~weak
+    return replace(
+        rec,
+        xyz=np.where(keep[:, None], rec.xyz, np.nan),
+        residual_px=np.where(keep, rec.residual_px, np.nan),
+        used=rec.used & keep[:, None],
+    )
+
+
+def drop_unborne_pairs(
+    rec: Reconstruction,
+    leaned: np.ndarray,
+    calibration: Calibration,
+    arrays: CameraArrays,
+    blobs: Sequence[Blobs],
+    tolerance_px: float,
+) -> Reconstruction:
+    """A point of two views, one of them leaned on (``leaned`` ``(C, M)`` bool: the
+    split-blob views of markers whose prediction coasts), stands only where the
+    other cameras bear it out (:func:`~openmocap_studio.pipeline.label_propagation.
+    borne_out`, ``blobs``: every camera's POIs). A prediction drifting over a
+    cluster finds blobs to lean on in any two cameras, and two rays near an
+    epipolar line always meet: such a point may be a ghost no third camera sees."""
+    pair = rec.valid & (rec.used.sum(axis=1) == 2) & (rec.used & leaned.T).any(axis=1)
+    if not np.any(pair):
+        return rec
+    keep = np.ones(len(rec.names), bool)
+    for m in np.flatnonzero(pair):
+        views = {int(c): -1 for c in np.flatnonzero(rec.used[m])}
+        keep[m] = borne_out(calibration, arrays, rec.xyz[m], views, blobs, tolerance_px)
+    if keep.all():
+        return rec
     return replace(
         rec,
         xyz=np.where(keep[:, None], rec.xyz, np.nan),

@@ -67,11 +67,15 @@ class CaptureStage(Stage):
        two clean views; a marker with fewer gets the split position of the blob
        that holds its prediction in each view instead;
     2. reconstruct (the swappable reconstructor: robust, drops disagreeing views);
+       a coasting marker's point of two views, one a split blob, stands only where
+       the other cameras show a blob at it (rules.drop_unborne_pairs: a ghost);
     3. two labels on one 3D point: the one that is not where its prediction says
        loses its 3D point and its 2D labels are moved back (or dropped);
     4. markers with no 3D prediction (new, or lost) named in one trusted view only
        (its label never coasted off the marker) are spread to the other views
-       through epipolar geometry (pipeline/label_propagation.py);
+       through epipolar geometry (pipeline/label_propagation.py): where a third
+       view agrees, or a second lone one that every other camera bears out; a lost
+       marker two trackers hold again gets the third view it needs there too;
     5. repairs for the views whose point was rejected, hints for the next frame.
 
     The rules are functions of rules.py; their constants are :class:`CaptureParams`.
@@ -238,18 +242,23 @@ class CaptureStage(Stage):
                 # Both fixed until this frame set's result is in: computed once.
                 lost = rules.lost_markers(predicted)
                 trusted = self._trusted()
-                observed = self._select_views(
+                observed, leaned = self._select_views(
                     points, area, area_ref, predicted, poi_xy, poi_area, lost, trusted
                 )
             rec = self.reconstructor.reconstruct(
                 observed, self.calibration, self.names, index=index, time_s=time_s
             )
             if self.feedback:
+                blobs = [Blobs(xy, a) for xy, a in zip(poi_xy, poi_area, strict=True)]
+                coasting = self._predictor.frames_ahead(index) > 1
+                rec = rules.drop_unborne_pairs(
+                    rec, leaned & coasting[None, :], self.calibration, self._arrays, blobs,
+                    self._tolerance_px(),
+                )  # fmt: skip
                 rec = rules.require_views_when_lost(rec, lost, self._ever_valid)
                 rec = self._resolve_duplicates(rec, predicted, repairs)
                 # The markers' size first: it tells a spread through a merged blob.
                 self._learn_areas(area, points, observed, rec)
-                blobs = [Blobs(xy, a) for xy, a in zip(poi_xy, poi_area, strict=True)]
                 rec = self._propagate(
                     rec, observed, points, free, free_area, area, blobs, repairs, lost, trusted
                 )
@@ -290,10 +299,12 @@ class CaptureStage(Stage):
         poi_area: list[np.ndarray],
         lost: np.ndarray,
         trusted: np.ndarray,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Step 1: clean views (not merged, near the prediction) where a marker has two;
         otherwise its blobs, split. ``lost``: :func:`rules.lost_markers` of
-        ``predicted``; ``trusted``: :meth:`_trusted`."""
+        ``predicted``; ``trusted``: :meth:`_trusted`. Returns the views offered to
+        the reconstructor ``(C, M, 2)`` px and which of them are a split blob
+        ``(C, M)`` bool."""
         p = self.params
         merged = merged_views(points, area, area_ref, predicted, p.merge_area_ratio)
         jumped = rules.jumped_views(
@@ -309,6 +320,7 @@ class CaptureStage(Stage):
         clean = rules.clean_views(points, merged, jumped, trusted, lost, self._ever_valid)
         observed = np.where(clean[:, :, None], points, np.nan)
         weak = clean.sum(axis=0) < 2
+        fill = np.zeros_like(clean)
         if np.any(weak):
             wanted = ~clean & weak[None, :]
             split = split_merged_blobs(
@@ -321,7 +333,7 @@ class CaptureStage(Stage):
             observed[fill] = split[fill]
         else:
             self._leaning[:] = 0
-        return observed
+        return observed, fill
 
     def _resolve_duplicates(
         self, rec: Reconstruction, predicted: np.ndarray, repairs: dict[str, Repairs]
