@@ -7,12 +7,11 @@ import numpy as np
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.camera_model import CameraModel
 from openmocap_studio.pipeline.label_propagation import (
-    Blobs,
-    borne_out,
     confirm_two_view_labels,
     propagate_single_view_labels,
 )
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out
 
 TARGET = np.array([0.0, 0.0, 1000.0])
 MARKER = np.array([[120.0, -80.0, 1100.0]])  # mm
@@ -103,11 +102,11 @@ def test_a_pair_that_a_third_camera_sees_as_empty_background_is_a_ghost() -> Non
     )
     assert placed == []
     views = {0: -1, 1: 0}
-    assert not borne_out(cal, arrays, MARKER[0], views, blobs, 1.0)
+    assert not borne_out(arrays, MARKER[0], views, blobs, 1.0)
     blobs[3] = _blobs_at([[px[3] + [5.0, 0.0]]])[0]  # radius 3.6 px + 1 px tolerance: short of 5
-    assert not borne_out(cal, arrays, MARKER[0], views, blobs, 1.0)
+    assert not borne_out(arrays, MARKER[0], views, blobs, 1.0)
     blobs[3] = _blobs_at([[px[3] + [4.0, 0.0]]])[0]
-    assert borne_out(cal, arrays, MARKER[0], views, blobs, 1.0)
+    assert borne_out(arrays, MARKER[0], views, blobs, 1.0)
 
 
 def test_a_two_camera_rig_never_spreads_a_name_even_with_blobs() -> None:

@@ -26,6 +26,7 @@ import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out
 
 #: ``lone(c, k, xyz)``: ``(K,)`` bool, free POIs ``k`` ``(K,)`` of camera ``c`` are each
 #: one marker's blob for a marker at ``xyz`` ``(K, 3)`` (not two merged): only such
@@ -88,7 +89,7 @@ def propagate_single_view_labels(
         if len(views) < 2:
             continue
         if len(views) == 2 and (
-            blobs is None or not borne_out(calibration, arrays, xyz, views, blobs, tolerance_px)
+            blobs is None or not borne_out(arrays, xyz, views, blobs, tolerance_px)
         ):
             continue  # two views agree along a whole epipolar line: not evidence alone
         for c, k in views.items():
@@ -179,46 +180,6 @@ def confirm_two_view_labels(
             )
         )
     return placed
-
-
-@dataclass(frozen=True)
-class Blobs:
-    """One camera's POIs: ``xy`` ``(N, 2)`` px and ``area`` ``(N,)`` px²."""
-
-    xy: np.ndarray
-    area: np.ndarray
-
-
-def borne_out(
-    calibration: Calibration,
-    arrays: CameraArrays,
-    xyz: np.ndarray,
-    views: dict[int, int],
-    blobs: Sequence[Blobs],
-    tolerance_px: float,
-) -> bool:
-    """Whether the point ``xyz`` (3,) made of ``views`` is borne out by the cameras
-    that are not among them: wherever it lands inside an image (in front of the
-    camera), some blob covers it (within its radius, sqrt(area / pi), plus the
-    tolerance: a merged blob's centroid sits between its markers), and that is so
-    in at least one camera. A wrong pair of rays meets where, from a third camera,
-    there is nothing."""
-    projected = arrays.project(xyz[None])[:, 0]  # (C, 2)
-    covered = 0
-    for c, cam in enumerate(calibration.cameras):
-        if c in views:
-            continue
-        x, y = projected[c]
-        if not (np.isfinite(x) and 0.0 <= x < cam.width and 0.0 <= y < cam.height):
-            continue  # behind the camera or outside its image: says nothing
-        here = blobs[c]
-        if not len(here.xy):
-            return False
-        reach = np.sqrt(np.maximum(here.area, 0.0) / np.pi) + tolerance_px
-        if not np.any(pixel_distances(here.xy, projected[c]) < reach):
-            return False
-        covered += 1
-    return covered > 0
 
 
 def normalize_free(arrays: CameraArrays, free_px: Sequence[np.ndarray]) -> list[np.ndarray]:

@@ -217,7 +217,7 @@ def _ring(n: int = 4):
 
 
 def test_a_pair_leaning_on_a_split_blob_stands_only_where_the_others_bear_it_out() -> None:
-    from openmocap_studio.pipeline.label_propagation import Blobs
+    from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs
 
     cal, arrays = _ring()
     xyz = np.array([[100.0, -50.0, 1100.0], [-200.0, 80.0, 900.0]])  # two markers, mm
@@ -239,12 +239,12 @@ def test_a_pair_leaning_on_a_split_blob_stands_only_where_the_others_bear_it_out
         return out
 
     # A blob where A lands in cam2 and cam3: it stands.
-    kept = rules.drop_unborne_pairs(rec, leaned, cal, arrays, blobs(2.0), 1.0)
+    kept = rules.drop_unborne_pairs(rec, leaned, arrays, blobs(2.0), 1.0)
     assert kept.valid.tolist() == [True, True]
     # Nothing within reach in cam3 (20 px off): A was a ghost; B has three views.
-    out = rules.drop_unborne_pairs(rec, leaned, cal, arrays, blobs(20.0), 1.0)
+    out = rules.drop_unborne_pairs(rec, leaned, arrays, blobs(20.0), 1.0)
     assert out.valid.tolist() == [False, True]
     assert not out.used[0].any() and np.isnan(out.residual_px[0])
     # No split view: the pair is the reconstructor's to judge.
-    same = rules.drop_unborne_pairs(rec, np.zeros((4, 2), bool), cal, arrays, blobs(20.0), 1.0)
+    same = rules.drop_unborne_pairs(rec, np.zeros((4, 2), bool), arrays, blobs(20.0), 1.0)
     assert same is rec

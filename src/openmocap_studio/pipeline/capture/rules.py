@@ -11,10 +11,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.reconstruction import Reconstruction
-from openmocap_studio.pipeline.label_propagation import Blobs, borne_out
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out
 
 #: "Never confirmed": the frame-set count of a label that coasted off its marker.
 NEVER = np.iinfo(np.int64).max // 4
@@ -185,7 +184,6 @@ def require_views_when_lost(
 def drop_unborne_pairs(
     rec: Reconstruction,
     leaned: np.ndarray,
-    calibration: Calibration,
     arrays: CameraArrays,
     blobs: Sequence[Blobs],
     tolerance_px: float,
@@ -202,7 +200,7 @@ def drop_unborne_pairs(
     keep = np.ones(len(rec.names), bool)
     for m in np.flatnonzero(pair):
         views = {int(c): -1 for c in np.flatnonzero(rec.used[m])}
-        keep[m] = borne_out(calibration, arrays, rec.xyz[m], views, blobs, tolerance_px)
+        keep[m] = borne_out(arrays, rec.xyz[m], views, blobs, tolerance_px)
     if keep.all():
         return rec
     return replace(

@@ -22,7 +22,6 @@ from openmocap_studio.pipeline.feedback import (
     repairs_by_camera,
 )
 from openmocap_studio.pipeline.label_propagation import (
-    Blobs,
     confirm_two_view_labels,
     propagate_single_view_labels,
 )
@@ -33,6 +32,7 @@ from openmocap_studio.pipeline.merged_blobs import (
 )
 from openmocap_studio.pipeline.reconstruction import AbstractReconstructor
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs
 from openmocap_studio.pipeline.stage import Stage
 from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.pipeline.tracking.base import HintArray
@@ -252,8 +252,7 @@ class CaptureStage(Stage):
                 blobs = [Blobs(xy, a) for xy, a in zip(poi_xy, poi_area, strict=True)]
                 coasting = self._predictor.frames_ahead(index) > 1
                 rec = rules.drop_unborne_pairs(
-                    rec, leaned & coasting[None, :], self.calibration, self._arrays, blobs,
-                    self._tolerance_px(),
+                    rec, leaned & coasting[None, :], self._arrays, blobs, self._tolerance_px()
                 )  # fmt: skip
                 rec = rules.require_views_when_lost(rec, lost, self._ever_valid)
                 rec = self._resolve_duplicates(rec, predicted, repairs)
