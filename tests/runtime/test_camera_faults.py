@@ -133,3 +133,32 @@ def test_a_camera_missing_at_the_start_is_waited_for(core: MocapCore, monkeypatc
     assert seen_lost and snaps["cam2"].status == "ok"
     assert cams[2].delivered_ok[0] >= 30  # it came back on its clock, frames 0..29 are gone
     assert snaps["cam0"].dropped == 0 and snaps["cam1"].dropped == 0
+
+
+def test_a_camera_whose_read_timed_out_is_reopened_at_once(core: MocapCore, monkeypatch) -> None:
+    """A driver's read timeout (a USB hiccup: "stop" for 20 frames, then an error) is
+    over when it is reported: the camera is reopened straight away, not after the
+    wait between attempts at an unplugged one (made 5 s here: a controller that
+    waited would lose 250 more frames)."""
+    import openmocap_studio.runtime.core.session as core_module
+    import openmocap_studio.runtime.video_controller as vc_module
+
+    monkeypatch.setattr(core_module, "MIN_BUDGET_S", 0.6)
+    monkeypatch.setattr(vc_module, "RECONNECT_S", 5.0)
+    rig = SyntheticRig.around(WalkingScene(rate_hz=FPS), 3, width=320, height=240)
+    inner = rig.cameras(realtime=False, fps=FPS, loop=True)
+    cams = [
+        FaultInjectingCamera(c, [Fault("stop", at=30, frames=20)] if c.camera_id == "cam1" else [])
+        for c in inner
+    ]
+    core.use_cameras(cams, rig.calibration, labels=initial_labels(inner, 0))
+    core.start()
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not any(i >= 80 for i in cams[1].delivered_ok):
+        time.sleep(0.01)
+    core.stop()
+    after = [i for i in cams[1].delivered_ok if i >= 30]
+    assert after, "cam1 never came back"
+    # Back within a few frames of the stall's end (50), on a busy machine too.
+    assert after[0] <= 60, after[:5]
+    assert cams[1].opens == 2

@@ -393,13 +393,17 @@ class VideoController:
         return False
 
     def _reconnect(self) -> Frame | None:
-        """A lost live camera: close it and try to reopen it every RECONNECT_S
-        (queued commands still run) until it delivers a frame again; that frame,
-        or None when the controller is stopped."""
+        """A lost live camera: close it and reopen it at once (a driver's read
+        timeout is over by the time it is reported: waiting would only lose more
+        frames), then every RECONNECT_S (queued commands still run) until it
+        delivers a frame again; that frame, or None when the controller is
+        stopped."""
+        first = True
         while not self._stop.is_set():
             with contextlib.suppress(Exception):
                 self.camera.close()
-            deadline = time.perf_counter() + RECONNECT_S
+            deadline = time.perf_counter() + (0.0 if first else RECONNECT_S)
+            first = False
             while (left := deadline - time.perf_counter()) > 0:
                 try:
                     item = self._queue.get(timeout=min(left, POLL_S))
