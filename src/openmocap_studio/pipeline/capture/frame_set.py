@@ -150,11 +150,13 @@ class FrameSetEngine:
         assert rec.names == self.capture.names
         valid = rec.valid
         pois_px: list[np.ndarray] = []
+        pois_area: list[np.ndarray] = []
         held: list[np.ndarray] = []
         for c, cam_id in enumerate(rec.camera_ids):
             result = results.get(cam_id)
             if result is None:
                 pois_px.append(np.zeros((0, 2)))
+                pois_area.append(np.zeros(0))
                 held.append(np.zeros(0, bool))
                 continue
             tracked = result.tracked
@@ -165,8 +167,9 @@ class FrameSetEngine:
             mask = np.zeros(len(tracked.pois), bool)
             mask[k[ok]] = True
             pois_px.append(tracked.pois.xy)
+            pois_area.append(tracked.pois.area)
             held.append(mask)
-        result = self.labeller.label(rec, pois_px, held)
+        result = self.labeller.label(rec, pois_px, held, pois_area)
         self.last_labelling = result
         if result.named or result.dropped:
             self.capture.amend(rec, result.reconstruction)

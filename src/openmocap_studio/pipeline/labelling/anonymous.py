@@ -8,7 +8,10 @@ once. Points predicted by 3D tracks (``seeds``) are matched first, through their
 projections, so that a marker followed over time keeps its views. A point seen
 in two views only is a likely ghost (two rays of different markers that happen
 to cross): it is kept only when its views have no other epipolar partner, or it
-continues a seed.
+continues a seed, or (given every camera's blobs) the other cameras bear it out
+and bear out none of its rivals (reconstruction/view_evidence.py): two markers
+side by side, seen apart by two cameras only, pair up both ways, and only the
+true pairs land on blobs elsewhere.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, evidence
 
 
 @dataclass(frozen=True)
@@ -106,10 +110,12 @@ class AnonymousReconstructor:
         seeds: np.ndarray | None = None,
         *,
         min_views: int = 2,
+        blobs: Sequence[Blobs] | None = None,
     ) -> AnonymousPoints:
         """The 3D points made of ``pois_px[c]`` ``(N_c, 2)`` px (distorted) of every
         camera; ``seeds`` ``(S, 3)``: predicted positions of tracked points (NaN rows
-        ignored), matched first."""
+        ignored), matched first; ``blobs``: every POI of every camera (those of named
+        markers too), what settles a two-view match that has rivals."""
         arrays = self.arrays
         n_cams = len(arrays)
         counts = [len(p) for p in pois_px]
@@ -140,10 +146,12 @@ class AnonymousReconstructor:
         if seeds is not None and len(seeds):
             for s, v in self._seeded_views(padded, taken, np.asarray(seeds, np.float64)):
                 accept(v, s)
-        for v, unique in self._pair_candidates(padded, norm, taken):
+        candidates = self._pair_candidates(padded, norm, taken)
+        settled = self._settled_by_evidence(norm, candidates, blobs) if blobs else set()
+        for i, (v, unique) in enumerate(candidates):
             if any(taken[c][v[c]] for c in np.flatnonzero(v >= 0)):
                 continue
-            if int((v >= 0).sum()) < 3 and not unique:
+            if int((v >= 0).sum()) < 3 and not unique and i not in settled:
                 continue  # a two-view match with a rival: maybe a ghost
             accept(v, -1)
         if not xyz:
@@ -189,6 +197,47 @@ class AnonymousReconstructor:
                 used[c].add(int(v[c]))
             out.append((int(s), v))
         return out
+
+    def _settled_by_evidence(
+        self,
+        norm: np.ndarray,
+        candidates: list[tuple[np.ndarray, bool]],
+        blobs: Sequence[Blobs],
+    ) -> set[int]:
+        """The two-view candidates with rivals (``candidates`` as
+        :meth:`_pair_candidates` gives them) that the other cameras' ``blobs``
+        settle: a blob lands under the candidate in some camera, while every rival
+        (a candidate sharing one of its views) lands on no blob anywhere and on
+        background in some camera. (The candidate itself may miss a blob in a camera
+        that lost it: a merged blob too large to be a marker is not detected.)"""
+        doubtful = [
+            i for i, (v, unique) in enumerate(candidates) if not unique and (v >= 0).sum() == 2
+        ]
+        if not doubtful:
+            return set()
+        probe = np.full((len(self.arrays), len(doubtful), 2), np.nan)
+        for k, i in enumerate(doubtful):
+            v = candidates[i][0]
+            for c in np.flatnonzero(v >= 0):
+                probe[c, k] = norm[c, v[c]]
+        xyz = self.arrays.triangulate(probe)  # (D, 3)
+        said: dict[int, tuple[int, int]] = {}
+        for k, i in enumerate(doubtful):
+            views = set(np.flatnonzero(candidates[i][0] >= 0).tolist())
+            said[i] = (
+                evidence(self.arrays, xyz[k], views, blobs, self.tolerance_px)
+                if np.isfinite(xyz[k]).all()
+                else (0, 0)
+            )
+        settled: set[int] = set()
+        for i in doubtful:
+            if said[i][0] == 0:
+                continue
+            v = candidates[i][0]
+            rivals = [j for j in doubtful if j != i and np.any((candidates[j][0] == v) & (v >= 0))]
+            if all(said[j][0] == 0 and said[j][1] > 0 for j in rivals):
+                settled.add(i)
+        return settled
 
     def _pair_candidates(
         self, padded: np.ndarray, norm: np.ndarray, taken: list[np.ndarray]

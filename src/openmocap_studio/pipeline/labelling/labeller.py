@@ -51,6 +51,7 @@ from openmocap_studio.pipeline.labelling.fit import (
 )
 from openmocap_studio.pipeline.labelling.tracks3d import PointTracks, TrackParams
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs
 from openmocap_studio.pipeline.stage import Stage
 from openmocap_studio.pipeline.timings import StageTimings
 from openmocap_studio.registry import Registry
@@ -195,10 +196,12 @@ class AbstractLabeller(Stage):
         rec: Reconstruction,
         pois_px: Sequence[np.ndarray],
         held: Sequence[np.ndarray],
+        pois_area: Sequence[np.ndarray] | None = None,
     ) -> LabellingResult:
         """Name the markers of one frame set: ``rec`` the capture stage's result,
         ``pois_px[c]`` ``(N_c, 2)`` px every POI of camera c (the calibration's
-        order), ``held[c]`` ``(N_c,)`` bool the POI went into a named marker."""
+        order), ``held[c]`` ``(N_c,)`` bool the POI went into a named marker,
+        ``pois_area[c]`` ``(N_c,)`` px² their blob areas (None: not known)."""
         raise NotImplementedError
 
 
@@ -211,6 +214,7 @@ class NoLabeller(AbstractLabeller):
         rec: Reconstruction,
         pois_px: Sequence[np.ndarray],
         held: Sequence[np.ndarray],
+        pois_area: Sequence[np.ndarray] | None = None,
     ) -> LabellingResult:
         return LabellingResult(rec, confidence=rec.valid.astype(np.float64))
 
@@ -378,15 +382,17 @@ class MarkerSetLabeller(AbstractLabeller):
         rec: Reconstruction,
         pois_px: Sequence[np.ndarray],
         held: Sequence[np.ndarray],
+        pois_area: Sequence[np.ndarray] | None = None,
     ) -> LabellingResult:
         with self.timings.measure("label"):
-            return self._label(rec, pois_px, held)
+            return self._label(rec, pois_px, held, pois_area)
 
     def _label(
         self,
         rec: Reconstruction,
         pois_px: Sequence[np.ndarray],
         held: Sequence[np.ndarray],
+        pois_area: Sequence[np.ndarray] | None = None,
     ) -> LabellingResult:
         p = self.params
         slot_of_rec = self._slots_of(rec.names)
@@ -505,7 +511,16 @@ class MarkerSetLabeller(AbstractLabeller):
         free = [np.asarray(px)[f] for px, f in zip(pois_px, free_mask, strict=True)]
         if search:
             seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
-            points = self._anonymous.reconstruct(free, seeds)
+            # Every blob, named or not, is evidence for or against a point.
+            blobs = (
+                [
+                    Blobs(np.asarray(px), np.asarray(a))
+                    for px, a in zip(pois_px, pois_area, strict=True)
+                ]
+                if pois_area is not None
+                else None
+            )
+            points = self._anonymous.reconstruct(free, seeds, blobs=blobs)
         else:
             points = empty_points(len(free))
         if search and (len(points) or len(self._tracks)):

@@ -25,6 +25,36 @@ class Blobs:
     area: np.ndarray
 
 
+def evidence(
+    arrays: CameraArrays,
+    xyz: np.ndarray,
+    views: Collection[int],
+    blobs: Sequence[Blobs],
+    tolerance_px: float,
+) -> tuple[int, int]:
+    """``(for, against)``: how many cameras not in ``views`` show a blob where the
+    point ``xyz`` (3,) lands (within the blob's radius, sqrt(area / pi), plus the
+    tolerance: a merged blob's centroid sits between its markers), and how many
+    show none there though it lands inside their image, in front of them. The
+    others (outside the image, behind the camera) say nothing."""
+    projected = arrays.project(xyz[None])[:, 0]  # (C, 2)
+    support = against = 0
+    for c in range(len(arrays)):
+        if c in views:
+            continue
+        x, y = projected[c]
+        inside = 0.0 <= x < arrays.width_px[c, 0] and 0.0 <= y < arrays.height_px[c, 0]
+        if not (np.isfinite(x) and inside):
+            continue
+        here = blobs[c]
+        reach = np.sqrt(np.maximum(here.area, 0.0) / np.pi) + tolerance_px
+        if len(here.xy) and np.any(pixel_distances(here.xy, projected[c]) < reach):
+            support += 1
+        else:
+            against += 1
+    return support, against
+
+
 def borne_out(
     arrays: CameraArrays,
     xyz: np.ndarray,
@@ -33,25 +63,8 @@ def borne_out(
     tolerance_px: float,
 ) -> bool:
     """Whether the point ``xyz`` (3,) made of the cameras ``views`` is borne out by
-    the others: wherever it lands inside an image (in front of the camera), some
-    blob of ``blobs[c]`` covers it (within its radius, sqrt(area / pi), plus the
-    tolerance: a merged blob's centroid sits between its markers), and that is so
-    in at least one camera. A wrong pair of rays meets where, from a third camera,
-    there is nothing."""
-    projected = arrays.project(xyz[None])[:, 0]  # (C, 2)
-    covered = 0
-    for c in range(len(arrays)):
-        if c in views:
-            continue
-        x, y = projected[c]
-        inside = 0.0 <= x < arrays.width_px[c, 0] and 0.0 <= y < arrays.height_px[c, 0]
-        if not (np.isfinite(x) and inside):
-            continue  # behind the camera or outside its image: says nothing
-        here = blobs[c]
-        if not len(here.xy):
-            return False
-        reach = np.sqrt(np.maximum(here.area, 0.0) / np.pi) + tolerance_px
-        if not np.any(pixel_distances(here.xy, projected[c]) < reach):
-            return False
-        covered += 1
-    return covered > 0
+    the others: at least one shows a blob where it lands and none shows nothing
+    there (:func:`evidence`). A wrong pair of rays meets where, from a third
+    camera, there is nothing."""
+    support, against = evidence(arrays, xyz, views, blobs, tolerance_px)
+    return support > 0 and against == 0
