@@ -54,3 +54,44 @@ def test_a_rigid_body_made_while_capturing_is_posed_from_the_next_frame_sets(
         errors.append(np.linalg.norm(np.asarray(poses["torso"].position_mm) - truth))
     assert max(errors) < 1.0, max(errors)
     assert core.marker_set is not None and any(s.rigid for s in core.marker_set.segments)
+
+
+def test_after_a_stall_in_every_camera_the_names_are_back_within_5_frame_sets(
+    core: MocapCore, tmp_path, wait_until
+) -> None:
+    """Every camera stops for 20 frames (a driver's read timeout each: USB, a busy
+    hub); free-running at 100 Hz with the walker's marker set and no clicks (as
+    scripts/bench_live_labelling.py), the names are back within 5 frame sets of
+    the first one after it, and never wrong."""
+    from openmocap_studio.cameras.fault_injection import Fault, FaultInjectingCamera
+    from openmocap_studio.cameras.rig import SyntheticRig
+    from openmocap_studio.cameras.scenes import WalkingScene
+    from openmocap_studio.io.markerset_file import write_marker_set
+    from openmocap_studio.pipeline.labelling.learn import learn_marker_set
+
+    fps, stall_at, stall = 100.0, 300, 20
+    scene = WalkingScene(rate_hz=fps)
+    rig = SyntheticRig.around(scene, 4)
+    inner = rig.cameras(realtime=False, fps=fps, loop=True)
+    cams = [FaultInjectingCamera(c, [Fault("stop", at=stall_at, frames=stall)]) for c in inner]
+    path = tmp_path / "walker.json"
+    write_marker_set(learn_marker_set(scene.trajectories(300)), path)
+    core.use_cameras(cams, rig.calibration)
+    core.load_marker_set(path)
+    core.start()
+    wait_until(lambda: (fs := core.latest_frame_set()) is not None and fs.index >= 360, 60)
+    history = core.stage_history(60.0)
+    core.stop()
+    placed: dict[int, float] = {}
+    for snap in history:
+        rec = snap.reconstruction
+        order = [rec.names.index(n) for n in scene.names]
+        err = np.linalg.norm(rec.xyz[order] - scene.positions(snap.index), axis=1)
+        ok = np.isfinite(err)
+        assert np.all(err[ok] < 30.0), (snap.index, err)  # never a wrong name
+        placed[snap.index] = ok.mean()
+    after = sorted(i for i in placed if i >= stall_at + stall)
+    assert after, "no frame set after the stall"
+    assert after[0] <= stall_at + stall + 5  # the cameras are back at once
+    back = next(k for k, i in enumerate(after) if placed[i] >= 0.95)
+    assert back <= 5, [(i, round(placed[i], 2)) for i in after[:10]]

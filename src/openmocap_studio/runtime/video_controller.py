@@ -96,7 +96,7 @@ class VideoController:
         report: called on this thread with every :class:`CameraReport`.
         on_status: called with ``(camera_id, status, message)`` when the camera is
             lost ("lost", CameraError), back after a loss ("ok": a free-running
-            camera is reopened every RECONNECT_S), ends ("ended"), or first
+            camera is reopened at once, then every RECONNECT_S), ends ("ended"), or first
             delivers a frame of the wrong size ("bad-frame": such frames are
             dropped and counted).
         lockstep: see the module docstring.
