@@ -74,3 +74,25 @@ def test_two_markers_seen_apart_by_two_cameras_only_are_settled_by_the_others() 
     # Were cam0's blob large enough to cover a wrong pairing too, nothing is settled.
     huge = [Blobs(merged[None], np.array([np.pi * 2000.0**2])), *blobs[1:]]
     assert len(anonymous.reconstruct(free, blobs=huge)) == 0
+
+
+def test_a_merged_blob_is_left_out_of_a_point_with_two_clean_views() -> None:
+    """In cam0 and cam2 the marker's blob is merged with a neighbour's: its centroid
+    sits 1.5 px off (within the tolerance, so it would pull the point)."""
+    arrays = _arrays()
+    marker = np.array([[120.0, -60.0, 1150.0]])
+    px = arrays.project(marker)[:, 0]  # (4, 2)
+    seen = px.copy()
+    seen[0] += [1.5, 0.0]
+    seen[2] += [0.0, -1.5]
+    views = [s[None] for s in seen]
+    anonymous = AnonymousReconstructor(arrays)
+    (pulled,) = anonymous.reconstruct(views).xyz
+    assert np.linalg.norm(pulled - marker[0]) > 1.0  # mm
+    merged = [np.array([c in (0, 2)]) for c in range(4)]
+    points = anonymous.reconstruct(views, merged=merged)
+    assert points.views[0].tolist() == [-1, 0, -1, 0]
+    np.testing.assert_allclose(points.xyz[0], marker[0], atol=1e-6)
+    # Merged in three of four views: the point keeps them (two clean ones are needed).
+    merged = [np.array([c != 1]) for c in range(4)]
+    assert (anonymous.reconstruct(views, merged=merged).views[0] >= 0).sum() >= 3

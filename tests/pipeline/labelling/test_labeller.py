@@ -118,3 +118,11 @@ def test_with_clicks_only_and_no_stall_the_clicks_path_is_unchanged(walk) -> Non
     ]
     np.testing.assert_array_equal(results[0].errors, results[1].errors)
     assert results[0].gross() == 0
+
+
+def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:
+    from openmocap_studio.pipeline.labelling.labeller import merged_blobs
+
+    area = np.array([30.0, 34.0, 28.0, 31.0, 60.0, 45.0])
+    assert merged_blobs(area).tolist() == [False, False, False, False, True, False]
+    assert merged_blobs(np.array([30.0, 90.0])).tolist() == [False, False]  # too few to tell

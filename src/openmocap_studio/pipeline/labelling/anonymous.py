@@ -111,11 +111,14 @@ class AnonymousReconstructor:
         *,
         min_views: int = 2,
         blobs: Sequence[Blobs] | None = None,
+        merged: Sequence[np.ndarray] | None = None,
     ) -> AnonymousPoints:
         """The 3D points made of ``pois_px[c]`` ``(N_c, 2)`` px (distorted) of every
         camera; ``seeds`` ``(S, 3)``: predicted positions of tracked points (NaN rows
         ignored), matched first; ``blobs``: every POI of every camera (those of named
-        markers too), what settles a two-view match that has rivals."""
+        markers too), what settles a two-view match that has rivals; ``merged[c]``
+        ``(N_c,)`` bool: the POI is a blob of two markers or more (its centroid lies
+        between them), left out of a point that has two other views."""
         arrays = self.arrays
         n_cams = len(arrays)
         counts = [len(p) for p in pois_px]
@@ -132,6 +135,8 @@ class AnonymousReconstructor:
         seed_of: list[int] = []
 
         def accept(v: np.ndarray, seed: int) -> bool:
+            if merged is not None:
+                v = _without_merged(v, merged)
             point, res, v = self._refine(norm, padded, v)
             if point is None or int((v >= 0).sum()) < min_views:
                 return False
@@ -330,6 +335,15 @@ class AnonymousReconstructor:
                 return point, float(np.sqrt(np.nanmean(err**2))), v
             v[worst] = -1
         return None, np.nan, v
+
+
+def _without_merged(v: np.ndarray, merged: Sequence[np.ndarray]) -> np.ndarray:
+    """The views ``v`` ``(C,)`` (POI index per camera, -1 none) less those on a
+    merged blob (``merged[c]`` ``(N_c,)`` bool), when two clean views remain."""
+    bad = np.array([k >= 0 and bool(merged[c][k]) for c, k in enumerate(v)])
+    if not bad.any() or int(((v >= 0) & ~bad).sum()) < 2:
+        return v
+    return np.where(bad, -1, v)
 
 
 def _pad(mask: np.ndarray, n: int) -> np.ndarray:

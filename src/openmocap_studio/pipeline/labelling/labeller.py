@@ -94,6 +94,17 @@ _TELLING = 6
 _LOCAL_MISFIT = 25.0
 #: Markers whose distances spread at most this much (mm) form a cluster.
 _CLUSTER_SD_MM = 6.0
+#: A blob this many times its camera's median area holds two markers or more.
+_MERGED_AREA_RATIO = 1.7
+
+
+def merged_blobs(area: np.ndarray) -> np.ndarray:
+    """``(N,)`` bool: a camera's blobs (``area`` ``(N,)`` px²) of two markers or more:
+    over :data:`_MERGED_AREA_RATIO` times the camera's median blob (most blobs are
+    one marker each; markers at other depths differ less than that)."""
+    if len(area) < 3:
+        return np.zeros(len(area), bool)
+    return area > _MERGED_AREA_RATIO * float(np.median(area))
 
 
 @dataclass(frozen=True)
@@ -512,15 +523,14 @@ class MarkerSetLabeller(AbstractLabeller):
         if search:
             seeds = self._tracks.predict(rec.index) if len(self._tracks) else None
             # Every blob, named or not, is evidence for or against a point.
-            blobs = (
-                [
+            blobs = merged = None
+            if pois_area is not None:
+                blobs = [
                     Blobs(np.asarray(px), np.asarray(a))
                     for px, a in zip(pois_px, pois_area, strict=True)
                 ]
-                if pois_area is not None
-                else None
-            )
-            points = self._anonymous.reconstruct(free, seeds, blobs=blobs)
+                merged = [merged_blobs(b.area)[f] for b, f in zip(blobs, free_mask, strict=True)]
+            points = self._anonymous.reconstruct(free, seeds, blobs=blobs, merged=merged)
         else:
             points = empty_points(len(free))
         if search and (len(points) or len(self._tracks)):
