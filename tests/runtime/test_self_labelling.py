@@ -24,7 +24,7 @@ def test_the_demo_rig_labels_itself_within_10_frames_of_play(core: MocapCore, wa
         ok = np.isfinite(err)
         assert np.all(err[ok] < 30.0), (snap.index, err)  # never a wrong name
         placed.append(ok.mean())
-    first = next(i for i, share in enumerate(placed) if share >= 0.9)
+    first = next(i for i, share in enumerate(placed) if share >= 0.95)
     assert history[first].index <= 10
     assert np.mean(placed[first:]) >= 0.95
 
