@@ -67,11 +67,13 @@ def test_faults_during_a_take_recording(
 
     good = ["cam0", "cam2"]
     assert all(snaps[c].dropped == 0 and snaps[c].status == "ok" for c in good)
-    assert statuses["cam1"] >= {"ok", "lost"} and statuses["cam3"] >= {"ok", "lost"}
+    # (cam3's read timed out: it is reopened at once, "lost" too briefly to be polled.)
+    assert statuses["cam1"] >= {"ok", "lost"} and "ok" in statuses["cam3"]
     assert snaps["cam1"].status == "ok" and snaps["cam3"].status == "ok"  # reopened
     assert cams[1].opens >= 2 and cams[3].opens >= 2
     # The errors signal crosses threads: queued until the event loop runs.
     qtbot.waitUntil(lambda: any("unplugged" in e for e in errors), timeout=2000)
+    qtbot.waitUntil(lambda: any("stopped delivering" in e for e in errors), timeout=2000)
     qtbot.waitUntil(lambda: any("160x120" in e for e in errors), timeout=2000)
     assert sum("160x120" in e for e in errors) == 1  # the wrong size, said once
 
