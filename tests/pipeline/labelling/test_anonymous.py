@@ -89,10 +89,42 @@ def test_a_merged_blob_is_left_out_of_a_point_with_two_clean_views() -> None:
     anonymous = AnonymousReconstructor(arrays)
     (pulled,) = anonymous.reconstruct(views).xyz
     assert np.linalg.norm(pulled - marker[0]) > 1.0  # mm
-    merged = [np.array([c in (0, 2)]) for c in range(4)]
+    radius = 5.0  # px, the merged blobs'
+    merged = [np.array([radius if c in (0, 2) else np.nan]) for c in range(4)]
     points = anonymous.reconstruct(views, merged=merged)
     assert points.views[0].tolist() == [-1, 0, -1, 0]
     np.testing.assert_allclose(points.xyz[0], marker[0], atol=1e-6)
     # Merged in three of four views: the point keeps them (two clean ones are needed).
-    merged = [np.array([c != 1]) for c in range(4)]
+    merged = [np.array([radius if c != 1 else np.nan]) for c in range(4)]
     assert (anonymous.reconstruct(views, merged=merged).views[0] >= 0).sum() >= 3
+
+
+def test_two_clean_views_that_slide_out_of_the_merged_blobs_do_not_replace_them() -> None:
+    """cam1 and cam3 see the marker from nearly one direction (a narrow baseline:
+    depth is poorly fixed by them), each 1 px off along it; cam0 and cam2, side on,
+    see it merged. All four agree within the tolerance; the two clean views alone
+    put the point far off in depth, outside the merged blobs: the four are kept."""
+    eyes = [
+        [3000.0, 0.0, 1000.0],
+        [0.0, 3000.0, 1000.0],
+        [-3000.0, 0.0, 1000.0],
+        [300.0, 3000.0, 1000.0],
+    ]
+    cams = [
+        CameraModel.look_at(f"cam{c}", np.array(e), TARGET, focal_px=800.0, width=1280, height=1024)
+        for c, e in enumerate(eyes)
+    ]
+    arrays = CameraArrays(cams)
+    marker = np.array([[0.0, 0.0, 1000.0]])
+    px = arrays.project(marker)[:, 0]
+    seen = px.copy()
+    seen[1] += [1.0, 0.0]
+    seen[3] += [-1.0, 0.0]
+    views = [v[None] for v in seen]
+    merged = [np.array([3.0 if c in (0, 2) else np.nan]) for c in range(4)]
+    anonymous = AnonymousReconstructor(arrays)
+    (point,) = anonymous.reconstruct(views).xyz  # all four views
+    assert np.linalg.norm(point - marker[0]) < 5.0
+    kept = anonymous.reconstruct(views, merged=merged)
+    assert kept.views[0].tolist() == [0, 0, 0, 0]
+    np.testing.assert_allclose(kept.xyz[0], point, atol=1e-9)

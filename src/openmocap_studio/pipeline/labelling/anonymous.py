@@ -117,8 +117,10 @@ class AnonymousReconstructor:
         camera; ``seeds`` ``(S, 3)``: predicted positions of tracked points (NaN rows
         ignored), matched first; ``blobs``: every POI of every camera (those of named
         markers too), what settles a two-view match that has rivals; ``merged[c]``
-        ``(N_c,)`` bool: the POI is a blob of two markers or more (its centroid lies
-        between them), left out of a point that has two other views."""
+        ``(N_c,)`` px: the radius of each POI that is a blob of two markers or more
+        (NaN for one marker's): its centroid lies between them, so it is left out of
+        a point that has two other views, as long as the point then still lands
+        inside that blob (two views alone can slide far along their rays)."""
         arrays = self.arrays
         n_cams = len(arrays)
         counts = [len(p) for p in pois_px]
@@ -135,9 +137,16 @@ class AnonymousReconstructor:
         seed_of: list[int] = []
 
         def accept(v: np.ndarray, seed: int) -> bool:
+            point, res, kept = None, np.nan, v
             if merged is not None:
-                v = _without_merged(v, merged)
-            point, res, v = self._refine(norm, padded, v)
+                clean = _without_merged(v, merged)
+                if not np.array_equal(clean, v):
+                    point, res, kept = self._refine(norm, padded, clean)
+                    if point is not None and not self._inside(point, padded, v, kept, merged):
+                        point = None
+            if point is None:
+                point, res, kept = self._refine(norm, padded, v)
+            v = kept
             if point is None or int((v >= 0).sum()) < min_views:
                 return False
             for c in np.flatnonzero(v >= 0):
@@ -307,6 +316,27 @@ class AnonymousReconstructor:
         order = np.lexsort((res, -n_views))
         return [(views[:, i].copy(), bool(unique_all[i])) for i in order if keep[i]]
 
+    def _inside(
+        self,
+        point: np.ndarray,
+        padded: np.ndarray,
+        offered: np.ndarray,
+        kept: np.ndarray,
+        merged: Sequence[np.ndarray],
+    ) -> bool:
+        """Whether ``point`` (3,) lands inside every merged blob it was made
+        without (views in ``offered`` ``(C,)`` but not in ``kept``): within the
+        blob's radius plus the tolerance of its centroid."""
+        projected = self.arrays.project(point[None])[:, 0]  # (C, 2)
+        for c in np.flatnonzero((offered >= 0) & (kept < 0)):
+            k = offered[c]
+            reach = (
+                merged[c][k] + self.tolerance_px if np.isfinite(merged[c][k]) else self.tolerance_px
+            )
+            if not pixel_distances(padded[c, k], projected[c]) <= reach:
+                return False
+        return True
+
     def _refine(
         self, norm: np.ndarray, padded: np.ndarray, v: np.ndarray
     ) -> tuple[np.ndarray | None, float, np.ndarray]:
@@ -339,8 +369,9 @@ class AnonymousReconstructor:
 
 def _without_merged(v: np.ndarray, merged: Sequence[np.ndarray]) -> np.ndarray:
     """The views ``v`` ``(C,)`` (POI index per camera, -1 none) less those on a
-    merged blob (``merged[c]`` ``(N_c,)`` bool), when two clean views remain."""
-    bad = np.array([k >= 0 and bool(merged[c][k]) for c, k in enumerate(v)])
+    merged blob (``merged[c]`` ``(N_c,)`` radius px, NaN one marker's), when two
+    clean views remain."""
+    bad = np.array([k >= 0 and bool(np.isfinite(merged[c][k])) for c, k in enumerate(v)])
     if not bad.any() or int(((v >= 0) & ~bad).sum()) < 2:
         return v
     return np.where(bad, -1, v)

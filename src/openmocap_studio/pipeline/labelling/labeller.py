@@ -529,7 +529,10 @@ class MarkerSetLabeller(AbstractLabeller):
                     Blobs(np.asarray(px), np.asarray(a))
                     for px, a in zip(pois_px, pois_area, strict=True)
                 ]
-                merged = [merged_blobs(b.area)[f] for b, f in zip(blobs, free_mask, strict=True)]
+                merged = [
+                    np.where(merged_blobs(b.area), np.sqrt(b.area / np.pi), np.nan)[f]
+                    for b, f in zip(blobs, free_mask, strict=True)
+                ]
             points = self._anonymous.reconstruct(free, seeds, blobs=blobs, merged=merged)
         else:
             points = empty_points(len(free))
