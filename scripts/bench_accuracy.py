@@ -11,6 +11,13 @@ wider rig framed for a wand volume (markers smaller in the images).
 
 The capture stage is tuned on these: a change should not add a gross error to
 any line (the target is 0 everywhere).
+
+``--rigs``: instead, the first 100 frames of the walk through eight rigs nobody
+tuned for (4 cameras, seeds 0-5; 8 cameras, seeds 0-1), labelled with the
+synth's clicks at frame 0 and at frame 50 (tracked both ways, spec §3): 16 runs,
+each line and the totals (gross marker-frames, mean coverage). Rigs differ in
+where merged blobs and markers seen by two cameras only fall, which is what the
+labelling rules get wrong; one rig's result moves a lot with a small change.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ from openmocap_studio.pipeline.runner import run_take
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "tests" / "data" / "opensim_gait2354_subject01_walk1.trc"
 SHARED = ROOT.parent / "shared" / "data" / "trajectories"
+HEADER = f"{'RMS mm':>7} {'max mm':>7} {'>30mm':>6} {'swaps':>6} {'coverage':>9}"
 RUNS = ("opensim_rajagopal_motion_capture_run.trc", "opensim_hamner_subject02_running.trc")
 
 
@@ -81,11 +89,62 @@ def run_case(tmp: Path, trajectory: Path, n_cameras: int, seed: int, wide: bool)
     return compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal), seconds
 
 
+def rig_cases() -> list[tuple[int, int, int]]:
+    """(cameras, rig seed, labels' frame) of ``--rigs``."""
+    rigs = [(4, seed) for seed in range(6)] + [(8, seed) for seed in range(2)]
+    return [(n, seed, frame) for n, seed in rigs for frame in (0, 50)]
+
+
+def run_rigs() -> int:
+    from openmocap_studio.cameras.synth_take import initial_labels
+    from openmocap_studio.pipeline.runner import session_names
+
+    scene = TrajectoryScene.from_file(WALK)
+    print(f"{'walk, 100 frames':<40} {HEADER}")
+    gross, coverage = 0, []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n, seed, frame in rig_cases():
+            rig = SyntheticRig.around(scene, n, seed=seed)
+            take_dir = Path(tmp) / f"c{n}s{seed}"
+            if not (take_dir / "take.json").is_file():
+                render_take(scene, rig, take_dir, frames=100, noise_sigma=2.0, seed=0)
+            take = read_take(take_dir)
+            cal = read_calibration(take_dir / "calibration.json")
+            cams = rig.cameras(scene, noise_sigma=2.0, seed=0, loop=False)
+            labels = initial_labels(cams, frame)
+            out = Path(tmp) / "out.trc"
+            writer = TrcWriter()
+            writer.open(out, session_names(labels), take.fps, cal.units)
+            try:
+                run_take(take, cal, labels, [writer])
+            finally:
+                writer.close()
+            report = compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal)
+            gross += report.gross
+            coverage.append(report.coverage)
+            label = f"{n} cameras, rig seed {seed}, labels at frame {frame}"
+            print(
+                f"{label:<40} {report.rms_mm:>7.3f} {report.max_mm:>7.1f} {report.gross:>6d} "
+                f"{report.swapped:>6d} {100 * report.coverage:>8.2f}%",
+                flush=True,
+            )
+    print(
+        f"{len(coverage)} runs: {gross} marker-frames off by > 30 mm in all, "
+        f"mean coverage {100 * np.mean(coverage):.2f} %"
+    )
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="the walking takes only")
+    parser.add_argument(
+        "--rigs", action="store_true", help="the walk through eight rigs, labels at frames 0 and 50"
+    )
     args = parser.parse_args()
-    print(f"{'capture':<40} {'RMS mm':>7} {'max mm':>7} {'>30mm':>6} {'swaps':>6} {'coverage':>9}")
+    if args.rigs:
+        return run_rigs()
+    print(f"{'capture':<40} {HEADER}")
     worst = 0
     for label, trajectory, n, seed, wide in cases(args.quick):
         with tempfile.TemporaryDirectory() as tmp:
