@@ -164,6 +164,17 @@ def limit_leaning(
     return fill & ~(now & (counts > max_leaning_frames))[None, :], counts
 
 
+def only(rec: Reconstruction, keep: np.ndarray) -> Reconstruction:
+    """``rec`` with the markers not in ``keep`` ``(M,)`` bool unplaced (no point, no
+    residual, no views used)."""
+    return replace(
+        rec,
+        xyz=np.where(keep[:, None], rec.xyz, np.nan),
+        residual_px=np.where(keep, rec.residual_px, np.nan),
+        used=rec.used & keep[:, None],
+    )
+
+
 def require_views_when_lost(
     rec: Reconstruction, lost: np.ndarray, ever_valid: np.ndarray
 ) -> Reconstruction:
@@ -172,13 +183,7 @@ def require_views_when_lost(
     weak = rec.valid & lost & ever_valid & (rec.used.sum(axis=1) < 3)
     if not np.any(weak):
         return rec
-    keep = ~weak
-    return replace(
-        rec,
-        xyz=np.where(keep[:, None], rec.xyz, np.nan),
-        residual_px=np.where(keep, rec.residual_px, np.nan),
-        used=rec.used & keep[:, None],
-    )
+    return only(rec, ~weak)
 
 
 def drop_unborne_pairs(
@@ -201,14 +206,7 @@ def drop_unborne_pairs(
     for m in np.flatnonzero(pair):
         views = {int(c): -1 for c in np.flatnonzero(rec.used[m])}
         keep[m] = borne_out(arrays, rec.xyz[m], views, blobs, tolerance_px)
-    if keep.all():
-        return rec
-    return replace(
-        rec,
-        xyz=np.where(keep[:, None], rec.xyz, np.nan),
-        residual_px=np.where(keep, rec.residual_px, np.nan),
-        used=rec.used & keep[:, None],
-    )
+    return rec if keep.all() else only(rec, keep)
 
 
 def duplicate_loser(
