@@ -14,7 +14,10 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_accuracy.py"
 
 # (cameras, RMS mm at most, coverage at least): the numbers of the tuned stage
 # (RMS 0.60 / 0.21 / 0.11 mm, coverage 36.1 / 94.7 / 99.3 %) with a little room.
-LIMITS = {2: (0.8, 0.35), 4: (0.3, 0.94), 8: (0.15, 0.99)}
+# 4 cameras since names spread through two lone views (2026-12-25): coverage
+# 99.9 %, RMS 0.34 mm, of which the 5582 marker-frames placed before 0.195 mm (was
+# 0.215) and the 301 seen by two views only 1.26 mm.
+LIMITS = {2: (0.8, 0.35), 4: (0.4, 0.99), 8: (0.15, 0.99)}
 
 
 def _bench():
