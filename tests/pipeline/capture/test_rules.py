@@ -248,3 +248,11 @@ def test_a_pair_leaning_on_a_split_blob_stands_only_where_the_others_bear_it_out
     # No split view: the pair is the reconstructor's to judge.
     same = rules.drop_unborne_pairs(rec, np.zeros((4, 2), bool), arrays, blobs(20.0), 1.0)
     assert same is rec
+    # A camera that cannot see the point says nothing: a two-camera rig keeps it.
+    cal2, arrays2 = _ring(2)
+    pair = Reconstruction(
+        0, 0.0, ("A",), xyz[:1].copy(), np.array([0.3]), cal2.ids, np.ones((1, 2), bool),
+        np.zeros((1, 2), bool),
+    )  # fmt: skip
+    two = [Blobs(arrays2.project(xyz[:1])[c], np.full(1, 40.0)) for c in range(2)]
+    assert rules.drop_unborne_pairs(pair, np.ones((2, 1), bool), arrays2, two, 1.0) is pair

@@ -13,7 +13,7 @@ import numpy as np
 
 from openmocap_studio.model.reconstruction import Reconstruction
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
-from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, evidence
 
 #: "Never confirmed": the frame-set count of a label that coasted off its marker.
 NEVER = np.iinfo(np.int64).max // 4
@@ -194,18 +194,20 @@ def drop_unborne_pairs(
     tolerance_px: float,
 ) -> Reconstruction:
     """A point of two views, one of them leaned on (``leaned`` ``(C, M)`` bool: the
-    split-blob views of markers whose prediction coasts), stands only where the
-    other cameras bear it out (:func:`~openmocap_studio.pipeline.label_propagation.
-    borne_out`, ``blobs``: every camera's POIs). A prediction drifting over a
-    cluster finds blobs to lean on in any two cameras, and two rays near an
-    epipolar line always meet: such a point may be a ghost no third camera sees."""
+    split-blob views of markers whose prediction coasts), stands unless another
+    camera refutes it: it lands inside that camera's image, in front of it, on no
+    blob (:func:`~openmocap_studio.pipeline.reconstruction.view_evidence.evidence`,
+    ``blobs``: every camera's POIs; a camera that cannot see it says nothing, so a
+    two-camera rig keeps its points). A prediction drifting over a cluster finds
+    blobs to lean on in any two cameras, and two rays near an epipolar line always
+    meet: such a point may be a ghost that a third camera sees as background."""
     pair = rec.valid & (rec.used.sum(axis=1) == 2) & (rec.used & leaned.T).any(axis=1)
     if not np.any(pair):
         return rec
     keep = np.ones(len(rec.names), bool)
     for m in np.flatnonzero(pair):
         views = {int(c): -1 for c in np.flatnonzero(rec.used[m])}
-        keep[m] = borne_out(arrays, rec.xyz[m], views, blobs, tolerance_px)
+        keep[m] = evidence(arrays, rec.xyz[m], views, blobs, tolerance_px)[1] == 0
     return rec if keep.all() else only(rec, keep)
 
 
