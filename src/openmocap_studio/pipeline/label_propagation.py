@@ -95,19 +95,7 @@ def propagate_single_view_labels(
         for c, k in views.items():
             if c != source:
                 taken[c].add(k)
-        placed.append(
-            PropagatedLabel(
-                m,
-                xyz,
-                {
-                    c: (float(free_px[c][k, 0]), float(free_px[c][k, 1]))
-                    if c != source
-                    else (float(points_px[source, m, 0]), float(points_px[source, m, 1]))
-                    for c, k in views.items()
-                },
-                dict(views),
-            )
-        )
+        placed.append(_placed(m, xyz, views, points_px, free_px))
     return placed
 
 
@@ -166,20 +154,26 @@ def confirm_two_view_labels(
         for c, k in views.items():
             if k >= 0:
                 taken[c].add(k)
-        placed.append(
-            PropagatedLabel(
-                m,
-                xyz,
-                {
-                    c: (float(points_px[c, m, 0]), float(points_px[c, m, 1]))
-                    if k < 0
-                    else (float(free_px[c][k, 0]), float(free_px[c][k, 1]))
-                    for c, k in views.items()
-                },
-                dict(views),
-            )
-        )
+        placed.append(_placed(m, xyz, views, points_px, free_px))
     return placed
+
+
+def _placed(
+    m: int,
+    xyz: np.ndarray,
+    views: dict[int, int],
+    points_px: np.ndarray,
+    free_px: Sequence[np.ndarray],
+) -> PropagatedLabel:
+    """Marker ``m`` placed at ``xyz`` from ``views`` ``{camera: free POI index}``,
+    -1 for a camera's own point of ``m`` in ``points_px`` ``(C, M, 2)``."""
+    px = {
+        c: points_px[c, m] if k < 0 else free_px[c][k]  # (2,) px
+        for c, k in views.items()
+    }
+    return PropagatedLabel(
+        m, xyz, {c: (float(xy[0]), float(xy[1])) for c, xy in px.items()}, dict(views)
+    )
 
 
 def normalize_free(arrays: CameraArrays, free_px: Sequence[np.ndarray]) -> list[np.ndarray]:
