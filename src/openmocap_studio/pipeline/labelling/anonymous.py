@@ -329,11 +329,8 @@ class AnonymousReconstructor:
         blob's radius plus the tolerance of its centroid."""
         projected = self.arrays.project(point[None])[:, 0]  # (C, 2)
         for c in np.flatnonzero((offered >= 0) & (kept < 0)):
-            k = offered[c]
-            reach = (
-                merged[c][k] + self.tolerance_px if np.isfinite(merged[c][k]) else self.tolerance_px
-            )
-            if not pixel_distances(padded[c, k], projected[c]) <= reach:
+            k = offered[c]  # a merged blob: its radius is finite (_without_merged)
+            if not pixel_distances(padded[c, k], projected[c]) <= merged[c][k] + self.tolerance_px:
                 return False
         return True
 
