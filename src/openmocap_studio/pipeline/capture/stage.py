@@ -67,8 +67,9 @@ class CaptureStage(Stage):
        two clean views; a marker with fewer gets the split position of the blob
        that holds its prediction in each view instead;
     2. reconstruct (the swappable reconstructor: robust, drops disagreeing views);
-       a coasting marker's point of two views, one a split blob, stands only where
-       the other cameras show a blob at it (rules.drop_unborne_pairs: a ghost);
+       a coasting marker's point of two views, one a split blob, is dropped where
+       another camera shows only background at it (rules.drop_unborne_pairs: a
+       ghost);
     3. two labels on one 3D point: the one that is not where its prediction says
        loses its 3D point and its 2D labels are moved back (or dropped);
     4. markers with no 3D prediction (new, or lost) named in one trusted view only
