@@ -218,6 +218,8 @@ class MocapPipeline:
         }
         self.engine = FrameSetEngine(self.settings.make_capture(calibration, names))
         self.engine.set_labeller(self.settings.make_labeller(calibration, names, marker_set))
+        if self.engine.labeller is not None:
+            self.engine.labeller.watched = False  # offline: no 3D view, no diagnostics
 
     @property
     def capture(self) -> CaptureStage:

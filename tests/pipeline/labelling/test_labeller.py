@@ -120,6 +120,19 @@ def test_with_clicks_only_and_no_stall_the_clicks_path_is_unchanged(walk) -> Non
     assert results[0].gross() == 0
 
 
+def test_offline_with_clicks_only_what_only_a_display_needs_changes_no_name(walk) -> None:
+    """``process`` (nobody watching) skips the clicks-only checks and searches that
+    only feed the grey points and confidences: through a 20-frame stall and 2 %
+    drops every marker-frame comes out as with a display watching."""
+    cal = _rig(4)
+    runs = [
+        run_trial(walk, cal, range(120), clicks_at=0, stall=range(60, 80), drop=0.02, watched=w)
+        for w in (True, False)
+    ]
+    np.testing.assert_array_equal(runs[0].errors, runs[1].errors)
+    assert np.isfinite(runs[0].errors[90:]).mean() >= 0.8  # names came back after the stall
+
+
 def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:
     from openmocap_studio.pipeline.labelling.labeller import merged_blobs
 

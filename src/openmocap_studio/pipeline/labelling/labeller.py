@@ -193,6 +193,10 @@ class AbstractLabeller(Stage):
         #: is checked and searched (bench_labelling: Vicon C3D 7/5 -> 0/0 and the
         #: Hamner run with markers vanishing 18 -> 6 marker-frames > 30 mm).
         self.realtime = False
+        #: False where nobody sees the grey unlabelled points and the confidences
+        #: (offline ``process``): with no marker set, the searches and checks that
+        #: only feed them (names come from the clicks between stalls) are skipped.
+        self.watched = True
         self.set_names(names)
 
     def set_names(self, names: Sequence[str]) -> None:
@@ -457,6 +461,11 @@ class MarkerSetLabeller(AbstractLabeller):
         # (What the clicks taught names nothing between stalls: no start-up searches.)
         starting = self._frames < _STARTUP_FRAMES and missing
         search = recovering or starting or self._pending or every % _SEARCH_EVERY == 0
+        if taught_only and not recovering and not self.watched:
+            # Outside a stall's recovery what the clicks taught names nothing and
+            # drops nothing: its checks give confidences, its searches grey points
+            # and 3D tracks that the next relabelling starts afresh.
+            check = search = False
         if self.behind and not recovering:
             # The capture is behind the cameras: the extra searches (every frame set
             # at the start or while points wait for names) come every 2nd. The regular

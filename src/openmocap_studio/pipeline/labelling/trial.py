@@ -112,11 +112,13 @@ def run_trial(
     marker_radius_mm: float = 12.0,
     settings: PipelineSettings | None = None,
     seed: int = 0,
+    watched: bool = False,
 ) -> TrialResult:
     """Run the engine over ``frames`` of ``truth`` seen by ``calibration``'s cameras:
     the labeller fits ``marker_set`` (None: it learns from the clicks), with the
     true clicks at frame ``clicks_at`` (None: no clicks). ``stall``: frames every
-    camera misses; ``drop``: the chance each camera misses each other frame."""
+    camera misses; ``drop``: the chance each camera misses each other frame;
+    ``watched``: the labeller feeds a display (as live) or nobody (as ``process``)."""
     frames = np.array(list(frames), np.int64)
     stalled_frames = set(stall)
     arrays = CameraArrays(calibration.cameras)
@@ -131,6 +133,8 @@ def run_trial(
             clicks_at, true_clicks(calibration, truth.xyz[clicks_at], names)
         )
     labeller = pipeline.engine.labeller
+    if labeller is not None:
+        labeller.watched = watched
     errors = np.full((len(frames), len(names)), np.nan)
     seen2 = np.zeros((len(frames), len(names)), bool)
     stalled = np.zeros(len(frames), bool)
