@@ -60,25 +60,8 @@ def test_a_learned_marker_set_labels_another_stretch_with_no_clicks(
         (20, True),
         (50, True),
         (5, False),
-        pytest.param(
-            20,
-            False,
-            marks=pytest.mark.xfail(
-                reason="clicks only, 20-frame stall: 0 gross but ~93 % found again (the "
-                "clicks teach only the tight pairs)",
-                strict=False,
-            ),
-        ),
-        pytest.param(
-            50,
-            False,
-            marks=pytest.mark.xfail(
-                reason="clicks only, 50-frame stall: 0 gross, 97.4 % found again within 5 "
-                "frames (bench_labelling --quick), at the edge of the 97 % asked (96.98 % "
-                "before a second lone view could spread a name)",
-                strict=False,
-            ),
-        ),
+        (20, False),
+        (50, False),
     ],
 )
 def test_a_stall_in_every_camera_is_recovered_from(walk, learned, stall, with_marker_set) -> None:
@@ -131,6 +114,41 @@ def test_offline_with_clicks_only_what_only_a_display_needs_changes_no_name(walk
     ]
     np.testing.assert_array_equal(runs[0].errors, runs[1].errors)
     assert np.isfinite(runs[0].errors[90:]).mean() >= 0.8  # names came back after the stall
+
+
+@pytest.mark.parametrize(
+    ("anchors", "expected"),
+    [
+        # One named 60 mm from the upper marker, 108 mm from the rear one.
+        ([(0.0, -60.0, 0.0), (87.0, 24.0, 250.0)], [0, 1, 2]),
+        # On the plane halfway between the two that swap: nothing tells them apart.
+        ([(0.0, 24.0, 300.0), (50.0, 24.0, -300.0)], None),
+    ],
+)
+def test_a_group_that_fits_two_ways_is_told_by_its_distances_to_the_named(
+    anchors, expected
+) -> None:
+    """Three markers whose shape alone fits upper and rear swapped (a shank after a
+    stall) are placed by their learned distances to two named markers, when those
+    tell; otherwise not at all."""
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    names = ["Upper", "Front", "Rear", "X", "Y"]
+    labeller = MarkerSetLabeller(_rig(4), names)
+    # Front as far from Upper as from Rear: swapped, the shape is the same.
+    layout = np.array([(0.0, 0.0, 0.0), (87.0, 24.0, 0.0), (0.0, 48.0, 0.0), *anchors])
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # what the clicks taught: 20 frame sets, 0.3 mm noise
+        labeller._stats.add(layout + rng.normal(0, 0.3, layout.shape), np.ones(5, bool))
+    slots = np.array([labeller.names.index(n) for n in names[:3]])
+    assignment = {labeller.names.index("X"): 3, labeller.names.index("Y"): 4}
+    free = np.array([0, 1, 2])
+    right, swapped = np.array([0, 1, 2]), np.array([2, 1, 0])
+    told = labeller._told_by_distances(slots, free, [swapped, right], layout, assignment)
+    if expected is None:
+        assert told is None
+    else:
+        np.testing.assert_array_equal(told, expected)
 
 
 def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:

@@ -916,12 +916,42 @@ class MarkerSetLabeller(AbstractLabeller):
                 return {}
             order = np.argsort(np.where(np.isfinite(fits), fits, np.inf))
             best, second = fits[order[0]], fits[order[1]]
-            if not (second > 2 * best + 2.0):
-                return {}  # two placements fit as well: wait for more evidence
-            match = matches[order[0]]
+            if second > 2 * best + 2.0:
+                match = matches[order[0]]
+            else:  # two placements fit as well: the distances to the named may tell
+                alike = [matches[k] for k in order if fits[k] <= 2 * best + 2.0]
+                told = self._told_by_distances(slots, free, alike, points, assignment)
+                if told is None:
+                    return {}  # wait for more evidence
+                match = told
         else:
             match = matches[0]
         return {int(s): int(free[q]) for s, q in zip(slots, match, strict=True)}
+
+    def _told_by_distances(
+        self,
+        slots: np.ndarray,
+        free: np.ndarray,
+        matches: Sequence[np.ndarray],
+        points: np.ndarray,
+        assignment: dict[int, int],
+    ) -> np.ndarray | None:
+        """The one of ``matches`` (placements of ``slots`` on ``points[free]``) whose
+        distances to the named markers fit their usual values clearly best (half the
+        misfit of any other, over each name's most telling pairs); None when none
+        does. A group's own shape can fit two ways (a shank's three markers, upper
+        and rear swapped, 2.6 against 1.1 mm); its place on the body does not."""
+        mean, sd = self._moments()
+        costs = []
+        for m in matches:
+            placed = {**assignment, **{int(s): int(free[q]) for s, q in zip(slots, m, strict=True)}}
+            misfit = name_costs(mean, sd, placed, points, telling=_TELLING)
+            costs.append(sum(misfit[int(s)] for s in slots))
+        order = np.argsort(costs)
+        best, second = costs[order[0]], costs[order[1]]
+        if not (second > 2 * best + 1.0):
+            return None
+        return matches[int(order[0])]
 
     def _find_body(
         self,
@@ -999,16 +1029,22 @@ class MarkerSetLabeller(AbstractLabeller):
         """The marker set's learned (mean, sd) for :func:`grow`; None without."""
         return (self._mean, self._sd) if np.isfinite(self._mean).any() else None
 
+    def _moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, M)`` mm each: every pair's usual distance and its spread (noise
+        included), the marker set's, or with none what the clicks taught (every pair
+        seen often enough, loose ones too); NaN where unknown."""
+        if np.isfinite(self._mean).any():
+            return self._mean, self._sd
+        n = np.maximum(self._stats.count, 1)
+        mu = self._stats.total / n
+        std = np.sqrt(np.maximum(self._stats.total_sq / n - mu * mu, 0.0))
+        ok = self._stats.count >= self.params.learn_frames
+        return np.where(ok, mu, np.nan), np.where(ok, std + _NOISE_MM, np.nan)
+
     def _refine(self, assignment: dict[int, int], points: np.ndarray) -> dict[int, int]:
         """:func:`refine_by_swaps` with the marker set's learned statistics (or, with
         none, what the clicks taught)."""
-        mean, sd = self._mean, self._sd
-        if not np.isfinite(mean).any():
-            n = np.maximum(self._stats.count, 1)
-            mu = self._stats.total / n
-            std = np.sqrt(np.maximum(self._stats.total_sq / n - mu * mu, 0.0))
-            ok = self._stats.count >= self.params.learn_frames
-            mean, sd = np.where(ok, mu, np.nan), np.where(ok, std + _NOISE_MM, np.nan)
+        mean, sd = self._moments()
         return refine_by_swaps(mean, sd, assignment, points)
 
     def _seed_groups(self, bounds: Bounds) -> list[np.ndarray]:
