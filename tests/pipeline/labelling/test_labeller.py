@@ -151,6 +151,32 @@ def test_a_group_that_fits_two_ways_is_told_by_its_distances_to_the_named(
         np.testing.assert_array_equal(told, expected)
 
 
+@pytest.mark.parametrize(("offset_mm", "dropped"), [(0.0, False), (3.0, False), (45.0, True)])
+def test_a_marker_placed_again_off_what_the_clicks_taught_is_dropped(offset_mm, dropped) -> None:
+    """With clicks only, a marker placed again after frames unplaced is checked
+    against the distances learned while it was named: on a neighbour 45 mm away
+    (a toe's labels slid through a merge) it loses its name; where it belongs, or
+    within noise of it, it keeps it. A marker that stayed placed is not judged."""
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    names = ["Heel", "Midfoot", "Lat", "Tip", "Knee"]
+    labeller = MarkerSetLabeller(_rig(4), names)
+    layout = np.array(
+        [(0.0, 0.0, 0.0), (110.0, 10.0, 20.0), (150.0, 50.0, 0.0), (260.0, 0.0, 0.0), (0, 0, 400)]
+    )
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        labeller._stats.add(layout + rng.normal(0, 0.5, layout.shape), np.ones(5, bool))
+    xyz = layout.copy()
+    xyz[3] -= (offset_mm, 0.0, 0.0)  # Tip, placed again: towards the heel
+    slot = labeller.names.index("Tip")
+    back = np.zeros(len(labeller.names), bool)
+    back[slot] = True
+    valid = np.ones(len(labeller.names), bool)
+    assert (slot in labeller._misplaced(xyz, valid, back)) is dropped
+    assert not len(labeller._misplaced(xyz, valid, np.zeros_like(back)))
+
+
 def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:
     from openmocap_studio.pipeline.labelling.labeller import merged_blobs
 

@@ -17,7 +17,9 @@ frame set:
    it from the next frame on.
 
 Without a marker set it learns one on the fly from the clicked markers (their
-distances while they are named), so that a stall is recovered from.
+distances while they are named), so that a stall is recovered from, and so that a
+marker placed again after frames unplaced, whose 2D labels slid onto a neighbour
+meanwhile, is not taken back there.
 """
 
 from __future__ import annotations
@@ -94,6 +96,9 @@ _TELLING = 6
 _LOCAL_MISFIT = 25.0
 #: Markers whose distances spread at most this much (mm) form a cluster.
 _CLUSTER_SD_MM = 6.0
+#: A marker placed again whose distances are off what the clicks taught by more
+#: spreads than this (RMS) has slid onto a neighbour: it is dropped.
+_MISPLACED_SD = 4.0
 #: A blob this many times its camera's median area holds two markers or more.
 _MERGED_AREA_RATIO = 1.7
 
@@ -355,6 +360,8 @@ class MarkerSetLabeller(AbstractLabeller):
             else np.zeros(0, np.int64)
         )
         self._unlabelled = np.zeros((0, 3))
+        self._was_placed = np.zeros(n, bool)  # at the last frame set
+        self._ever_placed = np.zeros(n, bool)
         self._relabelled_at = -(10**9)
         self._behind_at = -(10**9)
         self._tried_at = -_RETRY_FRAMES
@@ -430,7 +437,8 @@ class MarkerSetLabeller(AbstractLabeller):
         self._last_index = rec.index
         # What the clicks taught (no marker set) is trusted around a stall only: in
         # between, the clicks' own path runs as it always did (its ranges come from
-        # a few seconds of motion; the next motion may stretch them).
+        # a few seconds of motion; the next motion may stretch them) — but for a
+        # marker placed again, which is dropped when it clearly does not fit.
         taught_only = self.marker_set is None
         stalled = is_stall(gap, self._gaps, p.relabel_gap_frames)
         self._gaps.append(gap)
@@ -476,6 +484,11 @@ class MarkerSetLabeller(AbstractLabeller):
             extra = (starting or self._pending) and self._frames % _BEHIND_EXTRA_EVERY == 0
             search = missing and (extra or self._frames % _SEARCH_EVERY == 0)
         bad = np.zeros(0, np.int64)
+        # Markers placed again after frame sets unplaced: their 2D labels may have
+        # slid onto a neighbour meanwhile (a toe's, through its merge with the next).
+        back = valid & ~self._was_placed & self._ever_placed
+        self._ever_placed |= valid
+        self._was_placed = valid.copy()
         if len(slots) >= 2 and check:
             broken, hard = consistency(bounds, slots, xyz[slots])
             confidence[slots] = np.where(hard > 0, 1.0 - broken / np.maximum(hard, 1), 0.5)
@@ -486,17 +499,19 @@ class MarkerSetLabeller(AbstractLabeller):
             # Many at once: a marker set can say who is who again; what the clicks
             # taught (bones of a symmetric body) may not tell left from right.
             relabel |= not taught_only and len(bad) >= max(3, len(slots) // 10)
-            if len(bad) and not relabel:
-                dropped = [self.names[s] for s in bad]
-                valid[bad] = False
-                xyz[bad] = np.nan
-                confidence[bad] = 0.0
         elif len(slots) >= 2:  # between checks: the last one's, for the markers still placed
             last_slots, last_conf = self._confidence
             keep = valid[last_slots]
             confidence[last_slots[keep]] = last_conf[keep]
         elif len(slots):
             confidence[slots] = 0.5
+        if taught_only and not recovering and back.any() and len(slots) >= 2:
+            bad = self._misplaced(xyz, valid, back)
+        if len(bad) and not relabel:
+            dropped = [self.names[s] for s in bad]
+            valid[bad] = False
+            xyz[bad] = np.nan
+            confidence[bad] = 0.0
         # Swaps the ranges cannot see (markers close together keep alike distances
         # to each other): every named marker's distances to all the others, now and
         # then, and a swap undone where it fits clearly better.
@@ -927,6 +942,18 @@ class MarkerSetLabeller(AbstractLabeller):
         else:
             match = matches[0]
         return {int(s): int(free[q]) for s, q in zip(slots, match, strict=True)}
+
+    def _misplaced(self, xyz: np.ndarray, valid: np.ndarray, back: np.ndarray) -> np.ndarray:
+        """The slots of ``back`` (markers placed again) whose distances to the other
+        placed markers are off what the clicks taught by over
+        :data:`_MISPLACED_SD` spreads (RMS over each one's most telling pairs)."""
+        mean, sd = self._moments()
+        slots = np.flatnonzero(valid)
+        placed = {int(s): int(s) for s in slots}
+        misfit = name_costs(mean, sd, placed, xyz, telling=_TELLING)
+        return np.array(
+            [s for s in np.flatnonzero(back) if misfit[int(s)] > _MISPLACED_SD**2], np.int64
+        )
 
     def _told_by_distances(
         self,
