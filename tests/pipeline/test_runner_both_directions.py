@@ -311,12 +311,12 @@ def test_real_walk_labelled_mid_take_tracks_backwards_as_well_as_forwards(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured (4 cameras, rig seed 0): coverage 98.7 % of the marker-frames seen by "
-    ">= 2 cameras, 1 marker-frame > 30 mm (L.Toe.Med at frame 36). Frame 50's clicks name "
-    "L.Toe.Med and L.Toe.Tip, which touch or merge in every camera over frames 26-49 "
-    "(frame 0's do not name them: merged there): tracked backwards through the merge, "
-    "L.Toe.Med is placed once between the two toes and not found again before it "
-    "(frames 0-34, 37 marker-frames). Labelled at frame 0: 99.85 %, 0 gross.",
+    reason="measured (4 cameras, rig seed 0): 0 marker-frames > 30 mm, coverage 98.64 % of "
+    "the marker-frames seen by >= 2 cameras. Frame 50's clicks name L.Toe.Med and "
+    "L.Toe.Tip, which touch or merge in every camera over frames 26-49 (frame 0's do not "
+    "name them: merged there); a toe placed again off what the clicks taught is dropped "
+    "(it was once placed 37 mm off, between the two), and with clicks only nothing names "
+    "it again. Labelled at frame 0: 99.85 %, 0 gross.",
 )
 def test_real_walk_labelled_mid_take_meets_the_target(
     real_walk: tuple[Take, Run, Run],

@@ -633,6 +633,8 @@ def run_take(
         pipelines.append(backward)
         for rec in _backward_pass(backward, run, first):
             run.write(rec)
+        if forward.engine.labeller is not None and backward.engine.labeller is not None:
+            forward.engine.labeller.continue_from(backward.engine.labeller)
     _forward_pass(forward, run, first)
     return run.summary(pipelines, time.perf_counter() - start)
 

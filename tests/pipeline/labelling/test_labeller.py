@@ -177,6 +177,24 @@ def test_a_marker_placed_again_off_what_the_clicks_taught_is_dropped(offset_mm, 
     assert not len(labeller._misplaced(xyz, valid, np.zeros_like(back)))
 
 
+def test_the_forward_pass_starts_from_what_the_backward_pass_learned() -> None:
+    """Labels at a middle frame: the forward pass's labeller takes over the pair
+    distances the backward pass learned from the clicks (they hold both ways in
+    time), so a marker placed again early in it can be judged."""
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    backward = MarkerSetLabeller(_rig(4), ["A", "B", "C"])
+    forward = MarkerSetLabeller(_rig(4), ["C", "A", "B", "D"])
+    layout = np.array([(0.0, 0.0, 0.0), (100.0, 0.0, 0.0), (0.0, 50.0, 0.0)])
+    for _ in range(12):
+        backward._stats.add(layout, np.ones(3, bool))
+    forward.continue_from(backward)
+    mean, _ = forward._moments()
+    a, c, d = (forward.names.index(n) for n in "ACD")
+    assert mean[a, c] == pytest.approx(50.0)
+    assert np.isnan(mean[a, d])  # D was not in the backward pass
+
+
 def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:
     from openmocap_studio.pipeline.labelling.labeller import merged_blobs
 

@@ -99,6 +99,9 @@ _CLUSTER_SD_MM = 6.0
 #: A marker placed again whose distances are off what the clicks taught by more
 #: spreads than this (RMS) has slid onto a neighbour: it is dropped.
 _MISPLACED_SD = 4.0
+#: ... judged on the pairs seen this often while both were named (learning every
+#: 2nd frame set: 10 frame sets; a toe that merges most of the time has few).
+_MISPLACED_MIN_COUNT = 5
 #: A blob this many times its camera's median area holds two markers or more.
 _MERGED_AREA_RATIO = 1.7
 
@@ -224,6 +227,10 @@ class AbstractLabeller(Stage):
         ``pois_area[c]`` ``(N_c,)`` px² their blob areas (None: not known)."""
         raise NotImplementedError
 
+    def continue_from(self, other: AbstractLabeller) -> None:
+        """Start from what ``other`` learned on another pass over the same take (the
+        backward pass from the labels' frame, before the forward one)."""
+
 
 @LABELLERS.register("none")
 class NoLabeller(AbstractLabeller):
@@ -269,6 +276,16 @@ class _PairStats:
             self._reference_count = n_ok
             self.reference = p
 
+    def take_over(self, other: _PairStats, names: Sequence[str], mine: Sequence[str]) -> None:
+        """Start from ``other``'s statistics (its markers ``names``, ours ``mine``),
+        for the pairs both know."""
+        src = np.array([names.index(x) if x in names else -1 for x in mine], np.int64)
+        have = np.flatnonzero(src >= 0)
+        for name in ("count", "total", "total_sq", "min", "max"):
+            getattr(self, name)[np.ix_(have, have)] = getattr(other, name)[
+                np.ix_(src[have], src[have])
+            ]
+
     def ranges(
         self, min_count: int, max_std: float, margin: float
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -311,13 +328,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._tracks = PointTracks(TrackParams())
         stats = _PairStats(n)
         if old and hasattr(self, "_stats"):
-            keep = [old.index(x) if x in old else -1 for x in self.names]
-            src = np.array(keep)
-            have = np.flatnonzero(src >= 0)
-            for name in ("count", "total", "total_sq", "min", "max"):
-                getattr(stats, name)[np.ix_(have, have)] = getattr(self._stats, name)[
-                    np.ix_(src[have], src[have])
-                ]
+            stats.take_over(self._stats, old, self.names)
         self._stats = stats
         # The marker set's ranges and reference pose, in session slots.
         self._set_lo = np.full((n, n), np.nan)
@@ -366,6 +377,12 @@ class MarkerSetLabeller(AbstractLabeller):
         self._behind_at = -(10**9)
         self._tried_at = -_RETRY_FRAMES
         self._confidence: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0))
+
+    def continue_from(self, other: AbstractLabeller) -> None:
+        if isinstance(other, MarkerSetLabeller) and self.marker_set is None:
+            # What the clicks taught: distances hold both ways in time.
+            self._stats.take_over(other._stats, list(other.names), self.names)
+            self._bounds_cache = None
 
     def _slots_of(self, names: tuple[str, ...]) -> np.ndarray:
         """``(N,)`` int64: the slot of each name, -1 if not one of ours (cached: the
@@ -947,7 +964,7 @@ class MarkerSetLabeller(AbstractLabeller):
         """The slots of ``back`` (markers placed again) whose distances to the other
         placed markers are off what the clicks taught by over
         :data:`_MISPLACED_SD` spreads (RMS over each one's most telling pairs)."""
-        mean, sd = self._moments()
+        mean, sd = self._moments(_MISPLACED_MIN_COUNT)
         slots = np.flatnonzero(valid)
         placed = {int(s): int(s) for s in slots}
         misfit = name_costs(mean, sd, placed, xyz, telling=_TELLING)
@@ -1056,16 +1073,17 @@ class MarkerSetLabeller(AbstractLabeller):
         """The marker set's learned (mean, sd) for :func:`grow`; None without."""
         return (self._mean, self._sd) if np.isfinite(self._mean).any() else None
 
-    def _moments(self) -> tuple[np.ndarray, np.ndarray]:
+    def _moments(self, min_count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(M, M)`` mm each: every pair's usual distance and its spread (noise
         included), the marker set's, or with none what the clicks taught (every pair
-        seen often enough, loose ones too); NaN where unknown."""
+        seen ``min_count`` times, default ``learn_frames``, loose ones too); NaN
+        where unknown."""
         if np.isfinite(self._mean).any():
             return self._mean, self._sd
         n = np.maximum(self._stats.count, 1)
         mu = self._stats.total / n
         std = np.sqrt(np.maximum(self._stats.total_sq / n - mu * mu, 0.0))
-        ok = self._stats.count >= self.params.learn_frames
+        ok = self._stats.count >= (self.params.learn_frames if min_count is None else min_count)
         return np.where(ok, mu, np.nan), np.where(ok, std + _NOISE_MM, np.nan)
 
     def _refine(self, assignment: dict[int, int], points: np.ndarray) -> dict[int, int]:
