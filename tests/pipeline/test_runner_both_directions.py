@@ -315,8 +315,8 @@ def test_real_walk_labelled_mid_take_tracks_backwards_as_well_as_forwards(
     "the marker-frames seen by >= 2 cameras. Frame 50's clicks name L.Toe.Med and "
     "L.Toe.Tip, which touch or merge in every camera over frames 26-49 (frame 0's do not "
     "name them: merged there); a toe placed again off what the clicks taught is dropped "
-    "(it was once placed 37 mm off, between the two), and with clicks only nothing names "
-    "it again. Labelled at frame 0: 99.85 %, 0 gross.",
+    "(it was once placed 37 mm off, between the two), and the search that follows does not "
+    "name it again. Labelled at frame 0: 99.85 %, 0 gross.",
 )
 def test_real_walk_labelled_mid_take_meets_the_target(
     real_walk: tuple[Take, Run, Run],

@@ -175,6 +175,14 @@ def test_a_marker_placed_again_off_what_the_clicks_taught_is_dropped(offset_mm, 
     valid = np.ones(len(labeller.names), bool)
     assert (slot in labeller._misplaced(xyz, valid, back)) is dropped
     assert not len(labeller._misplaced(xyz, valid, np.zeros_like(back)))
+    # Searched for again: the name goes only to a point that fits within 2 spreads.
+    from openmocap_studio.pipeline.labelling.anonymous import AnonymousPoints
+
+    points = AnonymousPoints(xyz[3:4], np.zeros(1), np.zeros((1, 4), np.int64), -np.ones(1, int))
+    unplaced = valid.copy()
+    unplaced[slot] = False
+    kept = labeller._fitting({slot: 0}, points, np.where(unplaced[:, None], xyz, np.nan), unplaced)
+    assert (slot not in kept) is dropped
 
 
 def test_the_forward_pass_starts_from_what_the_backward_pass_learned() -> None:

@@ -102,6 +102,9 @@ _MISPLACED_SD = 4.0
 #: ... judged on the pairs seen this often while both were named (learning every
 #: 2nd frame set: 10 frame sets; a toe that merges most of the time has few).
 _MISPLACED_MIN_COUNT = 5
+#: A name the clicks' distances give a point must fit them within this many spreads
+#: (RMS): a neighbour's point fits 3 (a toe on the next toe's, 38 mm off).
+_NAMED_FIT_SD = 2.0
 #: A blob this many times its camera's median area holds two markers or more.
 _MERGED_AREA_RATIO = 1.7
 
@@ -522,8 +525,13 @@ class MarkerSetLabeller(AbstractLabeller):
             confidence[last_slots[keep]] = last_conf[keep]
         elif len(slots):
             confidence[slots] = 0.5
-        if taught_only and not recovering and back.any() and len(slots) >= 2:
-            bad = self._misplaced(xyz, valid, back)
+        if taught_only and back.any() and len(slots) >= 2:
+            misplaced = self._misplaced(xyz, valid, back)
+            bad = np.union1d(bad, misplaced)
+            if len(misplaced) and len(ids) >= 3:
+                # Searched for at once, as after a stall; with two cameras every
+                # point is two views and a ghost fits as well as a marker.
+                self._recovering_until = rec.index + _RECOVERY_FRAMES
         if len(bad) and not relabel:
             dropped = [self.names[s] for s in bad]
             valid[bad] = False
@@ -623,6 +631,8 @@ class MarkerSetLabeller(AbstractLabeller):
                 keep_prior[bad] = False
                 prior = np.where(keep_prior[:, None], xyz, np.nan)
             named = self._name_points(bounds, xyz, valid, wanted, points, usable, prior)
+            if taught_only and named and not relabel:
+                named = self._fitting(named, points, xyz, valid)
         if np.any(doubted):
             dropped = self._settle_doubted(bounds, xyz, doubted, named, points)
             confidence[doubted] = 0.0
@@ -960,17 +970,30 @@ class MarkerSetLabeller(AbstractLabeller):
             match = matches[0]
         return {int(s): int(free[q]) for s, q in zip(slots, match, strict=True)}
 
-    def _misplaced(self, xyz: np.ndarray, valid: np.ndarray, back: np.ndarray) -> np.ndarray:
+    def _misplaced(
+        self, xyz: np.ndarray, valid: np.ndarray, back: np.ndarray, limit: float = _MISPLACED_SD
+    ) -> np.ndarray:
         """The slots of ``back`` (markers placed again) whose distances to the other
-        placed markers are off what the clicks taught by over
-        :data:`_MISPLACED_SD` spreads (RMS over each one's most telling pairs)."""
+        placed markers are off what the clicks taught by over ``limit`` spreads
+        (RMS over each one's most telling pairs)."""
         mean, sd = self._moments(_MISPLACED_MIN_COUNT)
         slots = np.flatnonzero(valid)
         placed = {int(s): int(s) for s in slots}
         misfit = name_costs(mean, sd, placed, xyz, telling=_TELLING)
-        return np.array(
-            [s for s in np.flatnonzero(back) if misfit[int(s)] > _MISPLACED_SD**2], np.int64
-        )
+        return np.array([s for s in np.flatnonzero(back) if misfit[int(s)] > limit**2], np.int64)
+
+    def _fitting(
+        self, named: dict[int, int], points: AnonymousPoints, xyz: np.ndarray, valid: np.ndarray
+    ) -> dict[int, int]:
+        """``named`` (slot → point) without the names that, on their points, would be
+        :meth:`_misplaced` among the placed markers and each other."""
+        placed = xyz.copy()
+        fresh = np.zeros(len(valid), bool)
+        for s, q in named.items():
+            placed[s] = points.xyz[q]
+            fresh[s] = True
+        off = set(self._misplaced(placed, valid | fresh, fresh, _NAMED_FIT_SD).tolist())
+        return {s: q for s, q in named.items() if s not in off}
 
     def _told_by_distances(
         self,
