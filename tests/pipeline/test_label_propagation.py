@@ -153,3 +153,33 @@ def test_two_held_views_that_are_not_one_marker_get_nothing() -> None:
     held[0, 0], held[1, 0] = px[0], px[1] + np.array([0.0, 25.0])  # off its epipolar line
     free = [np.zeros((0, 2)), np.zeros((0, 2)), np.array([px[2]]), np.array([px[3]])]
     assert confirm_two_view_labels(arrays, held, free, [0], 1.0) == []
+
+
+def test_two_pairs_through_one_ray_are_settled_by_the_other_cameras() -> None:
+    """The ray of the name in cam0 meets a lone blob in cam1 (the marker) and, at
+    another depth, a lone blob in cam2 (a ghost); the marker is merged in cam2 and
+    cam3. Both pairs fit two views; from the other cameras the ghost lands on
+    background and the marker on blobs, so the marker's pair is taken — and with
+    no blobs to ask, neither is."""
+    cal = _rig()
+    arrays = CameraArrays(cal.cameras)
+    eye0 = np.array([3000.0 * np.cos(0.3), 3000.0 * np.sin(0.3), 2000.0])
+    ghost = eye0 + 0.9 * (MARKER[0] - eye0)  # on cam0's ray through the marker
+    px = arrays.project(MARKER)[:, 0]
+    ghost_px = arrays.project(ghost[None])[:, 0]
+    np.testing.assert_allclose(ghost_px[0], px[0], atol=1e-6)
+    points = np.full((4, 1, 2), np.nan)
+    points[0, 0] = px[0]
+    free = [np.zeros((0, 2)), np.array([px[1]]), np.array([ghost_px[2], px[2]]), np.array([px[3]])]
+
+    def lone(c: int, k: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+        k = np.asarray(k)
+        return ~(((c == 2) & (k == 1)) | ((c == 3) & (k == 0)))  # the marker's merged blobs
+
+    blobs = _blobs_at([[px[0]], [px[1]], [ghost_px[2], px[2]], [px[3]]])
+    (placed,) = propagate_single_view_labels(
+        cal, arrays, points, free, [0], 1.0, lone=lone, blobs=blobs
+    )
+    assert placed.poi_index == {0: -1, 1: 0}
+    np.testing.assert_allclose(placed.xyz, MARKER[0], atol=1e-6)
+    assert propagate_single_view_labels(cal, arrays, points, free, [0], 1.0, lone=lone) == []

@@ -26,7 +26,7 @@ import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
-from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out, evidence
 
 #: ``lone(c, k, xyz)``: ``(K,)`` bool, free POIs ``k`` ``(K,)`` of camera ``c`` are each
 #: one marker's blob for a marker at ``xyz`` ``(K, 3)`` (not two merged): only such
@@ -81,7 +81,15 @@ def propagate_single_view_labels(
             continue
         source = int(seen[0])
         best = find_point_through(
-            arrays, points_px[source, m], source, free_px, taken, tolerance_px, free_norm, lone
+            arrays,
+            points_px[source, m],
+            source,
+            free_px,
+            taken,
+            tolerance_px,
+            free_norm,
+            lone,
+            blobs,
         )
         if best is None:
             continue
@@ -197,6 +205,7 @@ def find_point_through(
     tolerance_px: float,
     free_norm: Sequence[np.ndarray] | None = None,
     lone: LoneBlobs | None = None,
+    blobs: Sequence[Blobs] | None = None,
 ) -> tuple[np.ndarray, dict[int, int]] | None:
     """The unique best-supported 3D point through ``source_px`` (2,) of camera
     ``source``, made of free POIs (``free_px[c]`` ``(N_c, 2)``, minus the indices in
@@ -204,7 +213,9 @@ def find_point_through(
     for the source view, or None when there is none or two points tie.
     ``free_norm``: :func:`normalize_free` of ``free_px``, when the caller has it;
     ``lone``: :data:`LoneBlobs` (a merged blob sits near the rays of both its
-    markers, so it would confirm either; None: every free POI may be a view)."""
+    markers, so it would confirm either; None: every free POI may be a view);
+    ``blobs``: every camera's POIs: two-view points that tie are settled when the
+    other cameras bear out one and refute every other (:func:`evidence`)."""
     n_cams = len(arrays)
     if free_norm is None:
         free_norm = normalize_free(arrays, free_px)
@@ -259,7 +270,10 @@ def find_point_through(
     # With two views only, every other epipolar match must be the same point too.
     rivals = top if most > 2 else candidates
     if any(not _same_point(arrays, xyz, x, tolerance_px) for x, _ in rivals):
-        return None  # two different points explain the view equally well
+        settled = _settled(arrays, rivals, blobs, tolerance_px) if most == 2 else None
+        if settled is None:
+            return None  # two different points explain the view equally well
+        xyz, views = settled
     # Re-triangulate from every view that agrees.
     norm = np.full((n_cams, 1, 2), np.nan)
     for c, k in views.items():
@@ -268,6 +282,33 @@ def find_point_through(
     if np.isfinite(refined).all():
         xyz = refined
     return xyz, views
+
+
+def _settled(
+    arrays: CameraArrays,
+    rivals: Sequence[tuple[np.ndarray, dict[int, int]]],
+    blobs: Sequence[Blobs] | None,
+    tolerance_px: float,
+) -> tuple[np.ndarray, dict[int, int]] | None:
+    """The one of two-view ``rivals`` (``(xyz, views)``) that the other cameras bear
+    out (a blob where it lands in one at least, none without) while each other
+    point lands on background somewhere; None when ``blobs`` is None or there is
+    not exactly one such. A toe's ray in one camera meets a lone blob in a second
+    and, at another depth, the merged blob of a third: from the others, the wrong
+    depth lands where nothing is."""
+    if blobs is None:
+        return None
+    verdicts = [evidence(arrays, x, v, blobs, tolerance_px) for x, v in rivals]
+    upheld = [i for i, (support, against) in enumerate(verdicts) if support and not against]
+    if not upheld:
+        return None
+    first = rivals[upheld[0]][0]
+    if any(not _same_point(arrays, first, rivals[i][0], tolerance_px) for i in upheld):
+        return None
+    for (x, _), (_, against) in zip(rivals, verdicts, strict=True):
+        if not _same_point(arrays, first, x, tolerance_px) and against == 0:
+            return None  # a rival nothing refutes
+    return rivals[upheld[0]]
 
 
 def _same_point(arrays: CameraArrays, a: np.ndarray, b: np.ndarray, tolerance_px: float) -> bool:
