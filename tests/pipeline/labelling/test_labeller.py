@@ -185,6 +185,28 @@ def test_a_marker_placed_again_off_what_the_clicks_taught_is_dropped(offset_mm, 
     assert (slot not in kept) is dropped
 
 
+@pytest.mark.parametrize(("offset_mm", "dropped"), [(0.0, False), (5.0, False), (130.0, True)])
+def test_a_return_before_anything_was_learned_but_the_clicks_frame(offset_mm, dropped) -> None:
+    """One sample of each distance (the clicks' own frame set): the spread is taken
+    as 5 % of the distance, so a foot marker back 130 mm off three frames after
+    the clicks is dropped, and one back where it was (or 5 mm off) is kept."""
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    names = ["Heel", "Midfoot", "Lat", "Tip", "Knee", "Hip"]
+    labeller = MarkerSetLabeller(_rig(4), names)
+    layout = np.array(
+        [(0, 0, 0), (110, 10, 20), (150, 50, 0), (260, 0, 0), (0, 0, 450), (0, 0, 900)], float
+    )
+    labeller._stats.add(layout, np.ones(6, bool))
+    xyz = layout.copy()
+    xyz[1] += (offset_mm, 0.0, 0.0)  # Midfoot, placed again
+    slot = labeller.names.index("Midfoot")
+    back = np.zeros(len(labeller.names), bool)
+    back[slot] = True
+    valid = np.ones(len(labeller.names), bool)
+    assert (slot in labeller._misplaced(xyz, valid, back)) is dropped
+
+
 def test_the_forward_pass_starts_from_what_the_backward_pass_learned() -> None:
     """Labels at a middle frame: the forward pass's labeller takes over the pair
     distances the backward pass learned from the clicks (they hold both ways in

@@ -99,9 +99,13 @@ _CLUSTER_SD_MM = 6.0
 #: A marker placed again whose distances are off what the clicks taught by more
 #: spreads than this (RMS) has slid onto a neighbour: it is dropped.
 _MISPLACED_SD = 4.0
-#: ... judged on the pairs seen this often while both were named (learning every
-#: 2nd frame set: 10 frame sets; a toe that merges most of the time has few).
+#: ... judged with the spreads learned from pairs seen this often while both were
+#: named (learning every 2nd frame set: 10 frame sets; a toe that merges most of
+#: the time has few), and a share of the distance as the spread of pairs seen
+#: less (from the clicks' own frame set on: a foot lost at frame 1 of a run came
+#: back 131 mm off at frame 3).
 _MISPLACED_MIN_COUNT = 5
+_FEW_SAMPLES_SPREAD = 0.05
 #: A name the clicks' distances give a point must fit them within this many spreads
 #: (RMS): a neighbour's point fits 3 (a toe on the next toe's, 38 mm off).
 _NAMED_FIT_SD = 2.0
@@ -560,7 +564,13 @@ class MarkerSetLabeller(AbstractLabeller):
             self._tracks = PointTracks(self._tracks.params)
         self._frames += 1
         # Learning on the fly is for the clicks (a marker set knows its distances).
-        if taught_only and self._frames % _LEARN_EVERY == 0 and not dropped and not relabel:
+        first = self._frames == 1  # the clicks' own frame set: the surest distances
+        if (
+            taught_only
+            and (first or self._frames % _LEARN_EVERY == 0)
+            and not dropped
+            and not relabel
+        ):
             self._stats.add(xyz, valid)
 
         # 2. The POIs left over: views of named markers that their 3D point did not
@@ -976,7 +986,11 @@ class MarkerSetLabeller(AbstractLabeller):
         """The slots of ``back`` (markers placed again) whose distances to the other
         placed markers are off what the clicks taught by over ``limit`` spreads
         (RMS over each one's most telling pairs)."""
-        mean, sd = self._moments(_MISPLACED_MIN_COUNT)
+        mean, sd = self._moments(1)
+        # A pair seen fewer times has a spread nobody measured: a share of its
+        # distance (near pairs, on one segment, tell; far ones across joints less).
+        few = self._stats.count < _MISPLACED_MIN_COUNT
+        sd = np.where(few, np.maximum(sd, _FEW_SAMPLES_SPREAD * mean), sd)
         slots = np.flatnonzero(valid)
         placed = {int(s): int(s) for s in slots}
         misfit = name_costs(mean, sd, placed, xyz, telling=_TELLING)
