@@ -37,8 +37,9 @@ from openmocap_studio.io.calibration_file import read_calibration
 from openmocap_studio.io.labels_file import read_labels
 from openmocap_studio.io.take import read_take
 from openmocap_studio.io.trc import TrcWriter, read_trc
-from openmocap_studio.pipeline.evaluation import compare
-from openmocap_studio.pipeline.runner import run_take
+from openmocap_studio.model.labels import InitialLabels
+from openmocap_studio.pipeline.evaluation import AccuracyReport, compare
+from openmocap_studio.pipeline.runner import run_take, session_names
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "tests" / "data" / "opensim_gait2354_subject01_walk1.trc"
@@ -74,12 +75,19 @@ def run_case(tmp: Path, trajectory: Path, n_cameras: int, seed: int, wide: bool)
     else:
         rig = SyntheticRig.around(scene, n_cameras, seed=seed)
     take_dir = render_take(scene, rig, tmp / "take", noise_sigma=2.0, seed=seed).take_dir
+    return process_and_compare(take_dir, read_labels(take_dir / "labels.json"), tmp / "out.trc")
+
+
+def process_and_compare(
+    take_dir: Path, labels: InitialLabels, out: Path
+) -> tuple[AccuracyReport, float]:
+    """Run ``process`` on the rendered take in ``take_dir`` with ``labels``, the
+    TRC to ``out``: its accuracy against the take's ground truth, and the seconds
+    the processing took."""
     take = read_take(take_dir)
     cal = read_calibration(take_dir / "calibration.json")
-    labels = read_labels(take_dir / "labels.json")
-    out = tmp / "out.trc"
     writer = TrcWriter()
-    writer.open(out, labels.names, take.fps, cal.units)
+    writer.open(out, session_names(labels), take.fps, cal.units)
     start = time.perf_counter()
     try:
         run_take(take, cal, labels, [writer])
@@ -97,7 +105,6 @@ def rig_cases() -> list[tuple[int, int, int]]:
 
 def run_rigs() -> int:
     from openmocap_studio.cameras.synth_take import initial_labels
-    from openmocap_studio.pipeline.runner import session_names
 
     scene = TrajectoryScene.from_file(WALK)
     print(f"{'walk, 100 frames':<40} {HEADER}")
@@ -108,18 +115,9 @@ def run_rigs() -> int:
             take_dir = Path(tmp) / f"c{n}s{seed}"
             if not (take_dir / "take.json").is_file():
                 render_take(scene, rig, take_dir, frames=100, noise_sigma=2.0, seed=0)
-            take = read_take(take_dir)
-            cal = read_calibration(take_dir / "calibration.json")
             cams = rig.cameras(scene, noise_sigma=2.0, seed=0, loop=False)
             labels = initial_labels(cams, frame)
-            out = Path(tmp) / "out.trc"
-            writer = TrcWriter()
-            writer.open(out, session_names(labels), take.fps, cal.units)
-            try:
-                run_take(take, cal, labels, [writer])
-            finally:
-                writer.close()
-            report = compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal)
+            report, _ = process_and_compare(take_dir, labels, Path(tmp) / "out.trc")
             gross += report.gross
             coverage.append(report.coverage)
             label = f"{n} cameras, rig seed {seed}, labels at frame {frame}"
