@@ -206,7 +206,7 @@ def drop_unborne_pairs(
         return rec
     keep = np.ones(len(rec.names), bool)
     for m in np.flatnonzero(pair):
-        views = {int(c): -1 for c in np.flatnonzero(rec.used[m])}
+        views = set(np.flatnonzero(rec.used[m]).tolist())  # the cameras it was made of
         keep[m] = evidence(arrays, rec.xyz[m], views, blobs, tolerance_px)[1] == 0
     return rec if keep.all() else only(rec, keep)
 
