@@ -33,6 +33,29 @@ def test_pgm_is_binary_p5(tmp_path: Path) -> None:
     assert path.read_bytes().startswith(b"P5")
 
 
+@pytest.mark.parametrize(
+    "header",
+    [b"P5\n20 12\n255\n", b"P5 20\t12 255 ", b"P5\n# made by hand\n20 12\n# max\n100\n"],
+)
+def test_pgm_pixels_read_as_opencv_reads_them(tmp_path: Path, header: bytes) -> None:
+    # Read without decoding (the bytes after the header): any header layout, a
+    # maxval below 255 not rescaled, and bytes after the pixels ignored, as OpenCV.
+    image = _ramp()
+    path = tmp_path / "f.pgm"
+    path.write_bytes(header + image.tobytes() + b"extra")
+    back = read_gray_image(path, expected_size=(20, 12))
+    np.testing.assert_array_equal(back, image)
+    np.testing.assert_array_equal(back, cv2.imread(str(path), cv2.IMREAD_UNCHANGED))
+    assert back.flags.c_contiguous
+
+
+def test_sixteen_bit_pgm_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "deep.pgm"
+    path.write_bytes(b"P5\n5 4\n65535\n" + np.full((4, 5), 1000, ">u2").tobytes())
+    with pytest.raises(InputError, match=r"deep.pgm: image is 16-bit, expected 8-bit"):
+        read_gray_image(path)
+
+
 def test_png_fast_and_slow_both_lossless(tmp_path: Path) -> None:
     image = _ramp(64, 64)
     write_gray_image(tmp_path / "fast.png", image, fast=True)

@@ -1,7 +1,8 @@
 """8-bit grayscale camera frames on disk: PNG (default), binary PGM (P5), BMP, TIFF.
 
-Files are read and written through ``cv2.imdecode``/``cv2.imencode`` on bytes, so
-paths with any characters work on every platform.
+Files are read and written as bytes (``np.fromfile``, ``cv2.imdecode``/``cv2.imencode``),
+so paths with any characters work on every platform. A binary PGM's pixels are
+taken as they lie in the file, with no decoder.
 """
 
 from __future__ import annotations
@@ -77,6 +78,27 @@ def _damage(data: np.ndarray) -> str | None:
     return None
 
 
+def _binary_pgm_pixels(data: np.ndarray) -> np.ndarray | None:
+    """The pixels of an 8-bit binary PGM (P5, maxval < 256) whole in ``data`` (its
+    file's bytes) as an ``(H, W)`` uint8 view of them; None for any other file.
+
+    A P5 file's pixels are its bytes after the header, row by row, so nothing needs
+    decoding: cv2.imdecode copies them row by row, about 5x the cost of reading
+    the file (a 640x480 frame). The values are the same: OpenCV does not rescale a
+    maxval below 255 either."""
+    head = data[:64].tobytes()
+    match = _PNM_HEADER.match(head) if head.startswith(b"P5") else None
+    if match is None:
+        return None
+    width, height, maxval = (int(g) for g in match.groups())
+    start = match.end()
+    if not (0 < maxval < 256 and width > 0 and height > 0):
+        return None
+    if data.size < start + width * height:
+        return None
+    return data[start : start + width * height].reshape(height, width)
+
+
 def read_gray_image(
     path: str | PathLike[str], expected_size: tuple[int, int] | None = None
 ) -> np.ndarray:
@@ -104,6 +126,8 @@ def read_gray_image(
     reason = _damage(data)
     image = None
     if reason is None:
+        image = _binary_pgm_pixels(data)
+    if reason is None and image is None:
         try:
             image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         except cv2.error:
