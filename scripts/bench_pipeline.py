@@ -22,7 +22,9 @@ run on this machine (with its load average, the machine is shared):
    subprocesses: ``openmocap-studio process`` against this script's
    ``--baseline-process`` mode (the baseline as a standalone script: cv2.imread,
    the project's TRC writer); best wall time of 3 runs each, and the ratio; the
-   same on a one-frame copy of the take (start-up + one frame set);
+   same on a one-frame copy of the take (start-up + one frame set) and on a long
+   take (the walk played forwards then backwards, 10 times: 1510 frame sets, 25 s
+   at 60 Hz, the length of a real take, where start-up weighs less);
 5. accuracy and label swaps on the walk: ours against the original OpenMoCap's
    greedy nearest-neighbour tracking inside our pipeline (all cameras triangulated
    with no outlier rejection, no 3D feedback), and the plain baseline's TRC.
@@ -48,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 import shutil
 import subprocess
@@ -55,7 +58,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +81,8 @@ THRESHOLD = 230
 TARGET_FRAME_SETS_PER_S = 1000.0
 #: End to end (start-up included), ours must be this many times faster.
 TARGET_END_TO_END = 3.0
+#: Laps of the long end-to-end take (forwards, backwards, ...).
+LONG_TAKE_LAPS = 10
 #: Frames of the procedural "walking" scene rendered (100 Hz).
 WALKING_FRAMES = 151
 
@@ -642,8 +647,36 @@ def _best_walls(take_dir: Path, out_dir: Path, repeats: int, tag: str) -> dict[s
     return best
 
 
+def ping_pong_take(take_dir: Path, out: Path, laps: int = LONG_TAKE_LAPS) -> Path:
+    """A long take made of ``take_dir``'s frames played forwards, then backwards,
+    ``laps`` times (the motion has no jump); its frame files are hard links to the
+    originals (copies where links are refused). Same calibration and labels."""
+    doc = json.loads((take_dir / "take.json").read_text())
+    n = int(doc["frame_count"])
+    order = [i if lap % 2 == 0 else n - 1 - i for lap in range(laps) for i in range(n)]
+    out.mkdir(parents=True)
+    for cam in doc["cameras"]:
+        src, dst = take_dir / cam["folder"], out / cam["folder"]
+        dst.mkdir()
+        ext = next(src.glob("000000.*")).suffix
+        for k, i in enumerate(order):
+            try:
+                os.link(src / f"{i:06d}{ext}", dst / f"{k:06d}{ext}")
+            except OSError:
+                shutil.copyfile(src / f"{i:06d}{ext}", dst / f"{k:06d}{ext}")
+    doc["frame_count"] = len(order)
+    (out / "take.json").write_text(json.dumps(doc, indent=2))
+    for name in ("calibration.json", "labels.json"):
+        shutil.copyfile(take_dir / name, out / name)
+    return out
+
+
 def end_to_end(
-    take_dir: Path, out_dir: Path, repeats: int = 3, startup_take: Path | None = None
+    take_dir: Path,
+    out_dir: Path,
+    repeats: int = 3,
+    startup_take: Path | None = None,
+    tag: str = "e2e",
 ) -> EndToEnd:
     """Best wall time of ``repeats`` runs (taking turns) of ``openmocap-studio
     process`` and of this script's ``--baseline-process`` on the take (start-up
@@ -651,11 +684,11 @@ def end_to_end(
     ``startup_take`` (a one-frame take), the same on it: what start-up costs."""
     take = read_take(take_dir)
     labels = read_labels(take_dir / "labels.json")
-    best = _best_walls(take_dir, out_dir, repeats, "e2e")
+    best = _best_walls(take_dir, out_dir, repeats, tag)
     startup = None
     if startup_take is not None:
-        startup = _best_walls(startup_take, out_dir, repeats, "e2e_one_frame")
-    outs = _commands(take_dir, out_dir, "e2e")
+        startup = _best_walls(startup_take, out_dir, repeats, f"{tag}_one_frame")
+    outs = _commands(take_dir, out_dir, tag)
     return EndToEnd(
         best["ours"],
         best["baseline"],
@@ -670,10 +703,10 @@ def end_to_end(
     )
 
 
-def format_end_to_end(e2e: EndToEnd) -> str:
+def format_end_to_end(e2e: EndToEnd, kind: str = "") -> str:
     verdict = "met" if e2e.ratio >= TARGET_END_TO_END else "NOT met"
     lines = [
-        f"End to end, PGM take ({e2e.cameras} cameras, {e2e.markers} markers, "
+        f"End to end, {kind}PGM take ({e2e.cameras} cameras, {e2e.markers} markers, "
         f"{e2e.take_frames} frames), start-up included, best of {e2e.runs}; " + load_average(),
         f"  ours:     openmocap-studio process -q       {e2e.ours_s:7.2f} s "
         f"({e2e.ours_frames} TRC frames)",
@@ -782,6 +815,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         del loaded, walking
         e2e = end_to_end(pgm4, tmp_path, e2e_repeats, pgm4_one)
         print(format_end_to_end(e2e))
+        print()
+        long4 = ping_pong_take(pgm4, tmp_path / "walk4-pgm-long")
+        long_e2e = end_to_end(long4, tmp_path, e2e_repeats, tag="e2e_long")
+        # The same start-up as the short take's (measured above).
+        long_e2e = replace(
+            long_e2e, ours_startup_s=e2e.ours_startup_s, baseline_startup_s=e2e.baseline_startup_s
+        )
+        print(format_end_to_end(long_e2e, "long "))
         print()
         print(
             "Accuracy, OpenSim walk (41 markers, 151 frames, 640x480, noise σ 2), true calibration"

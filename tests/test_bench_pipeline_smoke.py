@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from openmocap_studio.io.take import read_frame, read_take
 from openmocap_studio.io.trc import read_trc
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_pipeline.py"
@@ -111,3 +112,16 @@ def test_end_to_end_runs_both_commands(bench, tiny_take: Path, tmp_path: Path) -
     assert "openmocap-studio process" in text and "--baseline-process" in text
     assert "target" in text and "load average" in text
     assert "one-frame take" in text
+
+
+def test_ping_pong_take_plays_forwards_then_backwards(
+    bench, tiny_take: Path, tmp_path: Path
+) -> None:
+    long = bench.ping_pong_take(tiny_take, tmp_path / "long", laps=3)
+    take, source = read_take(long), read_take(tiny_take)
+    assert take.frame_count == 3 * FRAMES and take.ids == source.ids
+    cam = take.ids[0]
+    # lap 0 forwards, lap 1 backwards, lap 2 forwards again: no jump in the motion
+    for k, i in ((0, 0), (FRAMES - 1, FRAMES - 1), (FRAMES, FRAMES - 1), (2 * FRAMES - 1, 0)):
+        np.testing.assert_array_equal(read_frame(take, cam, k), read_frame(source, cam, i))
+    assert (long / "labels.json").read_bytes() == (tiny_take / "labels.json").read_bytes()
