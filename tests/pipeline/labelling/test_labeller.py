@@ -207,6 +207,68 @@ def test_a_return_before_anything_was_learned_but_the_clicks_frame(offset_mm, dr
     assert (slot in labeller._misplaced(xyz, valid, back)) is dropped
 
 
+def _shank_labeller(noise_mm: float = 0.3):
+    """A labeller that learned a shank (Upper, Front, Rear: the same triangle with
+    upper and rear swapped) with a knee and an ankle marker, from 20 frame sets."""
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    names = ["Upper", "Front", "Rear", "Knee", "Ankle"]
+    labeller = MarkerSetLabeller(_rig(4), names)
+    layout = np.array(
+        [(0.0, 0.0, 300.0), (87.0, 24.0, 300.0), (0.0, 48.0, 300.0), (0, 0, 420), (0, 20, 0)]
+    )
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        labeller._stats.add(layout + rng.normal(0, noise_mm, layout.shape), np.ones(5, bool))
+    return labeller, layout
+
+
+@pytest.mark.parametrize(("anchors", "told"), [(("Knee", "Ankle"), True), ((), False)])
+def test_two_markers_of_a_named_group_are_placed_by_their_distances(anchors, told) -> None:
+    """Two of a group unnamed (a shank's upper and rear after a stall) fit each
+    other's points alike: the two placements are told apart by the distances to
+    the named markers, and with nothing that tells, neither is taken."""
+    labeller, layout = _shank_labeller()
+    names = labeller.names
+    slots = np.array([names.index("Upper"), names.index("Rear")])
+    named = ["Front", *anchors]
+    assignment = {names.index(n): k for k, n in enumerate(named)}
+    points = np.vstack([layout[[names.index(n) for n in named]], layout[[2, 0]]])  # Rear, Upper
+    found = labeller._match_segment(labeller.bounds(), slots, points, assignment)
+    if told:
+        k = len(named)
+        assert found == {names.index("Rear"): k, names.index("Upper"): k + 1}
+    else:
+        assert found == {}
+
+
+@pytest.mark.parametrize(("free_at", "moved"), [("Upper", True), ("nowhere near", False)])
+def test_a_return_that_fits_doubtfully_moves_to_a_point_that_fits_clearly_better(
+    free_at, moved
+) -> None:
+    """A marker placed again on its neighbour's point (Upper on Rear's, 48 mm off:
+    the neighbour unnamed) is moved to a free point where it fits what the clicks
+    taught clearly better; with no such point it stays (its misfit alone is not
+    enough to drop it)."""
+    from openmocap_studio.pipeline.labelling.anonymous import AnonymousPoints
+
+    labeller, layout = _shank_labeller()
+    names = labeller.names
+    upper = names.index("Upper")
+    xyz = layout.copy()
+    xyz[upper] = layout[names.index("Rear")]
+    valid = np.ones(len(names), bool)
+    valid[names.index("Rear")] = False
+    xyz[~valid] = np.nan
+    misfit = labeller._misfits(xyz, valid, np.array([upper]))[0]
+    assert 2.0 < misfit <= 4.0  # doubtful: not off enough to be dropped
+    where = layout[upper] if free_at == "Upper" else layout[upper] + (0.0, 0.0, 400.0)
+    points = AnonymousPoints(where[None], np.zeros(1), np.zeros((1, 4), np.int64), -np.ones(1, int))
+    got = labeller._moved_to_better({upper: misfit}, {}, points, np.ones(1, bool), xyz, valid)
+    assert got == ({upper: 0} if moved else {})
+    assert labeller._misfits(np.where(valid[:, None], layout, np.nan), valid, [upper])[0] < 2.0
+
+
 def test_the_forward_pass_starts_from_what_the_backward_pass_learned() -> None:
     """Labels at a middle frame: the forward pass's labeller takes over the pair
     distances the backward pass learned from the clicks (they hold both ways in

@@ -529,8 +529,19 @@ class MarkerSetLabeller(AbstractLabeller):
             confidence[last_slots[keep]] = last_conf[keep]
         elif len(slots):
             confidence[slots] = 0.5
+        # Placed again and fitting only doubtfully: moved if a free point fits clearly
+        # better (searched for this frame set).
+        doubtful: dict[int, float] = {}
         if taught_only and back.any() and len(slots) >= 2:
-            misplaced = self._misplaced(xyz, valid, back)
+            returned = np.flatnonzero(back)
+            misfit = self._misfits(xyz, valid, returned)
+            misplaced = returned[misfit > _MISPLACED_SD]
+            doubtful = {
+                int(s): float(m)
+                for s, m in zip(returned, misfit, strict=True)
+                if _NAMED_FIT_SD < m <= _MISPLACED_SD
+            }
+            search |= bool(doubtful)
             bad = np.union1d(bad, misplaced)
             if len(misplaced) and len(ids) >= 3:
                 # Searched for at once, as after a stall; with two cameras every
@@ -643,6 +654,12 @@ class MarkerSetLabeller(AbstractLabeller):
             named = self._name_points(bounds, xyz, valid, wanted, points, usable, prior)
             if taught_only and named and not relabel:
                 named = self._fitting(named, points, xyz, valid)
+        doubtful = {s: m for s, m in doubtful.items() if valid[s] and s not in named}
+        if doubtful and len(points) and not relabel:
+            moved = self._moved_to_better(doubtful, named, points, usable, xyz, valid)
+            for s in moved:
+                dropped.append(self.names[s])  # off its point, named on the better one
+            named.update(moved)
         if np.any(doubted):
             dropped = self._settle_doubted(bounds, xyz, doubted, named, points)
             confidence[doubted] = 0.0
@@ -932,6 +949,18 @@ class MarkerSetLabeller(AbstractLabeller):
                 assignment = grow(
                     bounds, assignment, all_xyz, wanted_list, stats=self._grow_stats()
                 )
+        # With what the clicks taught, two or more of a named group still unnamed (a
+        # shank's upper and rear markers: each fits the other's point as well, so grow
+        # names neither): matched together, their distances to the named ones telling
+        # the ways apart. (A marker set's segments: its foot markers were named
+        # shifted so after a stall; its cluster rematch does this job.)
+        for group in self._seed_groups(bounds) if self.marker_set is None else ():
+            missing = np.array([s for s in group if s not in assignment], np.int64)
+            if len(missing) < 2 or len(missing) == len(group):
+                continue
+            found = self._match_segment(bounds, missing, all_xyz, assignment)
+            if found:
+                assignment.update(found)
         out: dict[int, int] = {}
         for s, q in assignment.items():
             if s in start or q < offset:
@@ -962,7 +991,10 @@ class MarkerSetLabeller(AbstractLabeller):
         if not matches:
             return {}
         reference = self.reference_pose()[slots]
-        fits = np.array([kabsch_rms(reference, points[free[m]]) for m in matches])
+        if len(slots) < 3:  # two points have one distance, the same either way round
+            fits = np.zeros(len(matches))
+        else:
+            fits = np.array([kabsch_rms(reference, points[free[m]]) for m in matches])
         if len(matches) > 1:
             if not np.isfinite(fits).any():
                 return {}
@@ -980,21 +1012,62 @@ class MarkerSetLabeller(AbstractLabeller):
             match = matches[0]
         return {int(s): int(free[q]) for s, q in zip(slots, match, strict=True)}
 
+    def _taught_moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the clicks taught: ``(n, n)`` mean and spread mm of each pair's
+        distance, from pairs seen once on; a pair seen fewer than
+        ``_MISPLACED_MIN_COUNT`` times has a spread nobody measured: a share of its
+        distance (near pairs, on one segment, tell; far ones across joints less)."""
+        mean, sd = self._moments(1)
+        few = self._stats.count < _MISPLACED_MIN_COUNT
+        return mean, np.where(few, np.maximum(sd, _FEW_SAMPLES_SPREAD * mean), sd)
+
+    def _misfits(self, xyz: np.ndarray, valid: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """``(len(which),)`` the RMS spreads by which each slot of ``which`` (placed)
+        is off what the clicks taught, over its most telling pairs to the other
+        placed markers (``valid``, at ``xyz`` ``(n, 3)`` mm)."""
+        mean, sd = self._taught_moments()
+        placed = {int(s): int(s) for s in np.flatnonzero(valid)}
+        misfit = name_costs(mean, sd, placed, xyz, telling=_TELLING)
+        return np.sqrt([misfit[int(s)] for s in which])
+
     def _misplaced(
         self, xyz: np.ndarray, valid: np.ndarray, back: np.ndarray, limit: float = _MISPLACED_SD
     ) -> np.ndarray:
         """The slots of ``back`` (markers placed again) whose distances to the other
         placed markers are off what the clicks taught by over ``limit`` spreads
         (RMS over each one's most telling pairs)."""
-        mean, sd = self._moments(1)
-        # A pair seen fewer times has a spread nobody measured: a share of its
-        # distance (near pairs, on one segment, tell; far ones across joints less).
-        few = self._stats.count < _MISPLACED_MIN_COUNT
-        sd = np.where(few, np.maximum(sd, _FEW_SAMPLES_SPREAD * mean), sd)
-        slots = np.flatnonzero(valid)
-        placed = {int(s): int(s) for s in slots}
-        misfit = name_costs(mean, sd, placed, xyz, telling=_TELLING)
-        return np.array([s for s in np.flatnonzero(back) if misfit[int(s)] > limit**2], np.int64)
+        slots = np.flatnonzero(back)
+        return slots[self._misfits(xyz, valid, slots) > limit].astype(np.int64)
+
+    def _moved_to_better(
+        self,
+        doubtful: dict[int, float],
+        named: dict[int, int],
+        points: AnonymousPoints,
+        usable: np.ndarray,
+        xyz: np.ndarray,
+        valid: np.ndarray,
+    ) -> dict[int, int]:
+        """``{slot: point}`` for the markers placed again that fit what the clicks
+        taught only doubtfully (``doubtful``: slot → its misfit, RMS spreads) and
+        that a usable point nobody is named on fits clearly better: within
+        ``_NAMED_FIT_SD`` and half the misfit where it is. A shank marker back on its
+        neighbour's point (71 mm off) misfit 2.5 there and 1.1 on its own point."""
+        taken = set(named.values())
+        free = [q for q in np.flatnonzero(usable) if int(q) not in taken]
+        moved: dict[int, int] = {}
+        for s, misfit in doubtful.items():
+            if not free:
+                break
+            trial = xyz.copy()
+            fits = []
+            for q in free:
+                trial[s] = points.xyz[q]
+                fits.append(self._misfits(trial, valid, np.array([s]))[0])
+            k = int(np.argmin(fits))
+            if fits[k] <= _NAMED_FIT_SD and fits[k] <= 0.5 * misfit:
+                moved[s] = int(free.pop(k))
+        return moved
 
     def _fitting(
         self, named: dict[int, int], points: AnonymousPoints, xyz: np.ndarray, valid: np.ndarray
