@@ -293,3 +293,41 @@ def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:
     area = np.array([30.0, 34.0, 28.0, 31.0, 60.0, 45.0])
     assert merged_blobs(area).tolist() == [False, False, False, False, True, False]
     assert merged_blobs(np.array([30.0, 90.0])).tolist() == [False, False]  # too few to tell
+
+
+@pytest.mark.parametrize("missing", [("cam0", "cam1"), ("cam0", "cam3")])
+def test_after_a_stall_two_views_alone_name_nothing_until_a_third_is_back(missing) -> None:
+    """The demo walker, no clicks: every camera stalls 20 frames, and the first
+    frame set after it comes from two of the four cameras only (the others a frame
+    late, as live). Labelled afresh from those two views, it was named mirrored,
+    for good (75 marker-frames off by > 30 mm); now that frame set names nothing,
+    and with every camera back everyone is named right within three frame sets."""
+    from openmocap_studio.cameras.scenes import WalkingScene
+    from openmocap_studio.pipeline.runner import MocapPipeline
+
+    fps, stall_at = 100.0, 60
+    scene = WalkingScene(rate_hz=fps)
+    rig = SyntheticRig.around(scene, 4)
+    cams = rig.cameras(realtime=False, fps=fps, loop=True)
+    pipeline = MocapPipeline(rig.calibration, [], None, learn_marker_set(scene.trajectories(300)))
+    labeller = pipeline.engine.labeller
+    labeller.watched = labeller.realtime = True  # live: a display, the live cadence
+    placed = {}
+    for cam in cams:
+        cam.open()
+    for f in [*range(stall_at), *range(stall_at + 20, stall_at + 27)]:
+        images = {}
+        for cam in cams:
+            cam.seek(f)
+            images[cam.camera_id] = cam.read().image
+        if f == stall_at + 20:
+            images.update(dict.fromkeys(missing))
+        rec = pipeline.process(images, f, f / fps).reconstruction
+        err = np.linalg.norm(
+            rec.xyz[[rec.names.index(n) for n in scene.names]] - scene.positions(f), axis=1
+        )
+        ok = np.isfinite(err)
+        assert np.all(err[ok] < 30.0), (f, err)  # never a wrong name
+        placed[f] = ok.mean()
+    assert placed[stall_at - 1] == 1.0 and placed[stall_at + 20] == 0.0
+    assert all(placed[f] >= 0.95 for f in range(stall_at + 23, stall_at + 27))

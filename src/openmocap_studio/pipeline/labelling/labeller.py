@@ -88,6 +88,8 @@ _CADENCE_SETS = 20
 _STALL_FACTOR = 3.0
 #: A name and a point within this distance are the same marker (mm).
 _SAME_POINT_MM = 5.0
+#: Frame sets a stall's relabelling waits at most for three cameras' views.
+_RELABEL_WAIT = 10
 #: Frame sets between two looks for swaps the ranges cannot see.
 _SWAP_CHECK_EVERY = 20
 #: A name is judged by its distances to this many placed names, those that vary
@@ -381,6 +383,7 @@ class MarkerSetLabeller(AbstractLabeller):
         self._was_placed = np.zeros(n, bool)  # at the last frame set
         self._ever_placed = np.zeros(n, bool)
         self._relabelled_at = -(10**9)
+        self._relabel_due_since: int | None = None  # a stall's relabelling waits for views
         self._behind_at = -(10**9)
         self._tried_at = -_RETRY_FRAMES
         self._confidence: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0))
@@ -474,9 +477,22 @@ class MarkerSetLabeller(AbstractLabeller):
         # A gap right after the capture was behind is frames it left out itself (an
         # overload, the cameras went on): the names are checked, not relabelled.
         overload = rec.index - self._behind_at <= _COOLDOWN
-        relabel = stalled and not overload and rec.index - self._relabelled_at >= _COOLDOWN
+        if stalled and not overload and rec.index - self._relabelled_at >= _COOLDOWN:
+            self._relabel_due_since = rec.index
+        # Labelled afresh from three views or more where the rig has them: two views
+        # cannot tell a ghost from a marker (a walker back in two of four cameras
+        # first was named mirrored, for good). Until the others are back (a few frame
+        # sets at most), every name is in doubt: none is given.
+        views = sum(len(px) > 0 for px in pois_px)
+        waiting = (
+            self._relabel_due_since is not None
+            and views < min(3, len(ids))
+            and rec.index - self._relabel_due_since < _RELABEL_WAIT
+        )
+        relabel = self._relabel_due_since is not None and not waiting
         if relabel:
             self._relabelled_at = rec.index
+            self._relabel_due_since = None
         if stalled and not overload and not relabel and not taught_only:
             self._recovering_until = rec.index + _RECOVERY_FRAMES
         recovering = relabel or rec.index <= self._recovering_until
@@ -522,7 +538,7 @@ class MarkerSetLabeller(AbstractLabeller):
                 bad = bad[:0]
             # Many at once: a marker set can say who is who again; what the clicks
             # taught (bones of a symmetric body) may not tell left from right.
-            relabel |= not taught_only and len(bad) >= max(3, len(slots) // 10)
+            relabel |= not (taught_only or waiting) and len(bad) >= max(3, len(slots) // 10)
         elif len(slots) >= 2:  # between checks: the last one's, for the markers still placed
             last_slots, last_conf = self._confidence
             keep = valid[last_slots]
@@ -547,6 +563,9 @@ class MarkerSetLabeller(AbstractLabeller):
                 # Searched for at once, as after a stall; with two cameras every
                 # point is two views and a ghost fits as well as a marker.
                 self._recovering_until = rec.index + _RECOVERY_FRAMES
+        if waiting:
+            bad = np.flatnonzero(valid)
+            check = search = False
         if len(bad) and not relabel:
             dropped = [self.names[s] for s in bad]
             valid[bad] = False
