@@ -299,7 +299,7 @@ def test_a_blob_well_over_its_cameras_median_area_is_merged() -> None:
 def test_after_a_stall_two_views_alone_name_nothing_until_a_third_is_back(missing) -> None:
     """The demo walker, no clicks: every camera stalls 20 frames, and the first
     frame set after it comes from two of the four cameras only (the others a frame
-    late, as live). Labelled afresh from those two views, it was named mirrored,
+    late, as live). Labelled afresh from those two views, it was named wrong,
     for good (75 marker-frames off by > 30 mm); now that frame set names nothing,
     and with every camera back everyone is named right within three frame sets."""
     from openmocap_studio.cameras.scenes import WalkingScene

@@ -481,7 +481,7 @@ class MarkerSetLabeller(AbstractLabeller):
             self._relabel_due_since = rec.index
         # Labelled afresh from three views or more where the rig has them: two views
         # cannot tell a ghost from a marker (a walker back in two of four cameras
-        # first was named mirrored, for good). Until the others are back (a few frame
+        # first was named wrong, for good). Until the others are back (a few frame
         # sets at most), every name is in doubt: none is given.
         views = sum(len(px) > 0 for px in pois_px)
         waiting = (
