@@ -36,6 +36,20 @@ def _rig(n_cameras: int):
     return SyntheticRig.around(TrajectoryScene.from_file(WALK), n_cameras, seed=1).calibration
 
 
+def _taught(names: list[str], layout: np.ndarray, noise_mm: float, seed: int):
+    """A labeller with no marker set that learned ``layout`` ``(M, 3)`` mm from the
+    clicks: 20 frame sets with ``noise_mm`` of noise."""
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    labeller = MarkerSetLabeller(_rig(4), names)
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        labeller._stats.add(
+            layout + rng.normal(0, noise_mm, layout.shape), np.ones(len(names), bool)
+        )
+    return labeller
+
+
 def test_labellers_are_registered() -> None:
     assert set(LABELLERS.names) >= {"marker-set", "none"}
     assert LABELLERS.get("none") is NoLabeller
@@ -131,15 +145,10 @@ def test_a_group_that_fits_two_ways_is_told_by_its_distances_to_the_named(
     """Three markers whose shape alone fits upper and rear swapped (a shank after a
     stall) are placed by their learned distances to two named markers, when those
     tell; otherwise not at all."""
-    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
-
     names = ["Upper", "Front", "Rear", "X", "Y"]
-    labeller = MarkerSetLabeller(_rig(4), names)
     # Front as far from Upper as from Rear: swapped, the shape is the same.
     layout = np.array([(0.0, 0.0, 0.0), (87.0, 24.0, 0.0), (0.0, 48.0, 0.0), *anchors])
-    rng = np.random.default_rng(0)
-    for _ in range(20):  # what the clicks taught: 20 frame sets, 0.3 mm noise
-        labeller._stats.add(layout + rng.normal(0, 0.3, layout.shape), np.ones(5, bool))
+    labeller = _taught(names, layout, 0.3, seed=0)
     slots = np.array([labeller.names.index(n) for n in names[:3]])
     assignment = {labeller.names.index("X"): 3, labeller.names.index("Y"): 4}
     free = np.array([0, 1, 2])
@@ -157,16 +166,10 @@ def test_a_marker_placed_again_off_what_the_clicks_taught_is_dropped(offset_mm, 
     against the distances learned while it was named: on a neighbour 45 mm away
     (a toe's labels slid through a merge) it loses its name; where it belongs, or
     within noise of it, it keeps it. A marker that stayed placed is not judged."""
-    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
-
-    names = ["Heel", "Midfoot", "Lat", "Tip", "Knee"]
-    labeller = MarkerSetLabeller(_rig(4), names)
     layout = np.array(
         [(0.0, 0.0, 0.0), (110.0, 10.0, 20.0), (150.0, 50.0, 0.0), (260.0, 0.0, 0.0), (0, 0, 400)]
     )
-    rng = np.random.default_rng(1)
-    for _ in range(20):
-        labeller._stats.add(layout + rng.normal(0, 0.5, layout.shape), np.ones(5, bool))
+    labeller = _taught(["Heel", "Midfoot", "Lat", "Tip", "Knee"], layout, 0.5, seed=1)
     xyz = layout.copy()
     xyz[3] -= (offset_mm, 0.0, 0.0)  # Tip, placed again: towards the heel
     slot = labeller.names.index("Tip")
@@ -207,20 +210,13 @@ def test_a_return_before_anything_was_learned_but_the_clicks_frame(offset_mm, dr
     assert (slot in labeller._misplaced(xyz, valid, back)) is dropped
 
 
-def _shank_labeller(noise_mm: float = 0.3):
+def _shank_labeller():
     """A labeller that learned a shank (Upper, Front, Rear: the same triangle with
     upper and rear swapped) with a knee and an ankle marker, from 20 frame sets."""
-    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
-
-    names = ["Upper", "Front", "Rear", "Knee", "Ankle"]
-    labeller = MarkerSetLabeller(_rig(4), names)
     layout = np.array(
         [(0.0, 0.0, 300.0), (87.0, 24.0, 300.0), (0.0, 48.0, 300.0), (0, 0, 420), (0, 20, 0)]
     )
-    rng = np.random.default_rng(2)
-    for _ in range(20):
-        labeller._stats.add(layout + rng.normal(0, noise_mm, layout.shape), np.ones(5, bool))
-    return labeller, layout
+    return _taught(["Upper", "Front", "Rear", "Knee", "Ankle"], layout, 0.3, seed=2), layout
 
 
 @pytest.mark.parametrize(("anchors", "told"), [(("Knee", "Ankle"), True), ((), False)])
