@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 import traceback
 from collections.abc import Sequence
 
@@ -47,7 +49,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def interruptible() -> None:
+    """Ctrl+C (SIGINT) stops every command, also one started with SIGINT ignored
+    (a shell script's background job starts so): Python would then never raise
+    KeyboardInterrupt, and a node or a capture could only be killed, losing its
+    summary (and a capture its last frames)."""
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    interruptible()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

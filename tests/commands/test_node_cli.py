@@ -110,12 +110,19 @@ def main(argv: list[str]) -> int:
         return int(exc.code or 0)
 
 
-def node_process(*args: str) -> subprocess.Popen[str]:
+def node_process(*args: str, sigint_ignored: bool = False) -> subprocess.Popen[str]:
+    """``openmocap-studio node ARGS`` as a subprocess; ``sigint_ignored``: started
+    as a shell script's background job is (SIGINT ignored)."""
+
+    def ignore_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     return subprocess.Popen(
         [sys.executable, "-m", "openmocap_studio.cli", "node", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=ignore_sigint if sigint_ignored else None,
     )
 
 
@@ -193,10 +200,12 @@ def test_keys_writes_the_files_and_a_keyed_node_reaches_a_curve_hub(
                 p.wait()
 
 
-def test_ctrl_c_stops_a_synthetic_node_cleanly(hub) -> None:
+@pytest.mark.parametrize("sigint_ignored", [False, True], ids=["foreground", "background-job"])
+def test_ctrl_c_stops_a_synthetic_node_cleanly(hub, sigint_ignored) -> None:
     h = hub()
     p = node_process("--hub", h.address, "--camera", "synthetic", "--id", "cam1",
-                     "--cameras", "2", "--fps", "30", "--threshold", "200")  # fmt: skip
+                     "--cameras", "2", "--fps", "30", "--threshold", "200",
+                     sigint_ignored=sigint_ignored)  # fmt: skip
     try:
         wait_for(lambda: len(h.of("cam1", "pois")) >= 3 or p.poll() is not None, "frames")
         assert p.poll() is None, p.communicate()[1]
