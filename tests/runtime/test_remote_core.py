@@ -88,7 +88,9 @@ def test_seek_returns_with_the_frame_already_here(remote: RemoteCore, take_dir: 
             np.testing.assert_array_equal(remote.latest_camera(c).image, read_frame(take, c, index))
     remote.step(3)  # as MocapCore.step: asked, then shown
     deadline = time.monotonic() + 10
-    while remote.latest_camera("cam2").index != 5 and time.monotonic() < deadline:
+    # The engine moves the position once every camera's snapshot shows the frame
+    # (not the other way round: a camera may show frame 5 while the position is 4).
+    while remote.position != 5 and time.monotonic() < deadline:
         time.sleep(0.01)
     assert remote.position == 5 and remote.latest_camera("cam2").index == 5
     remote.stop()
