@@ -762,6 +762,9 @@ class MainWindow(QMainWindow):
 
     def stop_recording(self) -> str | None:
         path = self._core.stop_recording()
+        # The recording's time is final now: shown at once, not when the finished
+        # signal (queued from the capture thread) comes through the event loop.
+        self.capture_time_label.setText(f" {_format_duration(self._core.capture_time_s)} ")
         self.update_status()
         return path
 
