@@ -484,12 +484,12 @@ class MarkerSetLabeller(AbstractLabeller):
         # first was named wrong, for good). Until the others are back (a few frame
         # sets at most), every name is in doubt: none is given.
         views = sum(len(px) > 0 for px in pois_px)
-        waiting = (
+        awaiting_views = (
             self._relabel_due_since is not None
             and views < min(3, len(ids))
             and rec.index - self._relabel_due_since < _RELABEL_WAIT
         )
-        relabel = self._relabel_due_since is not None and not waiting
+        relabel = self._relabel_due_since is not None and not awaiting_views
         if relabel:
             self._relabelled_at = rec.index
             self._relabel_due_since = None
@@ -538,7 +538,7 @@ class MarkerSetLabeller(AbstractLabeller):
                 bad = bad[:0]
             # Many at once: a marker set can say who is who again; what the clicks
             # taught (bones of a symmetric body) may not tell left from right.
-            relabel |= not (taught_only or waiting) and len(bad) >= max(3, len(slots) // 10)
+            relabel |= not (taught_only or awaiting_views) and len(bad) >= max(3, len(slots) // 10)
         elif len(slots) >= 2:  # between checks: the last one's, for the markers still placed
             last_slots, last_conf = self._confidence
             keep = valid[last_slots]
@@ -563,7 +563,7 @@ class MarkerSetLabeller(AbstractLabeller):
                 # Searched for at once, as after a stall; with two cameras every
                 # point is two views and a ghost fits as well as a marker.
                 self._recovering_until = rec.index + _RECOVERY_FRAMES
-        if waiting:
+        if awaiting_views:
             bad = np.flatnonzero(valid)
             check = search = False
         if len(bad) and not relabel:
