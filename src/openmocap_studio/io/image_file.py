@@ -41,6 +41,16 @@ _PNG_END = b"IEND\xaeB`\x82"  # the IEND chunk's type and CRC: the last 8 bytes 
 _PNM_HEADER = re.compile(rb"P5(?:\s|#[^\n]*\n)+(\d+)(?:\s|#[^\n]*\n)+(\d+)(?:\s|#[^\n]*\n)+(\d+)\s")
 
 
+def _binary_pgm_layout(head: bytes) -> tuple[int, int, int, int] | None:
+    """``(width, height, maxval, first pixel byte)`` of a binary PGM (P5) whose header
+    is in ``head`` (the file's first bytes); None for any other file."""
+    match = _PNM_HEADER.match(head) if head.startswith(b"P5") else None
+    if match is None:
+        return None
+    width, height, maxval = (int(g) for g in match.groups())
+    return width, height, maxval, match.end()
+
+
 def _damage(data: np.ndarray) -> str | None:
     """Why the bytes of an image file cannot be whole, found without decoding them
     (so a truncated frame costs no decoder error messages): ``"empty file"``,
@@ -57,10 +67,10 @@ def _damage(data: np.ndarray) -> str | None:
             return f"truncated: {size} bytes and no PNG end chunk"
         return None
     if head.startswith(b"P5"):
-        match = _PNM_HEADER.match(head)
-        if match:
-            width, height, maxval = (int(g) for g in match.groups())
-            expected = match.end() + width * height * (1 if maxval < 256 else 2)
+        layout = _binary_pgm_layout(head)
+        if layout is not None:
+            width, height, maxval, start = layout
+            expected = start + width * height * (1 if maxval < 256 else 2)
             if size < expected:
                 return f"truncated: {size} of {expected} bytes"
         return None
@@ -86,12 +96,10 @@ def _binary_pgm_pixels(data: np.ndarray) -> np.ndarray | None:
     decoding: cv2.imdecode copies them row by row, about 5x the cost of reading
     the file (a 640x480 frame). The values are the same: OpenCV does not rescale a
     maxval below 255 either."""
-    head = data[:64].tobytes()
-    match = _PNM_HEADER.match(head) if head.startswith(b"P5") else None
-    if match is None:
+    layout = _binary_pgm_layout(data[:64].tobytes())
+    if layout is None:
         return None
-    width, height, maxval = (int(g) for g in match.groups())
-    start = match.end()
+    width, height, maxval, start = layout
     if not (0 < maxval < 256 and width > 0 and height > 0):
         return None
     if data.size < start + width * height:
