@@ -661,7 +661,7 @@ class MainWindow(QMainWindow):
                 f"● REC {self._core.recorded_frames} frames → {self._core.recording_path}",
             )
             _set_style(self.recording_label, "color: #c62828; font-weight: bold;")
-            _set_text(self.capture_time_label, f" {_format_duration(self._core.capture_time_s)} ")
+            self._show_capture_time()
         else:
             _set_text(self.recording_label, state)
             _set_style(self.recording_label, "")
@@ -760,11 +760,15 @@ class MainWindow(QMainWindow):
         self.update_status()
         return True
 
+    def _show_capture_time(self) -> None:
+        """The status bar's measured capture time of the recording (current or last)."""
+        _set_text(self.capture_time_label, f" {_format_duration(self._core.capture_time_s)} ")
+
     def stop_recording(self) -> str | None:
         path = self._core.stop_recording()
         # The recording's time is final now: shown at once, not when the finished
         # signal (queued from the capture thread) comes through the event loop.
-        self.capture_time_label.setText(f" {_format_duration(self._core.capture_time_s)} ")
+        self._show_capture_time()
         self.update_status()
         return path
 
@@ -821,7 +825,7 @@ class MainWindow(QMainWindow):
             self._status_message(f"recordings go to {path}")
 
     def _on_recording_finished(self, path: str, frames: int) -> None:
-        self.capture_time_label.setText(f" {_format_duration(self._core.capture_time_s)} ")
+        self._show_capture_time()
         self._status_message(f"recorded {frames} frames to {path}")
         self.update_status()
 
