@@ -651,19 +651,22 @@ def ping_pong_take(take_dir: Path, out: Path, laps: int = LONG_TAKE_LAPS) -> Pat
     """A long take made of ``take_dir``'s frames played forwards, then backwards,
     ``laps`` times (the motion has no jump); its frame files are hard links to the
     originals (copies where links are refused). Same calibration and labels."""
-    doc = json.loads((take_dir / "take.json").read_text())
-    n = int(doc["frame_count"])
+    take = read_take(take_dir)
+    doc = json.loads(take.json_path.read_text())
+    n = take.frame_count
     order = [i if lap % 2 == 0 else n - 1 - i for lap in range(laps) for i in range(n)]
     out.mkdir(parents=True)
-    for cam in doc["cameras"]:
-        src, dst = take_dir / cam["folder"], out / cam["folder"]
+    for cam_id in take.ids:
+        dst = out / take.camera(cam_id).folder
         dst.mkdir()
-        ext = next(src.glob("000000.*")).suffix
         for k, i in enumerate(order):
+            src = take.frame_path(cam_id, i)
+            if src is None:
+                continue  # a dropped frame stays dropped
             try:
-                os.link(src / f"{i:06d}{ext}", dst / f"{k:06d}{ext}")
+                os.link(src, dst / f"{k:06d}{src.suffix}")
             except OSError:
-                shutil.copyfile(src / f"{i:06d}{ext}", dst / f"{k:06d}{ext}")
+                shutil.copyfile(src, dst / f"{k:06d}{src.suffix}")
     doc["frame_count"] = len(order)
     (out / "take.json").write_text(json.dumps(doc, indent=2))
     for name in ("calibration.json", "labels.json"):
