@@ -483,11 +483,10 @@ class MarkerSetLabeller(AbstractLabeller):
         # cannot tell a ghost from a marker (a walker back in two of four cameras
         # first was named wrong, for good). Until the others are back (a few frame
         # sets at most), every name is in doubt: none is given.
-        views = sum(len(px) > 0 for px in pois_px)
         awaiting_views = (
             self._relabel_due_since is not None
-            and views < min(3, len(ids))
             and rec.index - self._relabel_due_since < _RELABEL_WAIT
+            and sum(len(px) > 0 for px in pois_px) < min(3, len(ids))
         )
         relabel = self._relabel_due_since is not None and not awaiting_views
         if relabel:
