@@ -309,15 +309,18 @@ class TextRowWriter(AbstractOutputWriter):
             lookup = {n: i for i, n in enumerate(reconstruction.names)}
             positions = np.array([lookup.get(n, -1) for n in self.names], np.int64)
             self._mapping[reconstruction.names] = positions
+        # One gather and one finiteness test for every marker, then plain Python
+        # floats: formatting numpy scalars one by one cost ~9 µs a marker.
+        xyz = np.asarray(reconstruction.xyz, np.float64).reshape(-1, 3)
+        rows = xyz[np.maximum(positions, 0)]
+        shown = (positions >= 0) & np.isfinite(rows).all(axis=1)
         fmt = f"%.{self._decimals}f"
         cells: list[str] = []
-        xyz = reconstruction.xyz
-        for pos in positions:
-            point = xyz[pos] if pos >= 0 else None
-            if point is None or not np.all(np.isfinite(point)):
-                cells.extend(("", "", ""))
-            else:
+        for point, ok in zip(rows.tolist(), shown.tolist(), strict=True):
+            if ok:
                 cells.extend((fmt % point[0], fmt % point[1], fmt % point[2]))
+            else:
+                cells.extend(("", "", ""))
         return cells
 
 
