@@ -115,6 +115,22 @@ def test_poll_reports_what_it_drew(qtbot, window, fake_core):
     assert not window.poll()
 
 
+def test_live_position_box_grows_its_maximum_by_whole_decades(qtbot, window, fake_core):
+    # A new maximum re-lays out the spin box and repaints the toolbar: live, where
+    # the position grows every frame, the maximum changes once per new digit.
+    assert fake_core.frame_count is None  # the live synthetic rig
+    window._timer.stop()  # the test ticks by hand
+    maxima = set()
+    while fake_core.position < 105:
+        fake_core.step()
+        window.poll()
+        assert window.frame_spin.value() == fake_core.position
+        maxima.add(window.frame_spin.maximum())
+    assert maxima <= {9, 99, 999}
+    assert window.frame_spin.maximum() == 999
+    window._timer.start()
+
+
 def test_display_fps_counts_frames_drawn(qtbot, window, fake_core):
     window._timer.stop()  # the test ticks by hand
     window._drawn_times.clear()

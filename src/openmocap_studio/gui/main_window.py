@@ -708,7 +708,10 @@ class MainWindow(QMainWindow):
                     self.frame_spin.setEnabled(False)
                     self.frame_total.setText(" live ")
                 if position > self.frame_spin.maximum():
-                    self.frame_spin.setMaximum(position)
+                    # Up to the last number of as many digits: a new maximum re-lays
+                    # out the spin box and repaints the whole toolbar (3 ms here),
+                    # which growing it frame by frame did 30 times a second.
+                    self.frame_spin.setMaximum(10 ** len(str(position)) - 1)
                 if self.frame_spin.value() != position:
                     self.frame_spin.setValue(position)
             else:
