@@ -388,6 +388,20 @@ class CaptureStage(Stage):
         candidates = np.flatnonzero(
             missing & (seen.sum(axis=0) == 1) & ~(seen & ~trusted).any(axis=0)
         )
+        # A marker never placed, named in one view only (a click where the other
+        # cameras saw it merged), stops being trusted there once another POI comes
+        # near it; its one tracker still holds it. It is still spread from that view:
+        # the spread needs a point no other name holds, seen alone in other views
+        # and borne out by the rest, so a label that slid onto a neighbour's blob
+        # finds no such point. Without this, it waited for a second click forever.
+        alone = rules.finite_px(held)
+        orphans = np.flatnonzero(
+            missing & ~self._ever_valid & (seen.sum(axis=0) == 0) & (alone.sum(axis=0) == 1)
+        )
+        if len(orphans):
+            points = points.copy()
+            points[:, orphans] = held[:, orphans]
+            candidates = np.union1d(candidates, orphans)
         # Found again by two trackers, refused for want of a third view (their
         # labels are not trusted: it is the third view that bears them out).
         pairs = np.flatnonzero(
