@@ -65,43 +65,6 @@ def test_every_frame_written_with_names(walk4_short: SynthTakeResult, tmp_path) 
     assert set(summary.dropped_frames.values()) == {0}
 
 
-def test_detecting_ahead_in_the_decoding_threads_changes_nothing(
-    walk4_short: SynthTakeResult, tmp_path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Detection runs in the decoding threads, ahead of the frame set being tracked
-    (the detectors are stateless once tuned for the take): the same TRC, to the
-    bit, as detecting each frame set on the main thread in turn."""
-    from openmocap_studio.pipeline.runner import MocapPipeline
-
-    ahead_summary, _ = process(walk4_short, tmp_path / "ahead.trc")
-    assert ahead_summary.timings.count["detect"] == 20 * 4
-    monkeypatch.setattr(MocapPipeline, "detects_ahead", property(lambda self: False))
-    in_turn_summary, _ = process(walk4_short, tmp_path / "in_turn.trc")
-    assert in_turn_summary.timings.count["detect"] == 20 * 4
-    # The same rows (the first line holds the file's name).
-    ahead = (tmp_path / "ahead.trc").read_text().splitlines()[1:]
-    assert ahead == (tmp_path / "in_turn.trc").read_text().splitlines()[1:]
-    assert ahead_summary.reconstructed == in_turn_summary.reconstructed
-
-
-def test_a_frame_of_the_wrong_size_is_refused_when_its_frame_set_is_reached(
-    walk4_short: SynthTakeResult, tmp_path
-) -> None:
-    import shutil
-
-    import cv2
-
-    take_dir = tmp_path / "take"
-    shutil.copytree(walk4_short.take_dir, take_dir)
-    cv2.imwrite(str(take_dir / "cam1" / "000006.png"), np.zeros((10, 12), np.uint8))
-    cal = read_calibration(take_dir / "calibration.json")
-    labels = read_labels(take_dir / "labels.json")
-    frames: list[int] = []
-    with pytest.raises(InputError, match=r"000006.png: image is 12x10 px, expected 640x480"):
-        run_take(read_take(take_dir), cal, labels, on_frame=lambda r: frames.append(r.index))
-    assert frames == list(range(6))  # the frame sets before it were processed
-
-
 def test_dropped_frame_file_is_a_gap_not_an_end(walk4_short: SynthTakeResult, tmp_path) -> None:
     import shutil
 

@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -157,20 +157,15 @@ class CameraStage:
 
     def detect(self, image: np.ndarray, index: int) -> POIs:
         """The POIs of one ``(H, W)`` uint8 frame (the camera's thread: the detector
-        is compiled ``nogil``, so cameras detect in parallel), timed."""
-        with self.timings.measure("detect"):
-            return self.find_pois(image, index)
-
-    def find_pois(self, image: np.ndarray, index: int) -> POIs:
-        """:meth:`detect`, untimed: what a thread other than the camera's calls (see
-        :attr:`AbstractPOIDetector.stateless`), timing it itself."""
+        is compiled ``nogil``, so cameras detect in parallel)."""
         if image.shape != (self.height, self.width):
             raise InputError(
                 f"frame {index} is {image.shape[1]}x{image.shape[0]} px, "
                 f"expected {self.width}x{self.height}",
                 self.camera_id,
             )
-        return self.detector.detect(image)
+        with self.timings.measure("detect"):
+            return self.detector.detect(image)
 
     def track(self, pois: POIs, index: int, hints: Points2D | None = None) -> CameraResult:
         """Advance the tracker to frame ``index`` on its detected ``pois`` (the
@@ -260,26 +255,8 @@ class MocapPipeline:
             for cam_id, stage in self.cameras.items()
             if (image := images.get(cam_id)) is not None
         }
-        return self.process_pois(detected, index, time_s)
-
-    def process_pois(
-        self, detected: Mapping[str, POIs], index: int, time_s: float
-    ) -> FrameSetResult:
-        """One frame set already detected: ``detected`` maps camera id → its POIs (a
-        camera with no frame left out)."""
         results, rec, _ = self.engine.process(detected, index, time_s, self.cameras)
         return FrameSetResult(index, time_s, results, rec)
-
-    def find_pois(self, camera_id: str, image: np.ndarray, index: int) -> POIs:
-        """Camera ``camera_id``'s POIs in ``image`` (frame ``index``), untimed: for
-        detecting ahead in other threads when :meth:`detects_ahead`."""
-        return self.cameras[camera_id].find_pois(image, index)
-
-    @property
-    def detects_ahead(self) -> bool:
-        """Every camera's detector is :attr:`~AbstractPOIDetector.stateless`: frames
-        may be detected in other threads, ahead of the frame set being tracked."""
-        return all(stage.detector.stateless for stage in self.cameras.values())
 
     def timings(self) -> StageTimings:
         """Sum of every stage's time over all cameras and frames."""
@@ -405,21 +382,6 @@ def validate_inputs(
             raise InputError("has no labels: click at least one marker", labels_source)
 
 
-class DecodedFrameSet(NamedTuple):
-    """One frame set of a take, read (and detected) ahead by :func:`iter_frame_sets`."""
-
-    index: int
-    time_s: float
-    #: camera id → ``(H, W)`` uint8, or None (dropped or damaged)
-    images: dict[str, np.ndarray | None]
-    #: camera id → its POIs, for the cameras with a frame; None when not detected
-    pois: dict[str, POIs] | None
-
-
-#: ``detect(camera_id, image, index)`` → POIs, callable from any thread at once.
-DetectAhead = Callable[[str, np.ndarray, int], POIs]
-
-
 def iter_frame_sets(
     take: TakeInfo,
     camera_ids: Sequence[str],
@@ -430,20 +392,15 @@ def iter_frame_sets(
     strict: bool = False,
     on_damaged: OnDamaged | None = None,
     order: Sequence[int] | None = None,
-    detect: DetectAhead | None = None,
-) -> Iterator[DecodedFrameSet]:
+) -> Iterator[tuple[int, float, dict[str, np.ndarray | None]]]:
     """Decode a take's frames ahead in a thread pool (PNG decoding releases the GIL):
-    yields a :class:`DecodedFrameSet` for every index of ``order`` (default: every
-    frame of the take, ascending), in that order. With ``detect``, the same threads
-    also find each frame's POIs (the detector is compiled ``nogil``): on two cores
-    or more, detection then runs beside the tracking of the frame sets before it,
-    not in turn with it. Its time goes to ``timings``' "detect".
+    yields ``(index, time_s, {camera_id: image or None})`` for every index of
+    ``order`` (default: every frame of the take, ascending), in that order.
 
     A frame file that cannot be decoded is a dropped frame (None): ``on_damaged``
     gets its DamagedFrameError on the calling thread, in ``order``, before that
     frame set is yielded (default: a warning on stderr). ``strict``: the
-    DamagedFrameError is raised instead, when its frame set is reached; so is an
-    error of ``detect``."""
+    DamagedFrameError is raised instead, when its frame set is reached."""
     indices = range(take.frame_count) if order is None else [int(i) for i in order]
     outside = [i for i in indices if not 0 <= i < take.frame_count]
     if outside:
@@ -451,38 +408,31 @@ def iter_frame_sets(
     times = {cid: take.timestamps(cid) for cid in camera_ids}
     report = on_damaged or warn_damaged
 
-    def load(index: int) -> tuple[DecodedFrameSet, float, float, list[DamagedFrameError]]:
+    def load(
+        index: int,
+    ) -> tuple[dict[str, np.ndarray | None], float, list[DamagedFrameError]]:
         start = time.perf_counter()
         damaged: list[DamagedFrameError] = []
         keep = None if strict else damaged.append
         images = {cid: read_frame(take, cid, index, on_damaged=keep) for cid in camera_ids}
-        decoded = time.perf_counter()
-        pois = None
-        if detect is not None:
-            pois = {
-                cid: detect(cid, image, index) for cid, image in images.items() if image is not None
-            }
-        frame_set = DecodedFrameSet(index, 0.0, images, pois)
-        return frame_set, decoded - start, time.perf_counter() - decoded, damaged
+        return images, time.perf_counter() - start, damaged
 
     with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="decode") as pool:
         # Only the next ``lookahead`` frame sets are held: the images are freed as
         # each is yielded.
         pending = deque(pool.submit(load, i) for i in indices[:lookahead])
         for position, index in enumerate(indices):
-            frame_set, decode_s, detect_s, damaged = pending.popleft().result()
+            images, seconds, damaged = pending.popleft().result()
             if position + lookahead < len(indices):
                 pending.append(pool.submit(load, indices[position + lookahead]))
-            timings.add("decode", decode_s, len(camera_ids))
-            if frame_set.pois is not None:
-                timings.add("detect", detect_s, len(frame_set.pois))
+            timings.add("decode", seconds, len(camera_ids))
             for error in damaged:
                 report(error)
             t = next((times[c][index] for c in camera_ids if index in times[c]), index / take.fps)
-            yield frame_set._replace(time_s=t)
+            yield index, t, images
 
 
-FrameSets = Iterator[DecodedFrameSet]
+FrameSets = Iterator[tuple[int, float, dict[str, np.ndarray | None]]]
 
 
 @dataclass
@@ -509,15 +459,8 @@ class _TakeRun:
         self.dropped = dict.fromkeys(self.take.ids, 0)
         self.damaged = dict.fromkeys(self.take.ids, 0)
 
-    def frame_sets(
-        self,
-        order: Sequence[int],
-        pipeline: MocapPipeline,
-        *,
-        skip_damaged: int | None = None,
-    ) -> FrameSets:
-        """The frame sets of ``order``, decoded ahead (and detected ahead with
-        ``pipeline``'s detectors when they allow it); a damaged file at frame
+    def frame_sets(self, order: Sequence[int], *, skip_damaged: int | None = None) -> FrameSets:
+        """The frame sets of ``order``, decoded ahead; a damaged file at frame
         ``skip_damaged`` is neither reported nor counted (another pass does it)."""
 
         def count_damaged(error: DamagedFrameError) -> None:
@@ -535,7 +478,6 @@ class _TakeRun:
             strict=self.strict,
             on_damaged=count_damaged,
             order=order,
-            detect=pipeline.find_pois if pipeline.detects_ahead else None,
         )
 
     def count(self, images: Mapping[str, np.ndarray | None], result: FrameSetResult) -> None:
@@ -579,20 +521,10 @@ class _TakeRun:
 def _forward_pass(pipeline: MocapPipeline, run: _TakeRun, first: int) -> None:
     """Frames ``first`` … F-1 in take order (the clicks at ``first``), each written
     as it is reconstructed."""
-    for frame_set in run.frame_sets(range(first, run.take.frame_count), pipeline):
-        result = _process(pipeline, frame_set, frame_set.index, frame_set.time_s)
+    for index, time_s, images in run.frame_sets(range(first, run.take.frame_count)):
+        result = pipeline.process(images, index, time_s)
         run.write(result.reconstruction)
-        run.count(frame_set.images, result)
-
-
-def _process(
-    pipeline: MocapPipeline, frame_set: DecodedFrameSet, index: int, time_s: float
-) -> FrameSetResult:
-    """``frame_set`` through ``pipeline`` as frame ``index`` at ``time_s`` (s): from
-    its POIs when it was detected ahead, else from its images."""
-    if frame_set.pois is not None:
-        return pipeline.process_pois(frame_set.pois, index, time_s)
-    return pipeline.process(frame_set.images, index, time_s)
+        run.count(images, result)
 
 
 def _backward_pass(pipeline: MocapPipeline, run: _TakeRun, first: int) -> list[Reconstruction]:
@@ -606,16 +538,15 @@ def _backward_pass(pipeline: MocapPipeline, run: _TakeRun, first: int) -> list[R
     increasing indices."""
     earlier: list[Reconstruction] = []
     t_first = 0.0
-    for frame_set in run.frame_sets(range(first, -1, -1), pipeline, skip_damaged=first):
-        index, time_s = frame_set.index, frame_set.time_s
+    for index, time_s, images in run.frame_sets(range(first, -1, -1), skip_damaged=first):
         if index == first:
             t_first = time_s
-        mirrored = _process(pipeline, frame_set, 2 * first - index, 2.0 * t_first - time_s)
+        mirrored = pipeline.process(images, 2 * first - index, 2.0 * t_first - time_s)
         if index == first:
             continue
         result = _unmirrored(mirrored, index, time_s)
         earlier.append(result.reconstruction)
-        run.count(frame_set.images, result)
+        run.count(images, result)
     earlier.reverse()
     return earlier
 

@@ -110,21 +110,6 @@ def test_real_frames_give_exactly_their_markers_with_no_options(size: int, count
     assert len(live.detect(image)) == count  # a live camera chooses from its first frame
 
 
-def test_a_detector_is_stateless_unless_it_pools_frames_to_choose_its_settings() -> None:
-    # ``process`` detects ahead in several threads only when every detector is.
-    image = cv2.imread(str(DATA / "640bM5.png"), cv2.IMREAD_GRAYSCALE)
-    offline, live = ThresholdCCDetector(), ThresholdCCDetector()
-    fixed = ThresholdCCDetector(threshold=200, min_area=3.0, max_area=90.0)
-    assert not offline.stateless and not live.stateless  # nothing chosen yet
-    assert fixed.stateless
-    offline.tune([image])
-    assert offline.stateless
-    live.detect(image)  # a live camera pools its first frames: still choosing
-    assert not live.stateless
-    offline.retune()
-    assert not offline.stateless
-
-
 def test_a_static_streak_the_area_bounds_let_through_is_masked_a_static_marker_is_not() -> None:
     images, truths, _ = frames(6.0, 255.0, reflections=0, hot_pixels=0)
     for im in images:

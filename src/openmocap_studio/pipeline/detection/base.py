@@ -47,13 +47,5 @@ class AbstractPOIDetector(Stage, ABC):
         """One line on the automatic settings in effect; None when there are none."""
         return None
 
-    @property
-    def stateless(self) -> bool:
-        """``detect`` changes nothing in the detector (its settings are chosen):
-        several threads may then call it at once, as ``process`` does to detect
-        frames ahead while the previous frame sets are tracked. False unless an
-        implementation says so."""
-        return False
-
 
 DETECTORS: Registry[AbstractPOIDetector] = Registry("detector")

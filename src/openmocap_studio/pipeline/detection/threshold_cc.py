@@ -129,15 +129,6 @@ class ThresholdCCDetector(AbstractPOIDetector):
             return "automatic: no frame seen yet"
         return self.auto_choice.summary()
 
-    def _pooling_frames(self) -> bool:
-        return bool(self.params.automatic) and (self.auto_choice is None or self._tuner is not None)
-
-    @property
-    def stateless(self) -> bool:
-        """True unless the automatic settings are still being chosen from the frames
-        as they come (live, before :meth:`tune`): only that pooling changes state."""
-        return not self._pooling_frames()
-
     def settings_in_effect(self, width: int, height: int) -> tuple[int, float, float]:
         """``(threshold, min_area_px, max_area_px)`` detect runs with on a ``width``
         x ``height`` image: the explicit parameters, the automatic choice for the
@@ -180,7 +171,7 @@ class ThresholdCCDetector(AbstractPOIDetector):
         if image.dtype != np.uint8:
             raise ValueError(f"detect needs a uint8 image, got dtype {image.dtype}")
         h, w = image.shape
-        if self._pooling_frames():
+        if self.params.automatic and (self.auto_choice is None or self._tuner is not None):
             # Live: pool this camera's first frames (tune() was not called).
             if self._tuner is None:
                 self._tuner = AutoTuner()
