@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -33,13 +32,9 @@ import numpy as np
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import TrajectoryScene, WandScene
 from openmocap_studio.cameras.synth_take import render_take
-from openmocap_studio.io.calibration_file import read_calibration
 from openmocap_studio.io.labels_file import read_labels
-from openmocap_studio.io.take import read_take
-from openmocap_studio.io.trc import TrcWriter, read_trc
 from openmocap_studio.model.labels import InitialLabels
-from openmocap_studio.pipeline.evaluation import AccuracyReport, compare
-from openmocap_studio.pipeline.runner import run_take, session_names
+from openmocap_studio.pipeline.evaluation import AccuracyReport, evaluate_take
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "tests" / "data" / "opensim_gait2354_subject01_walk1.trc"
@@ -84,17 +79,8 @@ def process_and_compare(
     """Run ``process`` on the rendered take in ``take_dir`` with ``labels``, the
     TRC to ``out``: its accuracy against the take's ground truth, and the seconds
     the processing took."""
-    take = read_take(take_dir)
-    cal = read_calibration(take_dir / "calibration.json")
-    writer = TrcWriter()
-    writer.open(out, session_names(labels), take.fps, cal.units)
-    start = time.perf_counter()
-    try:
-        run_take(take, cal, labels, [writer])
-    finally:
-        writer.close()
-    seconds = time.perf_counter() - start
-    return compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal), seconds
+    result = evaluate_take(take_dir, out, labels)
+    return result.report, result.seconds
 
 
 def rig_cases() -> list[tuple[int, int, int]]:

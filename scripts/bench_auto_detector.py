@@ -31,12 +31,8 @@ import numpy as np
 from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import TrajectoryScene
 from openmocap_studio.cameras.synth_take import render_take
-from openmocap_studio.io.calibration_file import read_calibration
-from openmocap_studio.io.labels_file import read_labels
-from openmocap_studio.io.take import read_take
-from openmocap_studio.io.trc import TrcWriter, read_trc
-from openmocap_studio.pipeline.evaluation import AccuracyReport, compare
-from openmocap_studio.pipeline.runner import PipelineSettings, run_take, session_names
+from openmocap_studio.pipeline.evaluation import AccuracyReport, evaluate_take
+from openmocap_studio.pipeline.runner import PipelineSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "tests" / "data" / "opensim_gait2354_subject01_walk1.trc"
@@ -87,16 +83,7 @@ def render_case(case: Case, out: Path, frames: int, seed: int = 0) -> Path:
 
 
 def process(take_dir: Path, params: dict, out: Path) -> AccuracyReport:
-    info = read_take(take_dir)
-    cal = read_calibration(take_dir / "calibration.json")
-    labels = read_labels(take_dir / "labels.json")
-    writer = TrcWriter()
-    writer.open(out, session_names(labels), info.fps, cal.units)
-    try:
-        run_take(info, cal, labels, [writer], PipelineSettings(detector_params=params))
-    finally:
-        writer.close()
-    return compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal)
+    return evaluate_take(take_dir, out, settings=PipelineSettings(detector_params=params)).report
 
 
 def _better(a: AccuracyReport, b: AccuracyReport | None) -> bool:

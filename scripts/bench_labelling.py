@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -159,13 +158,9 @@ def rigid_body_cases() -> None:
 def rendered_cases(files: list[Path], max_frames: int) -> None:
     """Real images through the real detector, via ``process``."""
     from openmocap_studio.cameras.synth_take import initial_labels, render_take
-    from openmocap_studio.io.calibration_file import read_calibration
     from openmocap_studio.io.labels_file import write_labels
     from openmocap_studio.io.markerset_file import write_marker_set
-    from openmocap_studio.io.take import read_take
-    from openmocap_studio.io.trc import TrcWriter, read_trc
-    from openmocap_studio.pipeline.evaluation import compare
-    from openmocap_studio.pipeline.runner import run_take, session_names
+    from openmocap_studio.pipeline.evaluation import evaluate_take
 
     print("\n5. Rendered images through the real detector (process)")
     print("   (targets: labels at the middle frame: coverage >= 99 %, 0 gross)")
@@ -181,25 +176,16 @@ def rendered_cases(files: list[Path], max_frames: int) -> None:
             write_labels(labels, take_dir / "labels_mid.json")
             learned = learn_marker_set(halves(truth)[0])
             write_marker_set(learned, take_dir / "markerset.json")
-            take = read_take(take_dir)
-            cal = read_calibration(take_dir / "calibration.json")
-            ground = read_trc(take_dir / "ground_truth.trc")
             for label, lab, ms in (
                 ("labels at the middle frame", labels, None),
                 ("marker set, no labels", None, learned),
                 ("labels at the middle + marker set", labels, learned),
             ):
-                out = Path(tmp) / "out.trc"
-                writer = TrcWriter()
-                writer.open(out, session_names(lab, ms), take.fps, cal.units)
-                start = time.perf_counter()
-                try:
-                    run_take(take, cal, lab, [writer], marker_set=ms)
-                finally:
-                    writer.close()
-                seconds = time.perf_counter() - start
-                report = compare(read_trc(out), ground, cal)
-                print(f"  {path.stem[:24]} {label:<34} {report.summary()} ({seconds:.1f} s)")
+                result = evaluate_take(take_dir, Path(tmp) / "out.trc", lab, marker_set=ms)
+                print(
+                    f"  {path.stem[:24]} {label:<34} {result.report.summary()} "
+                    f"({result.seconds:.1f} s)"
+                )
 
 
 def main() -> int:

@@ -736,19 +736,9 @@ def format_end_to_end(e2e: EndToEnd, kind: str = "") -> str:
 
 # ================================================================== accuracy
 def accuracy(take_dir: Path, settings: Any, out: Path) -> Any:
-    from openmocap_studio.pipeline.evaluation import compare
-    from openmocap_studio.pipeline.runner import run_take
+    from openmocap_studio.pipeline.evaluation import evaluate_take
 
-    take = read_take(take_dir)
-    cal = read_calibration(take_dir / "calibration.json")
-    labels = read_labels(take_dir / "labels.json")
-    writer = TrcWriter()
-    writer.open(out, labels.names, take.fps, cal.units)
-    try:
-        run_take(take, cal, labels, [writer], settings)
-    finally:
-        writer.close()
-    return compare(read_trc(out), read_trc(take_dir / "ground_truth.trc"), cal)
+    return evaluate_take(take_dir, out, settings=settings).report
 
 
 def plain_accuracy(take_dir: Path, trc: Path) -> Any:

@@ -10,29 +10,19 @@ from openmocap_studio.errors import InputError
 from openmocap_studio.io.calibration_file import read_calibration
 from openmocap_studio.io.labels_file import read_labels
 from openmocap_studio.io.take import read_take
-from openmocap_studio.io.trc import TrcWriter, read_trc
+from openmocap_studio.io.trc import read_trc
 from openmocap_studio.model.labels import InitialLabels, LabelClick
-from openmocap_studio.pipeline.evaluation import compare
+from openmocap_studio.pipeline.evaluation import evaluate_take
 from openmocap_studio.pipeline.runner import (
     PipelineSettings,
     run_take,
-    session_names,
     validate_inputs,
 )
 
 
 def process(take: SynthTakeResult, out, settings: PipelineSettings | None = None):
-    info = read_take(take.take_dir)
-    cal = read_calibration(take.calibration_path)
-    labels = read_labels(take.labels_path)
-    writer = TrcWriter()
-    writer.open(out, session_names(labels), info.fps, cal.units)
-    try:
-        summary = run_take(info, cal, labels, [writer], settings)
-    finally:
-        writer.close()
-    report = compare(read_trc(out), read_trc(take.ground_truth_path), cal)
-    return summary, report
+    result = evaluate_take(take.take_dir, out, settings=settings)
+    return result.summary, result.report
 
 
 def test_walk_4_cameras_accuracy(walk4_take: SynthTakeResult, tmp_path) -> None:

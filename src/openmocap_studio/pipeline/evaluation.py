@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
+from os import PathLike
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.model.trajectory import MarkerTrajectories
 from openmocap_studio.pipeline.feedback import project_markers
+
+if TYPE_CHECKING:
+    from openmocap_studio.model.labels import InitialLabels
+    from openmocap_studio.model.marker_set import MarkerSet
+    from openmocap_studio.pipeline.runner import PipelineSettings, RunSummary
 
 
 @dataclass(frozen=True)
@@ -89,3 +98,50 @@ def compare(
         reconstructed_of_visible=int((got & visible).sum()),
         gross_mm=gross_mm,
     )
+
+
+@dataclass(frozen=True)
+class TakeEvaluation:
+    """One rendered take through ``process``, against its ground truth."""
+
+    report: AccuracyReport
+    summary: RunSummary
+    trc: MarkerTrajectories  # what was written, read back
+    seconds: float  # the processing (run_take) alone
+
+
+def evaluate_take(
+    take_dir: str | PathLike[str],
+    out: str | PathLike[str],
+    labels: InitialLabels | None = None,
+    settings: PipelineSettings | None = None,
+    *,
+    marker_set: MarkerSet | None = None,
+) -> TakeEvaluation:
+    """Process a rendered take (a folder with take.json, calibration.json and
+    ground_truth.trc: :func:`~openmocap_studio.cameras.synth_take.render_take`) as
+    ``openmocap-studio process`` does, the TRC to ``out``, and compare it with the
+    truth. ``labels``: default the take's labels.json (none when a ``marker_set``
+    is given)."""
+    from openmocap_studio.io.calibration_file import read_calibration
+    from openmocap_studio.io.labels_file import read_labels
+    from openmocap_studio.io.take import read_take
+    from openmocap_studio.io.trc import TrcWriter, read_trc
+    from openmocap_studio.pipeline.runner import run_take, session_names
+
+    folder = Path(take_dir)
+    take = read_take(folder)
+    calibration = read_calibration(folder / "calibration.json")
+    if labels is None and marker_set is None:
+        labels = read_labels(folder / "labels.json")
+    writer = TrcWriter()
+    writer.open(out, session_names(labels, marker_set), take.fps, calibration.units)
+    start = time.perf_counter()
+    try:
+        summary = run_take(take, calibration, labels, [writer], settings, marker_set=marker_set)
+    finally:
+        writer.close()
+    seconds = time.perf_counter() - start
+    trc = read_trc(out)
+    report = compare(trc, read_trc(folder / "ground_truth.trc"), calibration)
+    return TakeEvaluation(report, summary, trc, seconds)

@@ -15,10 +15,8 @@ from openmocap_studio.cameras.rig import SyntheticRig
 from openmocap_studio.cameras.scenes import TrajectoryScene
 from openmocap_studio.cameras.synth_take import initial_labels, render_take
 from openmocap_studio.io.calibration_file import read_calibration
-from openmocap_studio.io.take import read_take
-from openmocap_studio.io.trc import TrcWriter, read_trc
-from openmocap_studio.pipeline.evaluation import compare, visible_counts
-from openmocap_studio.pipeline.runner import run_take, session_names
+from openmocap_studio.io.trc import read_trc
+from openmocap_studio.pipeline.evaluation import evaluate_take, visible_counts
 
 WALK = Path(__file__).resolve().parents[2] / "data" / "opensim_gait2354_subject01_walk1.trc"
 MARKER = "R.Toe.Med"
@@ -38,20 +36,12 @@ def test_a_marker_clicked_in_one_camera_is_placed_when_two_others_see_it_alone(
     ]
     assert clicked_in == ["cam3"]  # the case under test: one view at the click
 
-    take = read_take(take_dir)
-    cal = read_calibration(take_dir / "calibration.json")
-    out = tmp_path / "out.trc"
-    writer = TrcWriter()
-    writer.open(out, session_names(labels), take.fps, cal.units)
-    try:
-        run_take(take, cal, labels, [writer])
-    finally:
-        writer.close()
-
-    result, truth = read_trc(out), read_trc(take_dir / "ground_truth.trc")
+    evaluation = evaluate_take(take_dir, tmp_path / "out.trc", labels)
+    result, truth = evaluation.trc, read_trc(take_dir / "ground_truth.trc")
     k, j = result.names.index(MARKER), truth.names.index(MARKER)
     placed = np.isfinite(result.xyz[:, k, 0])
     error = np.linalg.norm(result.xyz[placed, k] - truth.xyz[placed, j], axis=1)
+    cal = read_calibration(take_dir / "calibration.json")
     seen_twice = visible_counts(cal, truth)[:, j] >= 2
     # Before: never placed in the 100 frames (its view in cam3 untrusted from frame
     # ~61, no second view until cam0 sees it alone from frame 84 on).
@@ -59,5 +49,4 @@ def test_a_marker_clicked_in_one_camera_is_placed_when_two_others_see_it_alone(
     assert placed[84:].all() and placed[:40].all()
     assert error.max() < 10.0
     assert (placed & seen_twice).sum() >= 0.5 * seen_twice.sum()
-    report = compare(result, truth, cal)
-    assert report.gross == 0, report.summary()
+    assert evaluation.report.gross == 0, evaluation.report.summary()
