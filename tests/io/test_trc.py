@@ -226,6 +226,17 @@ def test_names_are_mapped_and_extra_markers_ignored(tmp_path: Path) -> None:
     assert np.all(np.isnan(back.marker("RASI"))) and "EXTRA" not in back.names
 
 
+def test_a_frame_with_none_of_the_names_is_an_empty_row(tmp_path: Path) -> None:
+    path = tmp_path / "none.trc"
+    with TrcWriter() as writer:
+        writer.open(path, NAMES, 100.0)
+        writer.write_frame(_rec(0, np.zeros((0, 3)), names=()))
+        writer.write_frame(_rec(1, [[7, 8, 9]], names=("OTHER",)))
+    assert _lines(path)[5] == "1\t0.000000" + "\t" * (3 * len(NAMES))
+    back = read_trc(path)
+    assert back.n_frames == 2 and np.all(np.isnan(back.xyz))
+
+
 def test_writer_refuses_bad_use(tmp_path: Path) -> None:
     missing = tmp_path / "no_such_folder" / "out.trc"
     with pytest.raises(InputError, match=r"no_such_folder/out\.trc: folder .* does not exist"):

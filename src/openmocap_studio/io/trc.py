@@ -312,8 +312,10 @@ class TextRowWriter(AbstractOutputWriter):
         # One gather and one finiteness test for every marker, then plain Python
         # floats: formatting numpy scalars one by one cost ~9 µs a marker.
         xyz = np.asarray(reconstruction.xyz, np.float64).reshape(-1, 3)
-        rows = xyz[np.maximum(positions, 0)]
-        shown = (positions >= 0) & np.isfinite(rows).all(axis=1)
+        rows = np.full((len(positions), 3), np.nan)
+        known = positions >= 0
+        rows[known] = xyz[positions[known]]
+        shown = np.isfinite(rows).all(axis=1)
         fmt = f"%.{self._decimals}f"
         cells: list[str] = []
         for point, ok in zip(rows.tolist(), shown.tolist(), strict=True):
