@@ -394,9 +394,9 @@ class CaptureStage(Stage):
         # the spread needs a point no other name holds, seen alone in other views
         # and borne out by the rest, so a label that slid onto a neighbour's blob
         # finds no such point. Without this, it waited for a second click forever.
-        alone = rules.finite_px(held)
+        held_views = rules.finite_px(held).sum(axis=0)  # (M,)
         orphans = np.flatnonzero(
-            missing & ~self._ever_valid & (seen.sum(axis=0) == 0) & (alone.sum(axis=0) == 1)
+            missing & ~self._ever_valid & (seen.sum(axis=0) == 0) & (held_views == 1)
         )
         if len(orphans):
             points = points.copy()
