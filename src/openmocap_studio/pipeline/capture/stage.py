@@ -384,29 +384,24 @@ class CaptureStage(Stage):
         ``blobs``: every camera's POIs (what bears out a point of two views);
         ``lost``: the markers with no prediction; ``trusted``: :meth:`_trusted`."""
         seen = rules.finite_px(points)  # (C, M)
+        views = seen.sum(axis=0)  # (M,) offered views
+        held_views = rules.finite_px(held).sum(axis=0)  # (M,) labels on a POI
         missing = ~rec.valid & lost
-        candidates = np.flatnonzero(
-            missing & (seen.sum(axis=0) == 1) & ~(seen & ~trusted).any(axis=0)
-        )
+        candidates = np.flatnonzero(missing & (views == 1) & ~(seen & ~trusted).any(axis=0))
         # A marker never placed, named in one view only (a click where the other
         # cameras saw it merged), stops being trusted there once another POI comes
         # near it; its one tracker still holds it. It is still spread from that view:
         # the spread needs a point no other name holds, seen alone in other views
         # and borne out by the rest, so a label that slid onto a neighbour's blob
         # finds no such point. Without this, it waited for a second click forever.
-        held_views = rules.finite_px(held).sum(axis=0)  # (M,)
-        orphans = np.flatnonzero(
-            missing & ~self._ever_valid & (seen.sum(axis=0) == 0) & (held_views == 1)
-        )
+        orphans = np.flatnonzero(missing & ~self._ever_valid & (views == 0) & (held_views == 1))
         if len(orphans):
             points = points.copy()
             points[:, orphans] = held[:, orphans]
             candidates = np.union1d(candidates, orphans)
         # Found again by two trackers, refused for want of a third view (their
         # labels are not trusted: it is the third view that bears them out).
-        pairs = np.flatnonzero(
-            missing & (rules.finite_px(held).sum(axis=0) == 2) & self._ever_valid
-        )
+        pairs = np.flatnonzero(missing & (held_views == 2) & self._ever_valid)
         if not (len(candidates) or len(pairs)) or not any(len(f) for f in free):
             return rec
         ratio = self.params.merge_area_ratio
