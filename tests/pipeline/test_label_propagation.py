@@ -109,6 +109,26 @@ def test_a_pair_that_a_third_camera_sees_as_empty_background_is_a_ghost() -> Non
     assert borne_out(arrays, MARKER[0], views, blobs, 1.0)
 
 
+def test_three_views_that_meet_where_a_fourth_camera_sees_nothing_are_a_ghost() -> None:
+    """A toe's ray in cam0 meets lone blobs of two other markers in cam1 and cam2 (a
+    rig seen from render seed 12 did: 55 mm off, 0.7 px residual); cam3 shows only
+    background where that point lands."""
+    cal = _rig()
+    arrays = CameraArrays(cal.cameras)
+    px = arrays.project(MARKER)[:, 0]
+    points = np.full((4, 1, 2), np.nan)
+    points[0, 0] = px[0]
+    free = [np.zeros((0, 2))] + [np.array([px[c], [20.0, 30.0]]) for c in (1, 2, 3)]
+    lone = _merged_in(3)  # cam3's POI near it holds two markers: not a view
+    blobs = _blobs_at([[px[0]], [px[1]], [px[2]], [px[3] + [30.0, 0.0]]])
+    assert propagate_single_view_labels(cal, arrays, points, free, [0], 1.0, lone, blobs) == []
+    # With a blob where it lands in cam3 (the merged one), the three views are the marker.
+    blobs[3] = _blobs_at([[px[3] + [1.5, 0.0]]])[0]
+    (placed,) = propagate_single_view_labels(cal, arrays, points, free, [0], 1.0, lone, blobs)
+    assert placed.poi_index == {0: -1, 1: 0, 2: 0}
+    np.testing.assert_allclose(placed.xyz, MARKER[0], atol=1e-6)
+
+
 def test_a_two_camera_rig_never_spreads_a_name_even_with_blobs() -> None:
     cal = _rig(2)
     arrays = CameraArrays(cal.cameras)

@@ -12,8 +12,11 @@ line, so a pair alone is not evidence; it is taken only when it is the one
 point the source ray meets in every other camera, and every further camera that
 should see it shows a blob there (a merged or labelled one: a marker inside a
 cluster is a lone blob in two views only, and a wrong pairing, a "ghost",
-lands on empty background elsewhere) and at least one does. So a two-camera rig
-never spreads names: click them in both. Anything ambiguous is left alone: a
+lands on empty background elsewhere) and at least one does. Three rays or more
+can meet at a ghost too where markers cluster (a toe's ray and its neighbours'
+lone blobs in two other views): such a point is refused when most of the
+cameras left show nothing where it lands. So a two-camera rig never spreads
+names: click them in both. Anything ambiguous is left alone: a
 label that is not spread costs a few frames, a wrong one costs a swap.
 """
 
@@ -26,7 +29,12 @@ import numpy as np
 
 from openmocap_studio.model.calibration import Calibration
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays, pixel_distances
-from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out, evidence
+from openmocap_studio.pipeline.reconstruction.view_evidence import (
+    Blobs,
+    borne_out,
+    evidence,
+    refuted,
+)
 
 #: ``lone(c, k, xyz)``: ``(K,)`` bool, free POIs ``k`` ``(K,)`` of camera ``c`` are each
 #: one marker's blob for a marker at ``xyz`` ``(K, 3)`` (not two merged): only such
@@ -100,6 +108,12 @@ def propagate_single_view_labels(
             blobs is None or not borne_out(arrays, xyz, views, blobs, tolerance_px)
         ):
             continue  # two views agree along a whole epipolar line: not evidence alone
+        if (
+            len(views) > 2
+            and blobs is not None
+            and refuted(arrays, xyz, views, blobs, tolerance_px)
+        ):
+            continue  # three rays through a toe cluster can meet at a ghost too
         for c, k in views.items():
             if c != source:
                 taken[c].add(k)

@@ -6,7 +6,7 @@ import numpy as np
 
 from openmocap_studio.model.camera_model import CameraModel
 from openmocap_studio.pipeline.reconstruction.triangulation import CameraArrays
-from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out
+from openmocap_studio.pipeline.reconstruction.view_evidence import Blobs, borne_out, refuted
 
 POINT = np.array([100.0, -50.0, 1100.0])  # mm
 
@@ -58,3 +58,19 @@ def test_cameras_that_cannot_see_the_point_say_nothing() -> None:
     p = arrays.project(low[None])[:, 0]
     assert p[2, 1] >= 480
     assert borne_out(arrays, low, {0}, [_blobs([]), _blobs(p[1]), _blobs([])], 1.0)
+
+
+def test_a_point_is_refuted_when_most_cameras_left_show_nothing_there() -> None:
+    arrays = _arrays(4)
+    px = arrays.project(POINT[None])[:, 0]
+    blob_at = [_blobs(p) for p in px]
+    # Made of cam0 and cam1; cam2 and cam3 are left.
+    assert not refuted(arrays, POINT, {0, 1}, blob_at, 1.0)
+    # One shows nothing there, one a blob (a marker the body hides from one camera).
+    assert not refuted(arrays, POINT, {0, 1}, [*blob_at[:3], _blobs([])], 1.0)
+    # Both show nothing: a ghost.
+    assert refuted(arrays, POINT, {0, 1}, [*blob_at[:2], _blobs([]), _blobs([])], 1.0)
+    # Made of three views, the one camera left shows nothing: refuted.
+    assert refuted(arrays, POINT, {0, 1, 2}, [*blob_at[:3], _blobs(px[3] + 30.0)], 1.0)
+    # Every camera made it: nothing can refute it.
+    assert not refuted(arrays, POINT, {0, 1, 2, 3}, [_blobs([])] * 4, 1.0)

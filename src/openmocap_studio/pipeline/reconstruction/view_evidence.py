@@ -68,3 +68,21 @@ def borne_out(
     camera, there is nothing."""
     support, against = evidence(arrays, xyz, views, blobs, tolerance_px)
     return support > 0 and against == 0
+
+
+def refuted(
+    arrays: CameraArrays,
+    xyz: np.ndarray,
+    views: Collection[int],
+    blobs: Sequence[Blobs],
+    tolerance_px: float,
+) -> bool:
+    """Whether more of the cameras not in ``views`` show nothing where the point
+    ``xyz`` (3,) lands than show a blob there (:func:`evidence`). Three or more
+    rays can still meet at a ghost where markers cluster (a toe's ray in one view,
+    lone blobs of its neighbours in two others); from a further camera that point
+    is background. A marker hidden from one camera (by the body) is borne out by
+    the others that see it, so a real point is refused only when most of the
+    cameras left say nothing is there."""
+    support, against = evidence(arrays, xyz, views, blobs, tolerance_px)
+    return against > support
