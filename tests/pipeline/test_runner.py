@@ -124,3 +124,60 @@ def test_warm_up_runs_the_whole_engine_on_made_up_points() -> None:
     rec = warm_up(rig.calibration)
     assert rec.valid.all() and (rec.used.sum(axis=1) >= 2).all()
     assert np.nanmax(rec.residual_px) < 1e-6
+
+
+def _as_pgm(take_dir, out_dir):
+    """A copy of a PNG take with every frame stored as PGM."""
+    import shutil
+
+    import cv2
+
+    shutil.copytree(take_dir, out_dir)
+    for png in sorted(out_dir.glob("cam*/*.png")):
+        cv2.imwrite(str(png.with_suffix(".pgm")), cv2.imread(str(png), cv2.IMREAD_GRAYSCALE))
+        png.unlink()
+    return out_dir
+
+
+def test_pgm_frames_are_read_on_the_calling_thread(
+    walk4_short: SynthTakeResult, tmp_path, monkeypatch
+) -> None:
+    """Uncompressed frames need no decoder: no pool thread takes the GIL from the
+    pipeline for them; compressed ones are decoded in the pool. Same frames, same
+    result, damaged files handled alike."""
+    import threading
+
+    import openmocap_studio.pipeline.runner as runner
+    from openmocap_studio.errors import DamagedFrameError
+    from openmocap_studio.pipeline.timings import StageTimings
+
+    pgm_dir = _as_pgm(walk4_short.take_dir, tmp_path / "pgm")
+    threads: set[str] = set()
+    read = runner.read_frame
+
+    def recording(*args, **kwargs):
+        threads.add(threading.current_thread().name)
+        return read(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "read_frame", recording)
+    png, pgm = read_take(walk4_short.take_dir), read_take(pgm_dir)
+    frames = {}
+    for take in (png, pgm):
+        threads.clear()
+        frames[take.path] = list(runner.iter_frame_sets(take, take.ids, StageTimings()))
+        calling = threading.current_thread().name
+        assert (threads == {calling}) == (take is pgm), threads
+    for (i, t, a), (j, u, b) in zip(frames[png.path], frames[pgm.path], strict=True):
+        assert (i, t) == (j, u)
+        assert all(np.array_equal(a[c], b[c]) for c in png.ids)
+    cal = read_calibration(pgm_dir / "calibration.json")
+    labels = read_labels(pgm_dir / "labels.json")
+    assert run_take(pgm, cal, labels).reconstructed == run_take(png, cal, labels).reconstructed
+    damaged = pgm_dir / "cam2" / "000007.pgm"
+    damaged.write_bytes(damaged.read_bytes()[:100])
+    told: list[DamagedFrameError] = []
+    summary = run_take(read_take(pgm_dir), cal, labels, on_damaged=told.append)
+    assert [(e.camera_id, e.index) for e in told] == [("cam2", 7)]
+    assert summary.dropped_frames == {"cam0": 0, "cam1": 0, "cam2": 1, "cam3": 0}
+    with pytest.raises(DamagedFrameError, match=r"cam2/000007.pgm"):
+        run_take(read_take(pgm_dir), cal, labels, strict=True)

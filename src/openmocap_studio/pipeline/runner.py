@@ -397,6 +397,11 @@ def iter_frame_sets(
     yields ``(index, time_s, {camera_id: image or None})`` for every index of
     ``order`` (default: every frame of the take, ascending), in that order.
 
+    Frames stored uncompressed (PGM, BMP: reading one is a copy) are read on the
+    calling thread instead: the pool's threads would only take the GIL from it
+    between its compiled steps (on the 1510-frame PGM take of bench_pipeline,
+    3.8-4.3 s read inline against 4.5-5.3 s with two threads, runs taking turns).
+
     A frame file that cannot be decoded is a dropped frame (None): ``on_damaged``
     gets its DamagedFrameError on the calling thread, in ``order``, before that
     frame set is yielded (default: a warning on stderr). ``strict``: the
@@ -417,22 +422,43 @@ def iter_frame_sets(
         images = {cid: read_frame(take, cid, index, on_damaged=keep) for cid in camera_ids}
         return images, time.perf_counter() - start, damaged
 
+    def ready(
+        index: int, loaded: tuple[dict[str, np.ndarray | None], float, list[DamagedFrameError]]
+    ) -> tuple[int, float, dict[str, np.ndarray | None]]:
+        images, seconds, damaged = loaded
+        timings.add("decode", seconds, len(camera_ids))
+        for error in damaged:
+            report(error)
+        t = next((times[c][index] for c in camera_ids if index in times[c]), index / take.fps)
+        return index, t, images
+
+    if indices and _stored_uncompressed(take, camera_ids, indices[0]):
+        for index in indices:
+            yield ready(index, load(index))
+        return
     with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="decode") as pool:
         # Only the next ``lookahead`` frame sets are held: the images are freed as
         # each is yielded.
         pending = deque(pool.submit(load, i) for i in indices[:lookahead])
         for position, index in enumerate(indices):
-            images, seconds, damaged = pending.popleft().result()
+            loaded = pending.popleft().result()
             if position + lookahead < len(indices):
                 pending.append(pool.submit(load, indices[position + lookahead]))
-            timings.add("decode", seconds, len(camera_ids))
-            for error in damaged:
-                report(error)
-            t = next((times[c][index] for c in camera_ids if index in times[c]), index / take.fps)
-            yield index, t, images
+            yield ready(index, loaded)
 
 
 FrameSets = Iterator[tuple[int, float, dict[str, np.ndarray | None]]]
+
+#: Frame files whose pixels are stored as they are: reading one needs no decoder.
+UNCOMPRESSED_EXTENSIONS = (".pgm", ".bmp")
+
+
+def _stored_uncompressed(take: TakeInfo, camera_ids: Sequence[str], index: int) -> bool:
+    """Every camera's frame ``index`` that exists is a PGM or BMP file (a missing
+    one says nothing; none at all: False)."""
+    paths = [take.frame_path(cid, index) for cid in camera_ids]
+    found = [p for p in paths if p is not None]
+    return bool(found) and all(p.suffix.lower() in UNCOMPRESSED_EXTENSIONS for p in found)
 
 
 @dataclass
