@@ -106,8 +106,9 @@ def test_a_gap_is_a_stall_beyond_the_captures_own_cadence() -> None:
 
 
 def test_with_clicks_only_and_no_stall_the_clicks_path_is_unchanged(walk) -> None:
-    """Without a marker set the labeller only learns until a stall: the result is the
-    "none" labeller's (the paper's clicks path), frame for frame."""
+    """Without a marker set the labeller only learns until a stall (and undoes swaps,
+    which this walk has none of): the result is the "none" labeller's (the paper's
+    clicks path), frame for frame."""
     cal = _rig(4)
     results = [
         run_trial(walk, cal, range(60), clicks_at=0, settings=PipelineSettings(labeller=name))
@@ -186,6 +187,55 @@ def test_a_marker_placed_again_off_what_the_clicks_taught_is_dropped(offset_mm, 
     unplaced[slot] = False
     kept = labeller._fitting({slot: 0}, points, np.where(unplaced[:, None], xyz, np.nan), unplaced)
     assert (slot not in kept) is dropped
+
+
+@pytest.mark.parametrize("swap", [("Toe", "Midfoot"), ("Heel", "Knee"), None])
+def test_two_named_markers_that_swapped_points_are_swapped_back(swap) -> None:
+    """With clicks only, two named markers on each other's points (a toe and the
+    midfoot marker 70 mm behind it, where the foot moves that far a frame) break
+    their distances to every other marker: they get their points back, and no
+    name is dropped. Points within noise of the layout are left as they are."""
+    layout = np.array(
+        [(0.0, 0.0, 0.0), (110.0, 10.0, 20.0), (150.0, 50.0, 0.0), (180.0, 0.0, 0.0), (0, 0, 400)]
+    )
+    names = ["Heel", "Midfoot", "Lat", "Toe", "Knee"]
+    labeller = _taught(names, layout, 0.5, seed=2)
+    xyz = layout + np.random.default_rng(3).normal(0.0, 0.5, layout.shape)
+    valid = np.ones(len(names), bool)
+    if swap is None:
+        assert labeller._swap_back(xyz, valid) == {}
+        return
+    a, b = (labeller.names.index(n) for n in swap)
+    swapped = xyz.copy()
+    swapped[[a, b]] = xyz[[b, a]]
+    back = labeller._swap_back(swapped, valid)
+    assert set(back) == {a, b}
+    np.testing.assert_array_equal(back[a], xyz[a])
+    np.testing.assert_array_equal(back[b], xyz[b])
+
+
+def test_a_swap_undone_moves_both_names_in_the_reconstruction_and_the_trackers() -> None:
+    """Through ``label`` (a frame set of a capture with clicks only): the two names
+    are at their right points in the reconstruction it returns, and every camera
+    that sees them gets a repair moving its labels there."""
+    from openmocap_studio.model.reconstruction import Reconstruction
+
+    layout = np.array(
+        [(0.0, 0.0, 900.0), (110.0, 10.0, 920.0), (150.0, 50.0, 900.0), (180, 0, 900), (0, 0, 1300)]
+    )
+    names = ["Heel", "Midfoot", "Lat", "Toe", "Knee"]
+    labeller = _taught(names, layout, 0.5, seed=2)
+    labeller.watched = False  # as offline: nothing but the swap check can act
+    swapped = layout.copy()
+    swapped[[1, 3]] = layout[[3, 1]]
+    ids = labeller.calibration.ids
+    rec = Reconstruction(0, 0.0, tuple(names), swapped, np.zeros(5), ids)
+    none = [np.zeros((0, 2)) for _ in ids]
+    result = labeller.label(rec, none, [np.zeros(0, bool) for _ in ids], none)
+    np.testing.assert_array_equal(result.reconstruction.xyz, layout)
+    assert set(result.named) == {"Midfoot", "Toe"} and not result.dropped
+    seen = [c for c in ids if set(result.repairs.get(c, {})) == {"Midfoot", "Toe"}]
+    assert seen, result.repairs
 
 
 @pytest.mark.parametrize(("offset_mm", "dropped"), [(0.0, False), (5.0, False), (130.0, True)])

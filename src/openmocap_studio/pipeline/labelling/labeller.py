@@ -111,6 +111,10 @@ _FEW_SAMPLES_SPREAD = 0.05
 #: A name the clicks' distances give a point must fit them within this many spreads
 #: (RMS): a neighbour's point fits 3 (a toe on the next toe's, 38 mm off).
 _NAMED_FIT_SD = 2.0
+#: Frame sets between two looks for swaps by what the clicks taught, and the fit
+#: (total squared spreads) a swap must gain to be undone.
+_TAUGHT_SWAP_EVERY = 5
+_TAUGHT_SWAP_GAIN = 100.0
 #: A blob this many times its camera's median area holds two markers or more.
 _MERGED_AREA_RATIO = 1.7
 
@@ -585,6 +589,16 @@ class MarkerSetLabeller(AbstractLabeller):
             for s_, new_xyz in swapped.items():
                 xyz[s_] = new_xyz
                 valid[s_] = bool(np.isfinite(new_xyz).all())
+        elif (
+            taught_only
+            and not relabel
+            and not self.behind
+            and len(slots) >= 3
+            and every % _TAUGHT_SWAP_EVERY == 0
+        ):
+            swapped = self._swap_back(xyz, valid)
+            for s_, new_xyz in swapped.items():
+                xyz[s_] = new_xyz
         doubted = np.zeros(n, bool)
         if relabel and np.any(valid):
             doubted = valid.copy()
@@ -809,6 +823,26 @@ class MarkerSetLabeller(AbstractLabeller):
             self._pending = True
             self._tried = set()  # search for them at once, among every point
         return {s_: np.full(3, np.nan) for s_ in doubt}
+
+    def _swap_back(self, xyz: np.ndarray, valid: np.ndarray) -> dict[int, np.ndarray]:
+        """``{slot: its right point}`` for named markers that swapped points with each
+        other, by what the clicks taught (:func:`refine_by_swaps` over the learned
+        distances of the pairs that kept them, a segment's, a swap taken only where
+        it fits by far better: a swap breaks several of them by many spreads at
+        once). A pure exchange of points: no name is dropped (between stalls, what
+        the clicks taught names nothing)."""
+        slots = np.flatnonzero(valid)
+        mean, sd = self._taught_moments()
+        # Only the pairs that kept their distance (a segment's markers): the others'
+        # spreads over a second or two of motion say little of the next (the two
+        # heels of a walk, 55 frame sets in, looked swapped by them).
+        tight = sd <= _CLUSTER_SD_MM
+        mean, sd = np.where(tight, mean, np.nan), np.where(tight, sd, np.nan)
+        start = {int(s_): k for k, s_ in enumerate(slots)}
+        refined = refine_by_swaps(
+            mean, sd, start, xyz[slots], min_gain=_TAUGHT_SWAP_GAIN, max_misfit=np.inf
+        )
+        return {s_: xyz[slots[k]].copy() for s_, k in refined.items() if k != start[s_]}
 
     def _apply_swaps(
         self, rec: Reconstruction, swapped: dict[int, np.ndarray], repairs: dict[str, Repairs]
