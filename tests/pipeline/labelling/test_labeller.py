@@ -238,6 +238,31 @@ def test_a_swap_undone_moves_both_names_in_the_reconstruction_and_the_trackers()
     assert seen, result.repairs
 
 
+def test_the_frame_set_right_after_the_clicks_teaches_nothing() -> None:
+    """What the clicks teach starts from their own frame set; the next one, where
+    no velocity is known yet (a running foot's labels slid one marker along there),
+    is left out, and learning goes on every second frame set after it."""
+    from openmocap_studio.model.reconstruction import Reconstruction
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    layout = np.array([(0.0, 0.0, 900.0), (110.0, 10.0, 920.0), (150.0, 50.0, 900.0)])
+    names = ("Heel", "Midfoot", "Toe")
+    labeller = MarkerSetLabeller(_rig(4), names)
+    labeller.watched = False
+    ids = labeller.calibration.ids
+    none = [np.zeros((0, 2)) for _ in ids]
+    counts = []
+    for index in range(5):
+        xyz = layout.copy()
+        if index == 1:
+            xyz[1] = layout[2]  # the midfoot's labels on the toe's point
+        rec = Reconstruction(index, index / 60, names, xyz, np.zeros(3), ids)
+        labeller.label(rec, none, [np.zeros(0, bool) for _ in ids], none)
+        counts.append(int(labeller._stats.count[0, 1]))
+    assert counts == [1, 1, 1, 2, 2]
+    assert labeller._stats.total[0, 1] == pytest.approx(2 * np.linalg.norm(layout[1] - layout[0]))
+
+
 @pytest.mark.parametrize(("offset_mm", "dropped"), [(0.0, False), (5.0, False), (130.0, True)])
 def test_a_return_before_anything_was_learned_but_the_clicks_frame(offset_mm, dropped) -> None:
     """One sample of each distance (the clicks' own frame set): the spread is taken

@@ -17,9 +17,10 @@ frame set:
    it from the next frame on.
 
 Without a marker set it learns one on the fly from the clicked markers (their
-distances while they are named), so that a stall is recovered from, and so that a
+distances while they are named), so that a stall is recovered from, so that a
 marker placed again after frames unplaced, whose 2D labels slid onto a neighbour
-meanwhile, is not taken back there.
+meanwhile, is not taken back there, and so that two named markers that swapped
+points get them back.
 """
 
 from __future__ import annotations
@@ -64,8 +65,13 @@ Repairs = dict[str, "tuple[float, float] | None"]
 LABELLERS: Registry[AbstractLabeller] = Registry("labeller")
 
 _SOURCE = "labeller"
-#: Learning on the fly samples every this many frame sets (distances change slowly).
+#: Learning on the fly samples every this many frame sets (distances change slowly):
+#: the clicks' own frame set, then those after the first ``_LEARN_AFTER``. The one
+#: right after the clicks is left out: no velocity is known there yet (a running
+#: foot's labels slid one marker along at it, and its distances, learned, hid the
+#: slide from the checks after).
 _LEARN_EVERY = 2
+_LEARN_AFTER = 2
 #: Frame sets between two checks of the named markers' ranges (swaps, confidence).
 _CHECK_EVERY = 5
 #: Added to a learned distance's spread: the reconstruction's own noise, mm.
@@ -610,7 +616,7 @@ class MarkerSetLabeller(AbstractLabeller):
         first = self._frames == 1  # the clicks' own frame set: the surest distances
         if (
             taught_only
-            and (first or self._frames % _LEARN_EVERY == 0)
+            and (first or (self._frames > _LEARN_AFTER and self._frames % _LEARN_EVERY == 0))
             and not dropped
             and not relabel
         ):
