@@ -263,6 +263,43 @@ def test_the_frame_set_right_after_the_clicks_teaches_nothing() -> None:
     assert labeller._stats.total[0, 1] == pytest.approx(2 * np.linalg.norm(layout[1] - layout[0]))
 
 
+@pytest.mark.parametrize("offset_mm", [0.0, 40.0])
+def test_with_clicks_only_a_marker_every_tracker_lost_is_named_again_where_it_fits(
+    walk, offset_mm
+) -> None:
+    """A named marker no tracker holds any more (a toe merged with the next one) is
+    looked for every 10th frame set: named again on a point of three views or more
+    that fits what the clicks taught within 2 spreads (its own place), not on one
+    40 mm off it."""
+    from openmocap_studio.model.reconstruction import Reconstruction
+    from openmocap_studio.pipeline.labelling.labeller import MarkerSetLabeller
+
+    names = ("R.Heel", "R.Midfoot.Sup", "R.Toe.Lat", "R.Toe.Tip", "R.Shank.Upper")
+    layout = walk.xyz[0, [walk.names.index(n) for n in names]]
+    cal = _rig(4)
+    labeller = MarkerSetLabeller(cal, names)
+    labeller.watched = False
+    arrays = labeller._arrays
+    ids = cal.ids
+    lost = names.index("R.Toe.Tip")
+    found = []
+    for index in range(32):
+        xyz = layout.copy()
+        here = layout.copy()
+        if index >= 25:  # every tracker lost the toe: its blob is free in every view
+            xyz[lost] = np.nan
+            here[lost] += (offset_mm, 0.0, 0.0)
+        px = arrays.project(here)  # (C, 5, 2)
+        held = [np.isfinite(xyz).all(axis=1) for _ in ids]
+        area = [np.full(len(names), 30.0) for _ in ids]
+        rec = Reconstruction(index, index / 60, names, xyz, np.zeros(len(names)), ids)
+        result = labeller.label(rec, list(px), held, area)
+        if "R.Toe.Tip" in result.named:
+            found.append(index)
+            np.testing.assert_allclose(result.reconstruction.xyz[lost], layout[lost], atol=1e-6)
+    assert found == ([30] if offset_mm == 0.0 else [])
+
+
 @pytest.mark.parametrize(("offset_mm", "dropped"), [(0.0, False), (5.0, False), (130.0, True)])
 def test_a_return_before_anything_was_learned_but_the_clicks_frame(offset_mm, dropped) -> None:
     """One sample of each distance (the clicks' own frame set): the spread is taken

@@ -518,7 +518,19 @@ class MarkerSetLabeller(AbstractLabeller):
         # (What the clicks taught names nothing between stalls: no start-up searches.)
         starting = self._frames < _STARTUP_FRAMES and missing
         search = recovering or starting or self._pending or every % _SEARCH_EVERY == 0
-        if taught_only and not recovering and not self.watched:
+        # What the clicks taught looks, now and then, for named markers every
+        # tracker lost (a toe merged with the next one for good): they come back
+        # where a point of three views fits their distances within 2 spreads.
+        retry_lost = (
+            taught_only
+            and not recovering
+            and len(ids) >= 3  # with two cameras a ghost fits as well as a marker
+            and every % _SEARCH_EVERY == 0
+            and bool(np.any(~valid & self._ever_placed))
+        )
+        if retry_lost:
+            search = True
+        if taught_only and not recovering and not self.watched and not retry_lost:
             # Outside a stall's recovery what the clicks taught names nothing and
             # drops nothing: its checks give confidences, its searches grey points
             # and 3D tracks that the next relabelling starts afresh.
@@ -650,6 +662,8 @@ class MarkerSetLabeller(AbstractLabeller):
         else:
             track_ids = hits = np.zeros(0, np.int64)
         usable = (points.n_views >= 3) | (hits >= p.confirm_frames)
+        if retry_lost:
+            usable = points.n_views >= 3  # its tracks see every 10th frame set only
 
         # 3. Names for them.
         named: dict[int, int] = {}  # slot → point
@@ -676,7 +690,7 @@ class MarkerSetLabeller(AbstractLabeller):
         if (
             len(wanted)
             and np.any(usable)
-            and (recovering or not taught_only)
+            and (recovering or not taught_only or retry_lost)
             and (fresh or relabel)
         ):
             self._tried, self._tried_at = usable_ids, self._frames
