@@ -288,6 +288,14 @@ def refine_by_swaps(
         sg = sd[np.ix_(slots, slots)]
         known = np.isfinite(mu) & np.isfinite(sg)
         np.fill_diagonal(known, False)
+        # A swap gains at most what its two names cost where they are (a cost is
+        # never negative): when no two cost min_gain together, no swap can, and the
+        # (N, N, N) costs below need not be made (the usual case: nothing swapped).
+        with np.errstate(invalid="ignore"):
+            z_here = (d - mu) / sg  # (a, k): name a on its own point
+        here = np.where(known, np.minimum(z_here * z_here, 100.0), 0.0).sum(axis=1)
+        if np.sort(here)[-2:].sum() < min_gain:
+            break
         # cost[a, q]: name a put on name q's point, against every other name k.
         with np.errstate(invalid="ignore"):
             z = (d[None, :, :] - mu[:, None, :]) / sg[:, None, :]  # (a, q, k)
@@ -306,6 +314,8 @@ def refine_by_swaps(
             break
         sa, sb = int(slots[a]), int(slots[b])
         placed[sa], placed[sb] = placed[sb], placed[sa]
+    if max_misfit == np.inf:
+        return placed  # (every misfit is finite: none would be dropped)
     costs = name_costs(mean, sd, placed, points)
     return {s: q for s, q in placed.items() if costs.get(s, 0.0) <= max_misfit}
 
