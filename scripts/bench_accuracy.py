@@ -18,6 +18,12 @@ synth's clicks at frame 0 and at frame 50 (tracked both ways, spec §3): 16 runs
 each line and the totals (gross marker-frames, mean coverage). Rigs differ in
 where merged blobs and markers seen by two cameras only fall, which is what the
 labelling rules get wrong; one rig's result moves a lot with a small change.
+
+``--sweep``: the same over 35 more rigs and two more motions nobody tuned for
+(70 runs, about 7 minutes): the walk through 4 cameras (seeds 6-21), 6 cameras
+(0-4) and 8 cameras (2-5); the Hamner run through 4 cameras (0-3) and 8 (0);
+the Rajagopal run through 4 cameras (0-3) and 6 (0). The runs need
+../shared/data; without it, the walk's only.
 """
 
 from __future__ import annotations
@@ -89,16 +95,35 @@ def rig_cases() -> list[tuple[int, int, int]]:
     return [(n, seed, frame) for n, seed in rigs for frame in (0, 50)]
 
 
-def run_rigs() -> int:
+def sweep_cases() -> list[tuple[str, Path, int, int, int]]:
+    """(motion, trajectory, cameras, rig seed, labels' frame) of ``--sweep``."""
+    rigs = [("walk", WALK, 4, seed) for seed in range(6, 22)]
+    rigs += [("walk", WALK, 6, seed) for seed in range(5)]
+    rigs += [("walk", WALK, 8, seed) for seed in range(2, 6)]
+    hamner, rajagopal = (SHARED / name for name in reversed(RUNS))
+    if hamner.is_file():
+        rigs += [("Hamner", hamner, 4, seed) for seed in range(4)] + [("Hamner", hamner, 8, 0)]
+    if rajagopal.is_file():
+        rigs += [("Rajagopal", rajagopal, 4, seed) for seed in range(4)]
+        rigs += [("Rajagopal", rajagopal, 6, 0)]
+    return [(*rig, frame) for rig in rigs for frame in (0, 50)]
+
+
+def run_rigs(sweep: bool = False) -> int:
     from openmocap_studio.cameras.synth_take import initial_labels
 
-    scene = TrajectoryScene.from_file(WALK)
-    print(f"{'walk, 100 frames':<40} {HEADER}")
+    if sweep:
+        cases = sweep_cases()
+    else:
+        cases = [("walk", WALK, n, seed, frame) for n, seed, frame in rig_cases()]
+    print(f"{'100 frames':<40} {HEADER}")
     gross, coverage = 0, []
+    scenes: dict[Path, TrajectoryScene] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for n, seed, frame in rig_cases():
+        for motion, trajectory, n, seed, frame in cases:
+            scene = scenes.setdefault(trajectory, TrajectoryScene.from_file(trajectory))
             rig = SyntheticRig.around(scene, n, seed=seed)
-            take_dir = Path(tmp) / f"c{n}s{seed}"
+            take_dir = Path(tmp) / f"{motion}c{n}s{seed}"
             if not (take_dir / "take.json").is_file():
                 render_take(scene, rig, take_dir, frames=100, noise_sigma=2.0, seed=0)
             cams = rig.cameras(scene, noise_sigma=2.0, seed=0, loop=False)
@@ -107,6 +132,8 @@ def run_rigs() -> int:
             gross += report.gross
             coverage.append(report.coverage)
             label = f"{n} cameras, rig seed {seed}, labels at frame {frame}"
+            if sweep:
+                label = f"{motion}, {label}"
             print(
                 f"{label:<40} {report.rms_mm:>7.3f} {report.max_mm:>7.1f} {report.gross:>6d} "
                 f"{report.swapped:>6d} {100 * report.coverage:>8.2f}%",
@@ -125,9 +152,12 @@ def main() -> int:
     parser.add_argument(
         "--rigs", action="store_true", help="the walk through eight rigs, labels at frames 0 and 50"
     )
+    parser.add_argument(
+        "--sweep", action="store_true", help="70 runs: 35 more rigs, the walk and two runs"
+    )
     args = parser.parse_args()
-    if args.rigs:
-        return run_rigs()
+    if args.rigs or args.sweep:
+        return run_rigs(sweep=args.sweep)
     print(f"{'capture':<40} {HEADER}")
     worst = 0
     for label, trajectory, n, seed, wide in cases(args.quick):

@@ -39,3 +39,15 @@ def test_walking_capture_accuracy_holds(cameras: int, tmp_path: Path) -> None:
     assert report.gross == 0 and report.swapped == 0, report.summary()
     assert report.rms_mm <= rms_max, report.summary()
     assert report.coverage >= coverage_min, report.summary()
+
+
+def test_the_sweep_runs_every_rig_with_labels_at_both_frames() -> None:
+    """``--sweep``: 25 rigs of the walk always, 10 of the two runs when ../shared has
+    them, each labelled at frame 0 and at frame 50."""
+    bench = _bench()
+    cases = bench.sweep_cases()
+    rigs = {(motion, n, seed) for motion, _, n, seed, _ in cases}
+    assert sorted(frame for *_, frame in cases) == [0] * len(rigs) + [50] * len(rigs)
+    walk = {r for r in rigs if r[0] == "walk"}
+    assert len(walk) == 25 and len(rigs) in (25, 35)
+    assert ("walk", 4, 0) not in walk  # --rigs has those
