@@ -397,8 +397,9 @@ def iter_frame_sets(
     yields ``(index, time_s, {camera_id: image or None})`` for every index of
     ``order`` (default: every frame of the take, ascending), in that order.
 
-    Frames stored uncompressed (PGM, BMP: reading one is a copy) are read on the
-    calling thread instead: the pool's threads would only take the GIL from it
+    Frames stored uncompressed (PGM, BMP: reading one is a copy; judged by the
+    first frame set's files) are read on the calling thread instead: the pool's
+    threads would only take the GIL from it
     between its compiled steps (on the 1510-frame PGM take of bench_pipeline,
     3.8-4.3 s read inline against 4.5-5.3 s with two threads, runs taking turns).
 
