@@ -28,15 +28,22 @@ def _rig(n: int = 4) -> Calibration:
     return Calibration(tuple(cams))
 
 
-def _spread(lone=None) -> list:
+def _named_in_cam0():
     """The marker named in cam0 only; each other camera has its POI free, plus a far
-    one that matches nothing."""
+    one that matches nothing: ``(calibration, arrays, px (C, 2) its projections,
+    points (C, 1, 2), free)``."""
     cal = _rig()
     arrays = CameraArrays(cal.cameras)
-    px = arrays.project(MARKER)  # (C, 1, 2)
+    px = arrays.project(MARKER)[:, 0]  # (C, 2)
     points = np.full((4, 1, 2), np.nan)
-    points[0, 0] = px[0, 0]
-    free = [np.zeros((0, 2))] + [np.array([px[c, 0], [20.0, 30.0]]) for c in (1, 2, 3)]
+    points[0, 0] = px[0]
+    free = [np.zeros((0, 2))] + [np.array([px[c], [20.0, 30.0]]) for c in (1, 2, 3)]
+    return cal, arrays, px, points, free
+
+
+def _spread(lone=None) -> list:
+    """:func:`_named_in_cam0` spread, with ``lone``."""
+    cal, arrays, _, points, free = _named_in_cam0()
     return propagate_single_view_labels(cal, arrays, points, free, [0], 1.0, lone=lone)
 
 
@@ -73,12 +80,7 @@ def _blobs_at(points_px: np.ndarray, area: float = 40.0) -> list[Blobs]:
 def test_two_lone_views_are_taken_where_the_other_cameras_bear_them_out() -> None:
     """Lone in cam1 only (merged in cam2 and cam3: a marker inside a cluster); every
     camera shows a blob where the point lands, so the pair is the marker."""
-    cal = _rig()
-    arrays = CameraArrays(cal.cameras)
-    px = arrays.project(MARKER)[:, 0]  # (C, 2)
-    points = np.full((4, 1, 2), np.nan)
-    points[0, 0] = px[0]
-    free = [np.zeros((0, 2))] + [np.array([px[c], [20.0, 30.0]]) for c in (1, 2, 3)]
+    cal, arrays, px, points, free = _named_in_cam0()
     # The merged blobs' centroids sit 1.5 px off the marker, between it and a neighbour.
     blobs = _blobs_at([[px[0]], [px[1]], [px[2] + 1.5], [px[3] - 1.5]])
     (placed,) = propagate_single_view_labels(
@@ -89,12 +91,7 @@ def test_two_lone_views_are_taken_where_the_other_cameras_bear_them_out() -> Non
 
 
 def test_a_pair_that_a_third_camera_sees_as_empty_background_is_a_ghost() -> None:
-    cal = _rig()
-    arrays = CameraArrays(cal.cameras)
-    px = arrays.project(MARKER)[:, 0]
-    points = np.full((4, 1, 2), np.nan)
-    points[0, 0] = px[0]
-    free = [np.zeros((0, 2))] + [np.array([px[c], [20.0, 30.0]]) for c in (1, 2, 3)]
+    cal, arrays, px, points, free = _named_in_cam0()
     # cam3's blob is 30 px away from where the point lands: nothing is there.
     blobs = _blobs_at([[px[0]], [px[1]], [px[2]], [px[3] + [30.0, 0.0]]])
     placed = propagate_single_view_labels(
@@ -113,12 +110,7 @@ def test_three_views_that_meet_where_a_fourth_camera_sees_nothing_are_a_ghost() 
     """A toe's ray in cam0 meets lone blobs of two other markers in cam1 and cam2 (a
     rig seen from render seed 12 did: 55 mm off, 0.7 px residual); cam3 shows only
     background where that point lands."""
-    cal = _rig()
-    arrays = CameraArrays(cal.cameras)
-    px = arrays.project(MARKER)[:, 0]
-    points = np.full((4, 1, 2), np.nan)
-    points[0, 0] = px[0]
-    free = [np.zeros((0, 2))] + [np.array([px[c], [20.0, 30.0]]) for c in (1, 2, 3)]
+    cal, arrays, px, points, free = _named_in_cam0()
     lone = _merged_in(3)  # cam3's POI near it holds two markers: not a view
     blobs = _blobs_at([[px[0]], [px[1]], [px[2]], [px[3] + [30.0, 0.0]]])
     assert propagate_single_view_labels(cal, arrays, points, free, [0], 1.0, lone, blobs) == []
